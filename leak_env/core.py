@@ -1,0 +1,229 @@
+"""The batched model: tables derived from the parameters, the batch state, reset and step.
+
+This is the one implementation of the model. `LeakDetectionEnv` is the batch of one,
+`LeakDetectionVectorEnv` and `LeakDetectionVecEnv` are batches of many; all three are thin
+shells over `reset` and `step`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from scipy.stats import binom
+
+from leak_env import kernels
+from leak_env.model import READINGS_PER_STEP, SENSORS, ModelParams, SensorModel, resolve_scenario
+
+OUTCOMES = ("running", "correct", "wrong", "abort")
+"""Names of the outcome codes stored in `BatchState.outcome`."""
+
+
+def check_grid(rows: int, cols: int) -> None:
+    """Raise ValueError unless ``rows`` and ``cols`` are integers >= 1."""
+    for name, value in (("rows", rows), ("cols", cols)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+
+
+def distance_matrix(rows: int, cols: int) -> np.ndarray:
+    """Manhattan distances between flat cells (eq. 41): int64 (cells, cells)."""
+    y, x = np.divmod(np.arange(rows * cols), cols)
+    return np.abs(y[:, None] - y[None, :]) + np.abs(x[:, None] - x[None, :])
+
+
+
+def sensor_params(model: SensorModel) -> np.ndarray:
+    """The (3, 9) per-sensor numbers of a DPN sensor model for `kernels.sensor_llr`."""
+    reading = model.reading_table()  # (3 sensors, 2 components) P(S=T | component)
+    out = np.zeros((3, 9))
+    out[:, 0] = np.log(reading[:, 0]) - np.log(reading[:, 1])
+    out[:, 1] = np.log1p(-reading[:, 0]) - np.log1p(-reading[:, 1])
+    if model.structure == "causal":
+        w1, w0 = model.latent
+    else:
+        w1, w0 = 1.0, 0.0
+        out[:, 8] = 1.0
+    out[:, 2], out[:, 3] = w1, w0
+    with np.errstate(divide="ignore"):
+        out[:, 4:8] = np.log([w1, 1.0 - w1, w0, 1.0 - w0])
+    return out
+
+
+def contamination_tables(p: float, rho: float, n_dist: int) -> tuple[np.ndarray, ...]:
+    """``q_d = p * rho**d`` (eq. 42) with ``log q_d`` and ``log(1 - q_d)``, d = 0..n_dist-1."""
+    q = p * rho ** np.arange(n_dist, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        return q, np.log(q), np.log1p(-q)
+
+
+class Tables(NamedTuple):
+    """Every number the kernels need, derived once from `ModelParams` and the grid."""
+
+    rows: int
+    cols: int
+    max_steps: int
+    p: float
+    rho: float
+    reward_table: np.ndarray  # (4,) step, wrong, correct, abort
+    nature_latent: np.ndarray  # (2,) P(X=T | Gas=T), P(X=T | Gas=F)
+    nature_cdf: np.ndarray  # (3, 2, 6) CDF of true readings per step, by sensor and latent
+    sensor_params: np.ndarray  # (3, 9) DPN model, see kernels.sensor_llr
+    q: np.ndarray  # (distances,) p * rho**d
+    log_q: np.ndarray  # (distances,)
+    log_1mq: np.ndarray  # (distances,)
+    dist: np.ndarray  # (cells, cells) int64 Manhattan distances
+
+
+def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
+    """Derive the kernels' tables from the model parameters and the grid shape."""
+    check_grid(rows, cols)
+    reading = params.nature.reading_table()  # (3, 2)
+    cdf = np.ones((3, 2, 6))
+    for s, n in enumerate(READINGS_PER_STEP):
+        cdf[s, :, : n + 1] = binom.cdf(np.arange(n + 1)[None, :], n, reading[s][:, None])
+    cdf[:, :, 5] = 1.0
+    n_dist = rows + cols - 1
+    q, log_q, log_1mq = contamination_tables(params.p, params.rho, n_dist)
+    rewards = np.array(
+        [params.step_reward, params.wrong_report_reward, params.correct_report_reward,
+         params.abort_reward]
+    )
+    return Tables(
+        rows, cols, params.max_steps, params.p, params.rho, rewards, np.array(params.nature.latent), cdf,
+        sensor_params(params.dpn), q, log_q, log_1mq, distance_matrix(rows, cols),
+    )
+
+
+@dataclass
+class BatchState:
+    """Per-episode quantities of a batch of envs (flat cell index ``c = y * cols + x``)."""
+
+    root_key: np.ndarray  # (batch,) uint64 key of each env's episode sequence
+    episode: np.ndarray  # (batch,) int64 episodes started from root_key so far
+    ep_key: np.ndarray  # (batch,) uint64 key of the current episode
+    pos: np.ndarray  # (batch, 2) int64 helicopter (y, x)
+    t: np.ndarray  # (batch,) int64 actions taken this episode
+    leak: np.ndarray  # (batch,) int64 leak cell
+    latent: np.ndarray  # (batch, 3, cells) bool X_{c,s} of Mother Nature
+    counts: np.ndarray  # (batch, 3, 2, cells) int64 true / false readings per sensor
+    llr: np.ndarray  # (batch, 3, cells) float64 log-likelihood ratio of Gas per sensor
+    belief: np.ndarray  # (batch, cells) float64 P(L = c | readings)
+    outcome: np.ndarray  # (batch,) int8 index into OUTCOMES
+    declared: np.ndarray  # (batch,) int64 reported cell, -1 before a report
+
+    @classmethod
+    def empty(cls, batch: int, rows: int, cols: int) -> BatchState:
+        """A state of ``batch`` envs, none started: call `reset` before `step`."""
+        cells = rows * cols
+        return cls(
+            root_key=np.zeros(batch, np.uint64),
+            episode=np.zeros(batch, np.int64),
+            ep_key=np.zeros(batch, np.uint64),
+            pos=np.zeros((batch, 2), np.int64),
+            t=np.zeros(batch, np.int64),
+            leak=np.zeros(batch, np.int64),
+            latent=np.zeros((batch, 3, cells), np.bool_),
+            counts=np.zeros((batch, 3, 2, cells), np.int64),
+            llr=np.zeros((batch, 3, cells)),
+            belief=np.full((batch, cells), 1.0 / cells),
+            outcome=np.zeros(batch, np.int8),
+            declared=np.full(batch, -1, np.int64),
+        )
+
+
+def root_key(seed: int) -> np.uint64:
+    """The root key of a seeded env: one 64-bit word from ``np.random.SeedSequence(seed)``."""
+    return np.random.SeedSequence(seed).generate_state(1, dtype=np.uint64)[0]
+
+
+def reset(tables: Tables, state: BatchState, mask: np.ndarray) -> None:
+    """Start the next episode of each env where ``mask`` (batch,) bool is set, in place."""
+    kernels.reset_batch(
+        mask, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
+        state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
+        tables.rows, tables.cols, tables.p, tables.rho, tables.nature_latent,
+    )
+
+
+def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
+    """Apply one action per env, in place; return the (batch,) float64 rewards.
+
+    An env is done after this call where ``state.outcome != 0`` (report or abort); its state
+    is left as it ended until `reset`.
+    """
+    rewards = np.empty(actions.shape[0])
+    kernels.step_batch(
+        actions, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts,
+        state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
+        tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
+        tables.sensor_params, tables.q, tables.log_q, tables.log_1mq, tables.dist,
+    )
+    return rewards
+
+
+def logit_z(tables: Tables, state: BatchState) -> np.ndarray:
+    """(batch, cells) log-odds of the soft evidence ``z`` of every cell."""
+    return state.llr.sum(axis=1)
+
+
+def soft_evidence(counts: dict[str, np.ndarray], scenario: str | SensorModel = "corr_corr") -> np.ndarray:
+    """The DPN soft evidence ``z = P(Gas | readings)`` of every cell (eq. 44, uniform prior).
+
+    Args:
+        counts: ``{"ion", "cond", "mems"} -> int array (2, rows, cols)``: [0] true readings,
+            [1] false readings (the env's ``info["reading_counts"]``).
+        scenario: the DPN's sensor model: a scenario name or a `SensorModel`.
+
+    Returns:
+        float64 (rows, cols).
+    """
+    model = resolve_scenario(scenario)
+    missing = [s for s in SENSORS if s not in counts]
+    if missing:
+        raise ValueError(f"counts lacks {missing}; it needs the keys {list(SENSORS)}")
+    arrays = [np.asarray(counts[s]) for s in SENSORS]
+    shape = arrays[0].shape
+    if len(shape) != 3 or shape[0] != 2 or any(a.shape != shape for a in arrays):
+        raise ValueError("counts must map every sensor to an array of shape (2, rows, cols)")
+    if any((a < 0).any() for a in arrays):
+        raise ValueError("counts must be non-negative")
+    stacked = np.stack(arrays).reshape(1, 3, 2, -1).astype(np.float64)
+    lam = kernels.logit_soft_evidence(stacked, sensor_params(model))
+    return _expit(lam[0]).reshape(shape[1:])
+
+
+def _expit(lam: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * lam))
+
+
+def leak_belief(z: np.ndarray, p: float = 1.0, rho: float = 0.2) -> np.ndarray:
+    """The leak belief ``P(L | xi)`` from the soft evidence of every cell (eqs. 45-49).
+
+    Args:
+        z: (rows, cols) soft evidence, values in [0, 1].
+        p: ``P(Gas | leak here)``, in (0, 1].
+        rho: contamination smoothing factor, in [0, 1].
+
+    Returns:
+        float64 (rows, cols), summing to 1.
+
+    Raises:
+        ValueError: bad arguments, or evidence impossible under every leak location.
+    """
+    ModelParams(p=p, rho=rho)  # validates p and rho
+    z = np.asarray(z, dtype=np.float64)
+    if z.ndim != 2 or z.size == 0:
+        raise ValueError(f"z must be a non-empty (rows, cols) array; got shape {z.shape}")
+    if not np.all((z >= 0) & (z <= 1)):
+        raise ValueError("z must hold probabilities in [0, 1]")
+    rows, cols = z.shape
+    q, log_q, log_1mq = contamination_tables(p, rho, rows + cols - 1)
+    flat = z.reshape(1, -1)
+    with np.errstate(divide="ignore"):
+        lam = np.log(flat) - np.log1p(-flat)
+    belief, ok = kernels.leak_belief_batch(lam, q, log_q, log_1mq, distance_matrix(rows, cols))
+    if not ok[0]:
+        raise ValueError("z has probability 0 under every leak location (p, rho)")
+    return belief[0].reshape(rows, cols)

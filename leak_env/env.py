@@ -1,0 +1,238 @@
+"""`LeakDetectionEnv`: the thesis's leak-detection POMDP as a Gymnasium env (batch of one)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from leak_env import core
+from leak_env.model import NATURE, SENSORS, ModelParams, SensorModel, resolve_scenario
+from leak_env.render import render_ansi, render_rgb
+from leak_env.representations import make_representation
+
+N_ACTIONS = 6
+ACTION_NAMES = ("north", "south", "east", "west", "sense", "report")
+
+
+def build_params(
+    scenario: str | SensorModel,
+    nature: SensorModel | None,
+    max_steps: int,
+    p: float,
+    rho: float,
+    step_reward: float,
+    wrong_report_reward: float,
+    correct_report_reward: float,
+    abort_reward: float,
+) -> ModelParams:
+    """The validated `ModelParams` behind the env constructors' keyword arguments."""
+    return ModelParams(
+        dpn=resolve_scenario(scenario), nature=NATURE if nature is None else nature,
+        p=p, rho=rho, max_steps=max_steps, step_reward=step_reward,
+        wrong_report_reward=wrong_report_reward, correct_report_reward=correct_report_reward,
+        abort_reward=abort_reward,
+    )
+
+
+def batch_info(tables: core.Tables, state: core.BatchState) -> dict[str, Any]:
+    """The per-step info of every env of a batch, as fresh arrays with a leading batch axis."""
+    rows, cols = tables.rows, tables.cols
+    batch = state.t.shape[0]
+    lam = core.logit_z(tables, state)
+    counts = state.counts.reshape(batch, 3, 2, rows, cols)
+    return {
+        "leak_belief": state.belief.reshape(batch, rows, cols).copy(),
+        "soft_evidence": (0.5 * (1.0 + np.tanh(0.5 * lam))).reshape(batch, rows, cols),
+        "reading_counts": {s: counts[:, i].copy() for i, s in enumerate(SENSORS)},
+        "position": state.pos.copy(),
+        "t": state.t.copy(),
+    }
+
+
+def end_info(tables: core.Tables, state: core.BatchState, index: int) -> dict[str, Any]:
+    """The extra info at the end of episode ``index`` of the batch: outcome, declared, leak."""
+    cols = tables.cols
+    declared = int(state.declared[index])
+    return {
+        "outcome": core.OUTCOMES[int(state.outcome[index])],
+        "declared": None if declared < 0 else divmod(declared, cols),
+        "leak": divmod(int(state.leak[index]), cols),
+    }
+
+
+def check_action(action: Any, name: str = "action") -> int:
+    """Return ``action`` as an int in 0..5, else raise ValueError."""
+    value = np.asarray(action)
+    if value.shape != () or not np.issubdtype(value.dtype, np.integer):
+        raise ValueError(f"{name} must be an integer in 0..5; got {action!r}")
+    if not 0 <= int(value) < N_ACTIONS:
+        raise ValueError(f"{name} must be an integer in 0..5 (N, S, E, W, sense, report); got {action!r}")
+    return int(value)
+
+
+class LeakDetectionEnv(gym.Env):
+    """A helicopter on a grid must find one chemical leak (thesis Chapter 6, SPEC.md).
+
+    ## Description
+    A leak sits in one cell of an ``rows`` x ``cols`` grid. Gas spreads around it
+    (``P(Gas_c) = p * rho ** d_M(c, leak)``, eq. 42) and every cell hides one latent state
+    per sensor type (Ion, Cond, MEMS; Table 1), fixed for the episode. Every step that is not a
+    report, the fixed sensors of every cell give 5 Ion and 3 Cond readings; a sense action adds
+    one MEMS reading in the helicopter's cell. Each cell's DPN turns its readings into soft
+    evidence ``z_c = P(Gas_c | readings)`` under the scenario's sensor model, and the helicopter
+    keeps the exact leak belief ``P(L | z)`` (eqs. 45-49), recomputed from all evidence.
+
+    ## Action Space
+    ``Discrete(6)``:
+
+    | Num | Action | Effect |
+    |-----|--------|--------|
+    | 0 | north | y - 1 (no move at the border, eq. 34) |
+    | 1 | south | y + 1 |
+    | 2 | east | x + 1 |
+    | 3 | west | x - 1 |
+    | 4 | sense | one MEMS reading in the helicopter's cell |
+    | 5 | report | declare the belief's argmax (ties uniformly at random, eq. 40) |
+
+    ## Observation Space
+    Chosen by ``representation`` (thesis Section 6.1): ``prob``, ``entropy``, ``ego_full``,
+    ``ego_<v>`` are flat float32 ``Box(0, 1)`` vectors; ``bins_<k>`` is a ``MultiDiscrete``
+    vector (y, x, then a bin index per cell). See `leak_env.representations`.
+
+    ## Rewards
+    ``step_reward`` (-1) for a move or sense; a report gives ``correct_report_reward`` (0) if
+    the declared cell is the leak, else ``wrong_report_reward`` (-1000); the step that reaches
+    ``max_steps`` without a report gives ``step_reward + abort_reward`` (-2001), so an aborted
+    1000-step episode totals -3000.
+
+    ## Starting State
+    Leak uniform over the cells; the helicopter at one of the four corners, uniformly (corners
+    may coincide on small grids, the leak may be under the helicopter); no readings, uniform belief.
+
+    ## Episode End
+    Terminated by a report, or by the abort after ``max_steps`` actions: the step budget is
+    part of the task, so the abort is a termination (not a truncation) and learners must not
+    bootstrap through it. The env never truncates by itself.
+
+    ## Info
+    After every step (and reset): ``leak_belief`` and ``soft_evidence`` (float64, (rows, cols)),
+    ``reading_counts`` (``"ion"``, ``"cond"``, ``"mems"`` -> int (2, rows, cols): [0] true,
+    [1] false readings, cumulative), ``position`` (y, x) and ``t`` (actions taken). At the end
+    also ``outcome`` ("correct", "wrong" or "abort"), ``declared`` ((y, x) or None) and ``leak``.
+
+    ## Seeding
+    ``reset(seed=s)`` fixes the whole episode, and the episodes that later ``reset()`` calls
+    start. Each episode has one key, from which separate counter-based streams are derived for
+    the world, the fixed-sensor readings, the MEMS readings and report tie-breaks. The readings
+    of step ``t`` do not depend on earlier actions, so two policies run on the same seed face
+    the same world and the same fixed-sensor readings (common random numbers). The global RNG is
+    never used.
+
+    ## Arguments
+    rows, cols: grid shape (>= 1). scenario: the DPN sensor model, one of ``corr_corr``,
+    ``corr_soft``, ``corr_hard``, ``wrong_corr``, ``wrong_soft``, ``wrong_hard`` or a
+    `SensorModel`. representation: see above. max_steps: the abort budget (>= 1). p, rho:
+    contamination (eq. 42). step_reward, wrong_report_reward, correct_report_reward,
+    abort_reward: the reward constants. nature: Mother Nature's causal `SensorModel`
+    (default: thesis Tables 1-4, the same in every scenario). render_mode: ``"ansi"`` or
+    ``"rgb_array"``.
+
+    ## Version History
+    v0: the thesis's model as pinned down by SPEC.md.
+    """
+
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        rows: int = 5,
+        cols: int = 5,
+        scenario: str | SensorModel = "corr_corr",
+        representation: str = "ego_2",
+        max_steps: int = 1000,
+        p: float = 1.0,
+        rho: float = 0.2,
+        step_reward: float = -1.0,
+        wrong_report_reward: float = -1000.0,
+        correct_report_reward: float = 0.0,
+        abort_reward: float = -2000.0,
+        nature: SensorModel | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        core.check_grid(rows, cols)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is unknown; choose 'ansi' or 'rgb_array'")
+        self.params = build_params(
+            scenario, nature, max_steps, p, rho, step_reward, wrong_report_reward,
+            correct_report_reward, abort_reward,
+        )
+        self.rows, self.cols, self.render_mode = rows, cols, render_mode
+        self.tables = core.make_tables(self.params, rows, cols)
+        self.representation = make_representation(representation, rows, cols)
+        self.observation_space = self.representation.space
+        self.action_space = gym.spaces.Discrete(N_ACTIONS)
+        self.state = core.BatchState.empty(1, rows, cols)
+        self._seeded = False
+        self._path: list[tuple[int, int]] = []
+
+    def _obs(self) -> np.ndarray:
+        return self.representation(self.state.belief, self.state.pos)[0]
+
+    def _info(self) -> dict[str, Any]:
+        info = batch_info(self.tables, self.state)
+        out: dict[str, Any] = {
+            "leak_belief": info["leak_belief"][0],
+            "soft_evidence": info["soft_evidence"][0],
+            "reading_counts": {s: a[0] for s, a in info["reading_counts"].items()},
+            "position": info_pos(self.state),
+            "t": int(self.state.t[0]),
+        }
+        if self.state.outcome[0] != 0:
+            out.update(end_info(self.tables, self.state, 0))
+        return out
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``seed`` fixes it and the episodes after it."""
+        super().reset(seed=seed)
+        if seed is not None:
+            self.state.root_key[0] = core.root_key(seed)
+            self.state.episode[0] = 0
+        elif not self._seeded:
+            self.state.root_key[0] = self.np_random.integers(0, 2**63, dtype=np.uint64)
+        self._seeded = True
+        core.reset(self.tables, self.state, np.ones(1, np.bool_))
+        self._path = [info_pos(self.state)]
+        return self._obs(), self._info()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Take one action; see the class docstring for rewards and episode end."""
+        if not self._seeded or self.state.outcome[0] != 0:
+            raise RuntimeError("call reset() before step(): the episode has not started or has ended")
+        actions = np.array([check_action(action)], np.int64)
+        reward = float(core.step(self.tables, self.state, actions)[0])
+        self._path.append(info_pos(self.state))
+        terminated = bool(self.state.outcome[0] != 0)
+        return self._obs(), reward, terminated, False, self._info()
+
+    def render(self) -> str | np.ndarray | None:
+        """Draw the grid: text for ``"ansi"``, an RGB image for ``"rgb_array"``."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode to the env")
+            return None
+        ended = self.state.outcome[0] != 0
+        leak = divmod(int(self.state.leak[0]), self.cols) if ended else None
+        declared = int(self.state.declared[0])
+        declared_cell = divmod(declared, self.cols) if declared >= 0 else None
+        belief = self.state.belief[0].reshape(self.rows, self.cols)
+        if self.render_mode == "ansi":
+            return render_ansi(belief, self._path[-1], leak, declared_cell)
+        return render_rgb(belief, self._path, leak, declared_cell)
+
+
+def info_pos(state: core.BatchState) -> tuple[int, int]:
+    """The helicopter cell of a batch of one, as a tuple."""
+    return int(state.pos[0, 0]), int(state.pos[0, 1])

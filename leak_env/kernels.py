@@ -1,0 +1,385 @@
+"""Compiled kernels of the model: counter-based random streams, DPN inference, leak belief.
+
+Every function here works on a batch axis and is called through `leak_env.core`; nothing else
+should call them directly. Numba is a core dependency because the leak-belief update costs
+``rows*cols * (rows+cols-1)`` logarithms per env step and a NumPy formulation spends most of its
+time in temporaries (see ``python -m leak_env.benchmark``).
+
+Random numbers are counter based: a uniform is a hash of ``(stream key, counter)``
+(SplitMix64's output function). The counter of a fixed-sensor reading is
+``(t * cells + cell) * 2 + sensor``, so the readings at step ``t`` do not depend on the actions
+taken before it: two policies run on the same episode key see the same world and the same
+fixed-sensor readings (common random numbers).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_GAMMA = np.uint64(0x9E3779B97F4A7C15)
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_S30 = np.uint64(30)
+_S27 = np.uint64(27)
+_S31 = np.uint64(31)
+_S11 = np.uint64(11)
+_TWO_M53 = 1.0 / 9007199254740992.0
+
+WORLD, FIXED, MEMS, TIES = 0, 1, 2, 3
+"""Stream ids: the world (leak, start corner, gas, latents), fixed-sensor readings,
+MEMS readings, and report tie-breaks."""
+
+# Outcome codes stored in the batch state.
+RUNNING, CORRECT, WRONG, ABORT = 0, 1, 2, 3
+
+# Products of leak-belief factors whose |log-odds| add up to at most this stay inside
+# float64's range (e^600 < 1.8e308, e^-600 > 2.2e-308).
+_PRODUCT_LIMIT = 600.0
+
+
+@nb.njit(cache=True, inline="always")
+def mix64(x: np.uint64) -> np.uint64:
+    """SplitMix64's finaliser: a bijective 64-bit hash."""
+    x = (x ^ (x >> _S30)) * _M1
+    x = (x ^ (x >> _S27)) * _M2
+    return x ^ (x >> _S31)
+
+
+@nb.njit(cache=True, inline="always")
+def stream_key(episode_key: np.uint64, stream: int) -> np.uint64:
+    """The key of one random stream of an episode."""
+    return mix64(episode_key ^ mix64(np.uint64(stream + 1) * _GAMMA))
+
+
+@nb.njit(cache=True, inline="always")
+def uniform(key: np.uint64, counter: int) -> float:
+    """A uniform double in [0, 1) from ``(key, counter)``, 53 random bits."""
+    x = mix64(key + (np.uint64(counter) + np.uint64(1)) * _GAMMA)
+    return float(x >> _S11) * _TWO_M53
+
+
+@nb.njit(cache=True)
+def episode_key(root_key: np.uint64, episode: int) -> np.uint64:
+    """The key of episode number ``episode`` of a root key (a seeded env's sequence)."""
+    return mix64(root_key ^ mix64(np.uint64(episode) * _GAMMA + _GAMMA))
+
+
+@nb.njit(cache=True, inline="always")
+def _logaddexp(a: float, b: float) -> float:
+    m = max(a, b)
+    if m == -math.inf:
+        return -math.inf
+    return m + math.log1p(math.exp(-abs(a - b)))
+
+
+@nb.njit(cache=True, inline="always")
+def sensor_llr(k_true: float, k_false: float, sp: np.ndarray) -> float:
+    """``log P(readings | Gas=T) - log P(readings | Gas=F)`` for one sensor of one cell.
+
+    The readings depend on Gas through two mixture components ``j`` (the latent's states for a
+    causal model, Gas's own states for a direct one). With ``delta`` the log-likelihood ratio
+    of the readings between the components, the answer is
+    ``log(w1 e^delta + 1 - w1) - log(w0 e^delta + 1 - w0)``, ``w_g = P(j=0 | Gas=g)``.
+    ``sp`` is one row of `leak_env.core.sensor_params`:
+    ``(log-ratio of a true reading, of a false reading, w1, w0, log w1, log(1-w1), log w0,
+    log(1-w0), direct flag)``.
+    """
+    delta = k_true * sp[0] + k_false * sp[1]
+    if sp[8] != 0.0:
+        return delta
+    if abs(delta) <= 30.0:
+        e = math.expm1(delta)
+        return math.log1p(sp[2] * e) - math.log1p(sp[3] * e)
+    return _logaddexp(sp[4] + delta, sp[5]) - _logaddexp(sp[6] + delta, sp[7])
+
+
+@nb.njit(cache=True)
+def logit_soft_evidence(counts: np.ndarray, sensor_params: np.ndarray) -> np.ndarray:
+    """``logit P(Gas_c | readings_c)`` with a uniform Gas prior (eq. 43).
+
+    Args:
+        counts: (batch, 3, 2, cells) reading counts, [:, s, 0] true, [:, s, 1] false.
+        sensor_params: (3, 9), see `sensor_llr`.
+
+    Returns:
+        (batch, cells) float64.
+    """
+    batch, _, _, cells = counts.shape
+    out = np.zeros((batch, cells))
+    for b in range(batch):
+        for c in range(cells):
+            acc = 0.0
+            for s in range(3):
+                acc += sensor_llr(counts[b, s, 0, c], counts[b, s, 1, c], sensor_params[s])
+            out[b, c] = acc
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _softplus(x: float) -> float:
+    if x > 0:
+        return x + math.log1p(math.exp(-x))
+    return math.log1p(math.exp(x))
+
+
+@nb.njit(cache=True, inline="always")
+def _belief_one(
+    lam: np.ndarray,
+    q: np.ndarray,
+    log_q: np.ndarray,
+    log_1mq: np.ndarray,
+    dist: np.ndarray,
+    factor: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """Eqs. 45-49 for one env: ``out[l] = P(L=l | z)`` from ``lam = logit z`` (may be +-inf);
+    False if every location is impossible.
+
+    ``P(L=l, xi) ∝ prod_c (q_lc z_c + (1-q_lc)(1-z_c))``. Dividing cell ``c``'s term by the
+    constant ``1 - z_c`` (it cancels in the normalisation) leaves
+    ``F[c, d] = (1 - q_d) + q_d e^lambda_c``, which depends on ``l`` only through
+    ``d = d_M(l, c)``: one exponential per cell instead of ``cells**2`` logarithms. ``F[c, d]``
+    lies between 1 and ``e^lambda_c``, so a product of factors whose ``|lambda|`` add up to
+    at most `_PRODUCT_LIMIT` cannot overflow or underflow; longer products are flushed into
+    a log-sum, and cells with larger ``|lambda|`` (saturated direct-model evidence) are kept
+    in log space throughout.
+    """
+    cells, n_dist = factor.shape
+    budget = 0.0
+    for c in range(cells):
+        lc = lam[c]
+        if abs(lc) <= _PRODUCT_LIMIT:
+            e = math.exp(lc)
+            budget += abs(lc)
+            for d in range(n_dist):
+                factor[c, d] = (1.0 - q[d]) + q[d] * e
+        else:
+            budget = math.inf
+            log_z, log_1mz = -_softplus(-lc), -_softplus(lc)
+            for d in range(n_dist):
+                factor[c, d] = _logaddexp(log_q[d] + log_z, log_1mq[d] + log_1mz)
+    top = -math.inf
+    for loc in range(cells):
+        if budget <= _PRODUCT_LIMIT:
+            # Four independent partial products keep the multiplier pipeline busy.
+            p0, p1, p2, p3 = 1.0, 1.0, 1.0, 1.0
+            row = dist[loc]
+            c = 0
+            while c + 4 <= cells:
+                p0 *= factor[c, row[c]]
+                p1 *= factor[c + 1, row[c + 1]]
+                p2 *= factor[c + 2, row[c + 2]]
+                p3 *= factor[c + 3, row[c + 3]]
+                c += 4
+            while c < cells:
+                p0 *= factor[c, row[c]]
+                c += 1
+            acc = math.log((p0 * p1) * (p2 * p3))
+        else:
+            acc, prod, run = 0.0, 1.0, 0.0
+            for c in range(cells):
+                lc = abs(lam[c])
+                if lc > _PRODUCT_LIMIT:
+                    acc += factor[c, dist[loc, c]]
+                    continue
+                if run + lc > _PRODUCT_LIMIT:
+                    acc += math.log(prod)
+                    prod, run = 1.0, 0.0
+                prod *= factor[c, dist[loc, c]]
+                run += lc
+            acc += math.log(prod)
+        out[loc] = acc
+        if acc > top:
+            top = acc
+    if top == -math.inf or math.isnan(top):
+        return False
+    total = 0.0
+    for loc in range(cells):
+        out[loc] = math.exp(out[loc] - top)
+        total += out[loc]
+    for loc in range(cells):
+        out[loc] /= total
+    return True
+
+
+@nb.njit(cache=True, parallel=True)
+def leak_belief_batch(
+    lam: np.ndarray,
+    q: np.ndarray,
+    log_q: np.ndarray,
+    log_1mq: np.ndarray,
+    dist: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`_belief_one` over a batch: (batch, cells) log-odds -> (belief, ok) with ok (batch,) bool."""
+    batch, cells = lam.shape
+    out = np.empty((batch, cells))
+    ok = np.empty(batch, dtype=np.bool_)
+    for b in nb.prange(batch):
+        h = np.empty((cells, q.shape[0]))
+        ok[b] = _belief_one(lam[b], q, log_q, log_1mq, dist, h, out[b])
+    return out, ok
+
+
+@nb.njit(cache=True, inline="always")
+def _binomial(u: float, cdf: np.ndarray) -> int:
+    k = 0
+    while k < cdf.shape[0] - 1 and u >= cdf[k]:
+        k += 1
+    return k
+
+
+@nb.njit(cache=True, parallel=True)
+def reset_batch(
+    mask: np.ndarray,
+    root_key: np.ndarray,
+    episode: np.ndarray,
+    ep_key: np.ndarray,
+    pos: np.ndarray,
+    t: np.ndarray,
+    leak: np.ndarray,
+    latent: np.ndarray,
+    counts: np.ndarray,
+    llr: np.ndarray,
+    belief: np.ndarray,
+    outcome: np.ndarray,
+    declared: np.ndarray,
+    rows: int,
+    cols: int,
+    p: float,
+    rho: float,
+    nature_latent: np.ndarray,
+) -> None:
+    """Start the next episode of every env where ``mask`` is set (SPEC.md sections 1-2).
+
+    The world stream gives, in this order of counters: the leak cell, the start corner, one
+    Gas draw per cell (eq. 42) and one latent per cell and sensor (Table 1).
+    """
+    batch = mask.shape[0]
+    cells = rows * cols
+    for b in nb.prange(batch):
+        if not mask[b]:
+            continue
+        key = episode_key(root_key[b], episode[b])
+        ep_key[b] = key
+        episode[b] += 1
+        world = stream_key(key, WORLD)
+        leak_cell = min(int(uniform(world, 0) * cells), cells - 1)
+        corner = min(int(uniform(world, 1) * 4), 3)
+        pos[b, 0] = 0 if corner < 2 else rows - 1
+        pos[b, 1] = 0 if corner % 2 == 0 else cols - 1
+        leak[b] = leak_cell
+        ly, lx = leak_cell // cols, leak_cell % cols
+        for c in range(cells):
+            d = abs(c // cols - ly) + abs(c % cols - lx)
+            gas = uniform(world, 2 + c) < p * rho**d
+            for s in range(3):
+                prob = nature_latent[0] if gas else nature_latent[1]
+                latent[b, s, c] = uniform(world, 2 + cells + 3 * c + s) < prob
+                counts[b, s, 0, c] = 0
+                counts[b, s, 1, c] = 0
+                llr[b, s, c] = 0.0
+            belief[b, c] = 1.0 / cells
+        t[b] = 0
+        outcome[b] = RUNNING
+        declared[b] = -1
+
+
+@nb.njit(cache=True, parallel=True)
+def step_batch(
+    actions: np.ndarray,
+    ep_key: np.ndarray,
+    pos: np.ndarray,
+    t: np.ndarray,
+    leak: np.ndarray,
+    latent: np.ndarray,
+    counts: np.ndarray,
+    llr: np.ndarray,
+    belief: np.ndarray,
+    outcome: np.ndarray,
+    declared: np.ndarray,
+    rewards: np.ndarray,
+    rows: int,
+    cols: int,
+    max_steps: int,
+    reward_table: np.ndarray,
+    nature_cdf: np.ndarray,
+    sensor_params: np.ndarray,
+    q: np.ndarray,
+    log_q: np.ndarray,
+    log_1mq: np.ndarray,
+    dist: np.ndarray,
+) -> None:
+    """One action in every env (SPEC.md sections 1-5); state arrays are updated in place.
+
+    Args:
+        actions: (batch,) 0=N 1=S 2=E 3=W 4=sense 5=report.
+        reward_table: (step, wrong, correct, abort) rewards.
+        nature_cdf: (3, 2, 6) per sensor and latent (T, F), the CDF of the number of true
+            readings in one step (Binomial(5), Binomial(3), Binomial(1)), padded with 1.
+        Other arrays: see `leak_env.core.BatchState` and `leak_env.core.Tables`.
+    """
+    batch = actions.shape[0]
+    cells = rows * cols
+    n_dist = q.shape[0]
+    for b in nb.prange(batch):
+        a = actions[b]
+        step = t[b]
+        t[b] = step + 1
+        if a == 5:
+            top = belief[b, 0]
+            for c in range(1, cells):
+                top = max(top, belief[b, c])
+            ties = 0
+            for c in range(cells):
+                if belief[b, c] == top:
+                    ties += 1
+            pick = min(int(uniform(stream_key(ep_key[b], TIES), step) * ties), ties - 1)
+            for c in range(cells):
+                if belief[b, c] == top:
+                    if pick == 0:
+                        declared[b] = c
+                        break
+                    pick -= 1
+            if declared[b] == leak[b]:
+                rewards[b] = reward_table[2]
+                outcome[b] = CORRECT
+            else:
+                rewards[b] = reward_table[1]
+                outcome[b] = WRONG
+            continue
+        y, x = pos[b, 0], pos[b, 1]
+        if a == 0 and y > 0:
+            pos[b, 0] = y - 1
+        elif a == 1 and y < rows - 1:
+            pos[b, 0] = y + 1
+        elif a == 2 and x < cols - 1:
+            pos[b, 1] = x + 1
+        elif a == 3 and x > 0:
+            pos[b, 1] = x - 1
+        fixed = stream_key(ep_key[b], FIXED)
+        for c in range(cells):
+            for s in range(2):
+                lat = 0 if latent[b, s, c] else 1
+                k = _binomial(uniform(fixed, (step * cells + c) * 2 + s), nature_cdf[s, lat])
+                counts[b, s, 0, c] += k
+                counts[b, s, 1, c] += (5 if s == 0 else 3) - k
+                llr[b, s, c] = sensor_llr(counts[b, s, 0, c], counts[b, s, 1, c], sensor_params[s])
+        if a == 4:
+            here = pos[b, 0] * cols + pos[b, 1]
+            lat = 0 if latent[b, 2, here] else 1
+            k = _binomial(uniform(stream_key(ep_key[b], MEMS), step), nature_cdf[2, lat])
+            counts[b, 2, 0, here] += k
+            counts[b, 2, 1, here] += 1 - k
+            llr[b, 2, here] = sensor_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], sensor_params[2])
+        lam = np.empty(cells)
+        for c in range(cells):
+            lam[c] = llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c]
+        h = np.empty((cells, n_dist))
+        _belief_one(lam, q, log_q, log_1mq, dist, h, belief[b])
+        rewards[b] = reward_table[0]
+        if step + 1 >= max_steps:
+            rewards[b] += reward_table[3]
+            outcome[b] = ABORT

@@ -1,0 +1,231 @@
+"""Belief-state representations of thesis Section 6.1 (SPEC.md section 6), chosen by name.
+
+Each representation is a small observation function: ``rep(belief, pos)`` maps a batch of
+leak beliefs (batch, cells) and helicopter positions (batch, 2) to a batch of observations.
+Names: ``prob``, ``entropy``, ``ego_full``, ``ego_<v>`` (v >= 0) and ``bins_<k>`` (k >= 2).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+from gymnasium import spaces
+
+from leak_env.core import check_grid
+
+SUBURBS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
+
+
+def binary_entropy(prob: np.ndarray) -> np.ndarray:
+    """Binary entropy in bits (eq. 55) with ``H(0) = H(1) = 0``."""
+    prob = np.asarray(prob, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = -(prob * np.log2(prob) + (1.0 - prob) * np.log2(1.0 - prob))
+    return np.where((prob <= 0.0) | (prob >= 1.0), 0.0, h)
+
+
+def egocentric_order(radius: int, square: bool = False) -> np.ndarray:
+    """Offsets ``(dy, dx)`` of the egocentric view in thesis order (Fig. 14): int64 (k, 2).
+
+    By Manhattan distance from the helicopter, then clockwise from north. ``square=False``
+    gives the rhombus ``|dy|+|dx| <= radius``; ``square=True`` the square ``|dy|, |dx| <= radius``.
+    """
+    span = np.arange(-radius, radius + 1)
+    dy, dx = (a.ravel() for a in np.meshgrid(span, span, indexing="ij"))
+    if not square:
+        keep = np.abs(dy) + np.abs(dx) <= radius
+        dy, dx = dy[keep], dx[keep]
+    angle = np.mod(np.arctan2(dx, -dy), 2 * np.pi)
+    order = np.lexsort((angle, np.abs(dy) + np.abs(dx)))
+    return np.stack([dy[order], dx[order]], axis=1)
+
+
+def _gather_table(offsets: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """For every helicopter cell, the flat cell of each offset, or ``cells`` when outside."""
+    cells = rows * cols
+    hy, hx = np.divmod(np.arange(cells), cols)
+    y = hy[:, None] + offsets[None, :, 0]
+    x = hx[:, None] + offsets[None, :, 1]
+    inside = (y >= 0) & (y < rows) & (x >= 0) & (x < cols)
+    return np.where(inside, y * cols + x, cells)
+
+
+def boundary_partition(rows: int, cols: int) -> np.ndarray:
+    """Fig. 16's partition of every flat cell, 0..8 = 3 * row class + column class.
+
+    Class 0 is the first row (column), 2 the last, 1 any other; on a one-row grid the
+    single row counts as the first.
+    """
+    def cls(i: np.ndarray, size: int) -> np.ndarray:
+        return np.where(i == 0, 0, np.where(i == size - 1, 2, 1))
+
+    y, x = np.divmod(np.arange(rows * cols), cols)
+    return 3 * cls(y, rows) + cls(x, cols)
+
+
+def _suburb_weights(v: int, rows: int, cols: int) -> np.ndarray:
+    """(cells, 8, cells) weights: row ``k`` of helicopter cell ``h`` averages suburb ``k``."""
+    cells = rows * cols
+    hy, hx = np.divmod(np.arange(cells), cols)
+    dy = hy[None, :] - hy[:, None]  # [helicopter, cell]
+    dx = hx[None, :] - hx[:, None]
+    north, south, centre_y = dy < -v, dy > v, np.abs(dy) <= v
+    west, east, centre_x = dx < -v, dx > v, np.abs(dx) <= v
+    masks = [
+        north & centre_x, north & east, centre_y & east, south & east,
+        south & centre_x, south & west, centre_y & west, north & west,
+    ]
+    member = np.stack(masks, axis=1).astype(np.float64)
+    count = member.sum(axis=2, keepdims=True)
+    return np.divide(member, count, out=np.zeros_like(member), where=count > 0)
+
+
+class Representation:
+    """Base of the observation functions: a name, a Gymnasium space and ``__call__``."""
+
+    name: str
+    size: int
+    space: spaces.Space
+
+    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Map (batch, cells) beliefs and (batch, 2) positions to (batch, size) observations."""
+        raise NotImplementedError
+
+
+class _Continuous(Representation):
+    def __init__(self, name: str, size: int) -> None:
+        self.name, self.size = name, size
+        self.space = spaces.Box(0.0, 1.0, shape=(size,), dtype=np.float32)
+
+
+class Prob(_Continuous):
+    """Eq. 54: one-hot position (cells) followed by the leak belief (cells)."""
+
+    def __init__(self, rows: int, cols: int) -> None:
+        super().__init__("prob", 2 * rows * cols)
+        self.cols = cols
+
+    def features(self, belief: np.ndarray) -> np.ndarray:
+        return belief
+
+    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        batch, cells = belief.shape
+        out = np.zeros((batch, 2 * cells), np.float32)
+        out[np.arange(batch), pos[:, 0] * self.cols + pos[:, 1]] = 1.0
+        out[:, cells:] = self.features(belief)
+        return out
+
+
+class Entropy(Prob):
+    """Eq. 56: one-hot position (cells) followed by the entropy of every cell's belief."""
+
+    def __init__(self, rows: int, cols: int) -> None:
+        super().__init__(rows, cols)
+        self.name = "entropy"
+
+    def features(self, belief: np.ndarray) -> np.ndarray:
+        return binary_entropy(belief)
+
+
+class EgoFull(_Continuous):
+    """Eq. 57: one-hot position (cells), then entropies over the rhombus of radius
+    ``(rows-1)+(cols-1)`` in egocentric order; cells outside the grid read 0."""
+
+    def __init__(self, rows: int, cols: int) -> None:
+        offsets = egocentric_order(rows + cols - 2)
+        super().__init__("ego_full", rows * cols + len(offsets))
+        self.cols = cols
+        self.gather = _gather_table(offsets, rows, cols)
+
+    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        batch, cells = belief.shape
+        flat = pos[:, 0] * self.cols + pos[:, 1]
+        padded = np.zeros((batch, cells + 1))
+        padded[:, :cells] = binary_entropy(belief)
+        out = np.zeros((batch, self.size), np.float32)
+        out[np.arange(batch), flat] = 1.0
+        out[:, cells:] = np.take_along_axis(padded, self.gather[flat], axis=1)
+        return out
+
+
+class Ego(_Continuous):
+    """Eq. 58 with reduced view ``v``: 9 boundary partitions (one-hot), the ``(2v+1)**2``
+    centre cells in egocentric order (0 outside the grid), then the mean entropy of the
+    in-grid cells of each suburb N, NE, E, SE, S, SW, W, NW (0 where a suburb has none)."""
+
+    def __init__(self, rows: int, cols: int, v: int) -> None:
+        offsets = egocentric_order(v, square=True)
+        super().__init__(f"ego_{v}", 9 + len(offsets) + 8)
+        self.v, self.cols = v, cols
+        self.partition = boundary_partition(rows, cols)
+        self.gather = _gather_table(offsets, rows, cols)
+        self.suburbs = _suburb_weights(v, rows, cols)
+
+    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        batch, cells = belief.shape
+        flat = pos[:, 0] * self.cols + pos[:, 1]
+        entropy = binary_entropy(belief)
+        padded = np.zeros((batch, cells + 1))
+        padded[:, :cells] = entropy
+        centre = self.gather.shape[1]
+        out = np.zeros((batch, self.size), np.float32)
+        out[np.arange(batch), self.partition[flat]] = 1.0
+        out[:, 9 : 9 + centre] = np.take_along_axis(padded, self.gather[flat], axis=1)
+        out[:, 9 + centre :] = np.einsum("bkn,bn->bk", self.suburbs[flat], entropy)
+        return out
+
+
+class Bins(Representation):
+    """Eq. 52: position ``(y, x)`` then the bin index ``min(floor(P * k), k - 1)`` of every
+    cell's belief (eq. 50); a MultiDiscrete space a tabular learner can key on."""
+
+    def __init__(self, rows: int, cols: int, k: int) -> None:
+        self.name, self.k, self.size = f"bins_{k}", k, 2 + rows * cols
+        self.space = spaces.MultiDiscrete([rows, cols] + [k] * (rows * cols))
+
+    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        bins = np.minimum(np.floor(belief * self.k), self.k - 1).astype(np.int64)
+        return np.concatenate([pos.astype(np.int64), bins], axis=1)
+
+
+_PATTERN = re.compile(r"^(prob|entropy|ego_full|ego_(\d+)|bins_(\d+))$")
+REPRESENTATION_NAMES = "prob, entropy, ego_full, ego_<v> (v >= 0), bins_<k> (k >= 2)"
+
+
+def make_representation(name: str, rows: int, cols: int) -> Representation:
+    """Build the representation called ``name`` for a ``rows`` x ``cols`` grid."""
+    check_grid(rows, cols)
+    match = _PATTERN.match(name) if isinstance(name, str) else None
+    if match is None:
+        raise ValueError(f"representation {name!r} is unknown; choose one of {REPRESENTATION_NAMES}")
+    if name == "prob":
+        return Prob(rows, cols)
+    if name == "entropy":
+        return Entropy(rows, cols)
+    if name == "ego_full":
+        return EgoFull(rows, cols)
+    if match.group(2) is not None:
+        return Ego(rows, cols, int(match.group(2)))
+    k = int(match.group(3))
+    if k < 2:
+        raise ValueError(f"representation {name!r}: bins_<k> needs k >= 2; got k={k}")
+    return Bins(rows, cols, k)
+
+
+def representation_size(name: str, rows: int, cols: int) -> int:
+    """Length of the observation vector of ``name`` on a grid, without building an env.
+
+    ``prob``/``entropy``: ``2N``; ``ego_full``: ``N + ((4n-3)**2 - 1)/2 + 1`` on an n x n grid;
+    ``ego_v``: ``9 + (2v+1)**2 + 8``; ``bins_k``: ``2 + N`` (position, then one bin per cell).
+    """
+    return make_representation(name, rows, cols).size
+
+
+def table_entries_bound(rows: int, cols: int, k: int) -> int:
+    """The thesis's upper bound ``N * k**N * 6`` on a tabular Q's entries (Tables 5, 6)."""
+    check_grid(rows, cols)
+    if isinstance(k, bool) or not isinstance(k, int) or k < 2:
+        raise ValueError(f"k must be an integer >= 2; got {k!r}")
+    cells = rows * cols
+    return cells * k**cells * 6
