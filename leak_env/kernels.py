@@ -135,8 +135,9 @@ def _belief_one(
     factor: np.ndarray,
     out: np.ndarray,
 ) -> bool:
-    """Eqs. 45-49 for one env: ``out[l] = P(L=l | z)`` from ``lam = logit z`` (may be +-inf);
-    False if every location is impossible.
+    """Eqs. 45-49 for one env: ``out[l] = P(L=l | z)`` from ``lam = logit z`` (may be +-inf).
+
+    Returns False if every location is impossible.
 
     ``P(L=l, xi) ∝ prod_c (q_lc z_c + (1-q_lc)(1-z_c))``. Dividing cell ``c``'s term by the
     constant ``1 - z_c`` (it cancels in the normalisation) leaves

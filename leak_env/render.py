@@ -18,8 +18,11 @@ def render_ansi(
     leak: tuple[int, int] | None,
     declared: tuple[int, int] | None,
 ) -> str:
-    """Text grid: ``H`` helicopter, ``L`` leak and ``D`` declared cell (at the end), else a
-    shade from `` `` (belief 0) to ``@`` (the belief's maximum)."""
+    """Text grid of the belief, the helicopter and, at the end, the leak and declared cell.
+
+    ``H`` helicopter, ``L`` leak, ``D`` declared cell, else a shade from `` `` (belief 0) to
+    ``@`` (the belief's maximum).
+    """
     top = belief.max()
     lines = []
     for y in range(belief.shape[0]):
@@ -59,14 +62,17 @@ def render_rgb(
     leak: tuple[int, int] | None,
     declared: tuple[int, int] | None,
 ) -> np.ndarray:
-    """uint8 (rows*32, cols*32, 3): belief heatmap (scaled to its maximum), the path as a
-    white line through cell centres, the helicopter as a white square, the leak framed red
-    and the declared cell framed white once the episode has ended."""
+    """Belief heatmap with the helicopter's path: uint8 (rows*32, cols*32, 3).
+
+    The belief is scaled to its maximum; the path is a white line through cell centres, the
+    helicopter a white square, the leak framed red and the declared cell framed white once
+    the episode has ended.
+    """
     rows, cols = belief.shape
     shade = _colour(belief / belief.max())
     img = np.repeat(np.repeat(shade, _CELL, axis=0), _CELL, axis=1)
     centres = [(y * _CELL + _CELL // 2, x * _CELL + _CELL // 2) for y, x in path]
-    for (y0, x0), (y1, x1) in zip(centres, centres[1:]):
+    for (y0, x0), (y1, x1) in zip(centres, centres[1:], strict=False):
         n = max(abs(y1 - y0), abs(x1 - x0)) + 1
         ys = np.linspace(y0, y1, n).round().astype(int)
         xs = np.linspace(x0, x1, n).round().astype(int)

@@ -107,9 +107,11 @@ class Prob(_Continuous):
         self.cols = cols
 
     def features(self, belief: np.ndarray) -> np.ndarray:
+        """The per-cell part of the observation: the belief itself."""
         return belief
 
     def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """See `Representation.__call__`."""
         batch, cells = belief.shape
         out = np.zeros((batch, 2 * cells), np.float32)
         out[np.arange(batch), pos[:, 0] * self.cols + pos[:, 1]] = 1.0
@@ -125,12 +127,16 @@ class Entropy(Prob):
         self.name = "entropy"
 
     def features(self, belief: np.ndarray) -> np.ndarray:
+        """The per-cell part of the observation: the entropy of every cell's belief."""
         return binary_entropy(belief)
 
 
 class EgoFull(_Continuous):
-    """Eq. 57: one-hot position (cells), then entropies over the rhombus of radius
-    ``(rows-1)+(cols-1)`` in egocentric order; cells outside the grid read 0."""
+    """Eq. 57: one-hot position, then the entropies of the egocentric rhombus.
+
+    The rhombus has radius ``(rows-1)+(cols-1)``, in egocentric order; cells outside the grid
+    read 0.
+    """
 
     def __init__(self, rows: int, cols: int) -> None:
         offsets = egocentric_order(rows + cols - 2)
@@ -139,6 +145,7 @@ class EgoFull(_Continuous):
         self.gather = _gather_table(offsets, rows, cols)
 
     def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """See `Representation.__call__`."""
         batch, cells = belief.shape
         flat = pos[:, 0] * self.cols + pos[:, 1]
         padded = np.zeros((batch, cells + 1))
@@ -150,9 +157,12 @@ class EgoFull(_Continuous):
 
 
 class Ego(_Continuous):
-    """Eq. 58 with reduced view ``v``: 9 boundary partitions (one-hot), the ``(2v+1)**2``
-    centre cells in egocentric order (0 outside the grid), then the mean entropy of the
-    in-grid cells of each suburb N, NE, E, SE, S, SW, W, NW (0 where a suburb has none)."""
+    """Eq. 58 with reduced view ``v``: boundary partition, centre cells, suburbs.
+
+    9 boundary partitions (one-hot), the ``(2v+1)**2`` centre cells in egocentric order (0
+    outside the grid), then the mean entropy of the in-grid cells of each suburb N, NE, E,
+    SE, S, SW, W, NW (0 where a suburb has none).
+    """
 
     def __init__(self, rows: int, cols: int, v: int) -> None:
         offsets = egocentric_order(v, square=True)
@@ -163,6 +173,7 @@ class Ego(_Continuous):
         self.suburbs = _suburb_weights(v, rows, cols)
 
     def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """See `Representation.__call__`."""
         batch, cells = belief.shape
         flat = pos[:, 0] * self.cols + pos[:, 1]
         entropy = binary_entropy(belief)
@@ -177,14 +188,18 @@ class Ego(_Continuous):
 
 
 class Bins(Representation):
-    """Eq. 52: position ``(y, x)`` then the bin index ``min(floor(P * k), k - 1)`` of every
-    cell's belief (eq. 50); a MultiDiscrete space a tabular learner can key on."""
+    """Eq. 52: position ``(y, x)``, then the bin index of every cell's belief.
+
+    The bin index is ``min(floor(P * k), k - 1)`` (eq. 50); the space is a MultiDiscrete a
+    tabular learner can key on.
+    """
 
     def __init__(self, rows: int, cols: int, k: int) -> None:
         self.name, self.k, self.size = f"bins_{k}", k, 2 + rows * cols
         self.space = spaces.MultiDiscrete([rows, cols] + [k] * (rows * cols))
 
     def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """See `Representation.__call__`."""
         bins = np.minimum(np.floor(belief * self.k), self.k - 1).astype(np.int64)
         return np.concatenate([pos.astype(np.int64), bins], axis=1)
 

@@ -124,8 +124,11 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
         return self._obs(), self._info(np.ones(self.num_envs, np.bool_))
 
     def _info(self, done: np.ndarray) -> dict[str, Any]:
-        """Batched info; ``outcome`` (str), ``declared`` and ``leak`` ((y, x), -1 when none)
-        are filled, and unmasked, only for the envs in ``done``."""
+        """Batched info of every env.
+
+        ``outcome`` (str), ``declared`` and ``leak`` ((y, x), -1 when none) are filled, and
+        unmasked, only for the envs in ``done``.
+        """
         out: dict[str, Any] = {}
         for key, value in batch_info(self.tables, self.state).items():
             if key == "reading_counts":

@@ -1,0 +1,53 @@
+"""The SB3 VecEnv over the batched core behaves exactly as SB3's DummyVecEnv of single envs."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+
+from leak_env import LeakDetectionEnv  # noqa: E402
+from leak_env.sb3 import LeakDetectionVecEnv  # noqa: E402
+
+
+@pytest.mark.parametrize("representation", ["ego_1", "bins_3"])
+def test_matches_dummy_vec_env(representation):
+    kw = dict(rows=3, cols=3, representation=representation, max_steps=25)
+    ours = LeakDetectionVecEnv(4, **kw)
+    ref = DummyVecEnv([lambda: LeakDetectionEnv(**kw) for _ in range(4)])
+    ours.seed(11)
+    ref.seed(11)
+    np.testing.assert_array_equal(ours.reset(), ref.reset())
+    rng = np.random.default_rng(0)
+    finished = 0
+    for _ in range(250):
+        actions = rng.integers(0, 6, size=4)
+        ours.step_async(actions)
+        ref.step_async(actions)
+        obs, rew, done, info = ours.step_wait()
+        obs_r, rew_r, done_r, info_r = ref.step_wait()
+        np.testing.assert_array_equal(obs, obs_r)
+        np.testing.assert_array_equal(rew, rew_r)
+        np.testing.assert_array_equal(done, done_r)
+        assert rew.dtype == np.float32 and done.dtype == np.bool_
+        for i in range(4):
+            assert set(info[i]) == set(info_r[i])
+            if done[i]:
+                finished += 1
+                np.testing.assert_array_equal(info[i]["terminal_observation"], info_r[i]["terminal_observation"])
+                for key in ("outcome", "declared", "leak", "t", "position"):
+                    assert info[i][key] == info_r[i][key]
+                np.testing.assert_array_equal(info[i]["leak_belief"], info_r[i]["leak_belief"])
+    assert finished > 20  # the comparison covered many autoresets
+
+
+def test_terminal_observation_is_a_fresh_array():
+    env = LeakDetectionVecEnv(2, rows=2, cols=2, representation="ego_0")
+    env.seed(0)
+    env.reset()
+    env.step_async(np.array([5, 5]))
+    obs, _, done, info = env.step_wait()
+    assert done.all()
+    term = info[0]["terminal_observation"]
+    assert term is not obs and not np.shares_memory(term, obs)
