@@ -178,7 +178,7 @@ class LeakDetectionEnv(gym.Env):
         self._path: list[tuple[int, int]] = []
 
     def _obs(self) -> np.ndarray:
-        return self.representation(self.state.belief, self.state.pos)[0]
+        return self.representation.observe(self.state)[0]
 
     def _info(self) -> dict[str, Any]:
         info = batch_info(self.tables, self.state)

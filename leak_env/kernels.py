@@ -91,8 +91,9 @@ def sensor_llr(k_true: float, k_false: float, sp: np.ndarray) -> float:
     if sp[8] != 0.0:
         return delta
     if abs(delta) <= 30.0:
-        e = math.expm1(delta)
-        return math.log1p(sp[2] * e) - math.log1p(sp[3] * e)
+        # Both sums are of positive terms: no cancellation, one exp and one log.
+        e = math.exp(delta)
+        return math.log((sp[2] * e + (1.0 - sp[2])) / (sp[3] * e + (1.0 - sp[3])))
     return _logaddexp(sp[4] + delta, sp[5]) - _logaddexp(sp[6] + delta, sp[7])
 
 

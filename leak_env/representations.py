@@ -2,7 +2,8 @@
 
 Each representation is a small observation function: ``rep(belief, pos)`` maps a batch of
 leak beliefs (batch, cells) and helicopter positions (batch, 2) to a batch of observations.
-Names: ``prob``, ``entropy``, ``ego_full``, ``ego_<v>`` (v >= 0) and ``bins_<k>`` (k >= 2).
+Names: ``prob``, ``entropy``, ``ego_full``, ``ego_<v>`` (v >= 0) and ``bins_<k>`` (k >= 2), and
+``belief_state`` (not the thesis's: the model-based state reference policies read).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import re
 import numpy as np
 from gymnasium import spaces
 
-from leak_env.core import check_grid
+from leak_env.core import BatchState, check_grid
 
 SUBURBS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
 
@@ -91,6 +92,10 @@ class Representation:
     def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """Map (batch, cells) beliefs and (batch, 2) positions to (batch, size) observations."""
         raise NotImplementedError
+
+    def observe(self, state: BatchState) -> np.ndarray:
+        """The observations of a batch state; what every env and evaluation loop calls."""
+        return self(state.belief, state.pos)
 
 
 class _Continuous(Representation):
@@ -204,8 +209,36 @@ class Bins(Representation):
         return np.concatenate([pos.astype(np.int64), bins], axis=1)
 
 
-_PATTERN = re.compile(r"^(prob|entropy|ego_full|ego_(\d+)|bins_(\d+))$")
-REPRESENTATION_NAMES = "prob, entropy, ego_full, ego_<v> (v >= 0), bins_<k> (k >= 2)"
+class BeliefState(Representation):
+    """Not the thesis's: everything a model-based policy needs, for reference policies.
+
+    One-hot position (cells), the leak belief (cells), the log-odds of every cell's soft
+    evidence ``logit z`` (cells), then the cumulative MEMS true and false readings per cell
+    (cells each): enough to predict the next MEMS reading and the belief after it.
+    """
+
+    def __init__(self, rows: int, cols: int) -> None:
+        self.name, self.size, self.cols = "belief_state", 5 * rows * cols, cols
+        self.space = spaces.Box(-np.inf, np.inf, shape=(self.size,), dtype=np.float32)
+
+    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Needs the whole state: use `observe`."""
+        raise TypeError("belief_state needs the soft evidence and MEMS counts: call observe(state)")
+
+    def observe(self, state: BatchState) -> np.ndarray:
+        """See `Representation.observe`."""
+        batch, cells = state.belief.shape
+        out = np.zeros((batch, self.size), np.float32)
+        out[np.arange(batch), state.pos[:, 0] * self.cols + state.pos[:, 1]] = 1.0
+        out[:, cells : 2 * cells] = state.belief
+        out[:, 2 * cells : 3 * cells] = state.llr.sum(axis=1)
+        out[:, 3 * cells : 4 * cells] = state.counts[:, 2, 0]
+        out[:, 4 * cells :] = state.counts[:, 2, 1]
+        return out
+
+
+_PATTERN = re.compile(r"^(prob|entropy|ego_full|belief_state|ego_(\d+)|bins_(\d+))$")
+REPRESENTATION_NAMES = "prob, entropy, ego_full, ego_<v> (v >= 0), bins_<k> (k >= 2), belief_state"
 
 
 def make_representation(name: str, rows: int, cols: int) -> Representation:
@@ -220,6 +253,8 @@ def make_representation(name: str, rows: int, cols: int) -> Representation:
         return Entropy(rows, cols)
     if name == "ego_full":
         return EgoFull(rows, cols)
+    if name == "belief_state":
+        return BeliefState(rows, cols)
     if match.group(2) is not None:
         return Ego(rows, cols, int(match.group(2)))
     k = int(match.group(3))

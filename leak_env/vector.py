@@ -98,7 +98,7 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
         self._pending = np.zeros(self.num_envs, np.bool_)  # NEXT_STEP: reset on next step
 
     def _obs(self) -> np.ndarray:
-        return self.representation(self.state.belief, self.state.pos)
+        return self.representation.observe(self.state)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
