@@ -1,0 +1,84 @@
+"""Command line: ``python -m studies run <preset> [--set field=value ...]``.
+
+``python -m studies list`` lists the presets; ``python -m studies figures <folder>`` redraws
+the figures of a finished study from its CSVs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from studies.harness import BACKENDS, run_study
+from studies.presets import PRESETS, preset
+
+
+def _override(text: str) -> tuple[str, object]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"--set wants field=value; got {text!r}")
+    key, raw = text.split("=", 1)
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return key, value
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse the command line and run it."""
+    parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run (or resume) a preset study")
+    run.add_argument("preset", help=f"one of {', '.join(PRESETS)}")
+    run.add_argument("--set", dest="overrides", type=_override, action="append", default=[],
+                     metavar="FIELD=VALUE", help="override a config field (JSON value), e.g. seeds=[0,1]")
+    run.add_argument("--name", help="study folder name (one-part presets only)")
+    run.add_argument("--root", default="results", help="results folder")
+    run.add_argument("--backend", default="local", choices=BACKENDS)
+    run.add_argument("--workers", type=int, default=None, help="local processes (default: cores)")
+    run.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
+    run.add_argument("--no-figures", action="store_true", help="skip drawing figures")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    sub.add_parser("list", help="list the presets")
+    fig = sub.add_parser("figures", help="draw the figures of a finished study folder")
+    fig.add_argument("folder")
+    args = parser.parse_args(argv)
+
+    if args.command == "list":
+        for name, parts in PRESETS.items():
+            print(f"{name}: {', '.join(p.name for p in parts)}")
+        return 0
+    if args.command == "figures":
+        from studies.figures import draw_study
+
+        for path in draw_study(Path(args.folder)):
+            print(path)
+        return 0
+    try:
+        parts = preset(args.preset)
+        if args.name and len(parts) > 1:
+            raise ValueError("--name applies to one-part presets only")
+        changes = dict(args.overrides)
+        if args.name:
+            changes["name"] = args.name
+        parts = [p.replace(**changes) if changes else p for p in parts]
+    except (ValueError, TypeError) as err:
+        parser.error(str(err))
+    from studies.summary import summarise
+
+    for part in parts:
+        start = time.perf_counter()
+        folder = run_study(part, args.root, args.backend, args.workers, args.address, args.quiet, summarise)
+        if not args.no_figures:
+            from studies.figures import draw_study
+
+            draw_study(folder)
+        print(f"{part.name}: done in {time.perf_counter() - start:.1f} s -> {folder}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

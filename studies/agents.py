@@ -1,0 +1,103 @@
+"""The agents a study can run, by name: what each accepts and how one job of it runs.
+
+Each adapter turns a `RunSpec` into the agent's own config and training loop and yields its
+rows unchanged (``kind`` ``"test"`` per test episode, ``"learning"`` per learning block);
+the harness adds the study's factors. Agents are imported only when a job runs, so a study of
+reference policies needs no torch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from studies.config import RunSpec
+
+Rows = Iterator[dict[str, Any]]
+
+
+def _continuous(rep: str) -> bool:
+    return not rep.startswith("bins_") and rep != "belief_state"
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """How a study treats one agent."""
+
+    run: Callable[[RunSpec], Rows]
+    """Runs one job and yields its rows."""
+    learns: bool = True
+    """False for reference policies: no learning episodes, no gamma."""
+    accepts: Callable[[str], bool] = _continuous
+    """Which representations the agent can use."""
+    default_representation: str = "ego_0"
+    """Used when the study lists none the agent accepts."""
+    fixed_representation: bool = False
+    """True when the agent always uses ``default_representation``."""
+    batches_seeds: bool = False
+    """True when all run seeds of a setting run as lanes of one job."""
+
+
+def _thesis(learner: str) -> Callable[[RunSpec], Rows]:
+    def run(spec: RunSpec) -> Rows:
+        from thesis_agents import AgentConfig, Protocol, run_lanes
+
+        config = AgentConfig(learner=learner, gamma=spec.gamma, **dict(spec.options))
+        protocol = Protocol(
+            learning_episodes=spec.learning_episodes, test_every=spec.block_episodes,
+            test_episodes=spec.test_episodes, test_bank_start=spec.test_bank_start,
+        )
+        yield from run_lanes(config, spec.env_kwargs, spec.seeds, protocol)
+
+    return run
+
+
+def _reference(name: str) -> Callable[[RunSpec], Rows]:
+    def run(spec: RunSpec) -> Rows:
+        from baselines import make_policy
+        from baselines.reference_stats import env_params
+        from leak_env.evaluation import evaluate
+
+        env_kwargs = {**spec.env_kwargs, "representation": "belief_state"}
+        for seed in spec.seeds:
+            options = dict(spec.options)
+            if name == "random":
+                options["seed"] = seed
+            policy = make_policy(name, spec.rows, spec.cols, env_params(env_kwargs), **options)
+            info = {"run_seed": seed, "block": 0, "learning_episodes": 0, "learning_steps": 0}
+            for row in evaluate(policy, env_kwargs, spec.test_seeds):
+                yield {"kind": "test", **info, **row}
+
+    return run
+
+
+def _sb3(algo: str) -> Callable[[RunSpec], Rows]:
+    def run(spec: RunSpec) -> Rows:
+        from baselines.sb3_agents import train_and_evaluate
+        from baselines.sb3_configs import CONFIGS
+
+        config = CONFIGS[algo](gamma=spec.gamma, **dict(spec.options))
+        for seed in spec.seeds:
+            yield from train_and_evaluate(
+                config, spec.env_kwargs, spec.test_seeds, seed, spec.timesteps, spec.block_episodes
+            )
+
+    return run
+
+
+def _no_learning(name: str) -> AgentSpec:
+    return AgentSpec(_reference(name), learns=False, default_representation="belief_state",
+                     fixed_representation=True)
+
+
+AGENTS: dict[str, AgentSpec] = {
+    "linear_q": AgentSpec(_thesis("linear"), batches_seeds=True),
+    "tabular_q": AgentSpec(
+        _thesis("tabular"), accepts=lambda r: r.startswith("bins_"), default_representation="bins_2",
+        batches_seeds=True,
+    ),
+    **{algo: AgentSpec(_sb3(algo)) for algo in ("dqn", "qrdqn", "ppo", "recurrent_ppo")},
+    **{name: _no_learning(name) for name in ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")},
+}
+"""Agent name -> `AgentSpec`; `studies.agents_baselines` adds the baselines."""

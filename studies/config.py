@@ -1,0 +1,173 @@
+"""A study: a frozen config (agents x representations x grids x scenarios x gammas x seeds).
+
+A study expands into runs (`RunSpec`), one per combination an agent accepts; each run is
+one learner (or reference policy) trained and tested on one setting with one seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from leak_env import SCENARIOS, make_representation
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """Everything that defines a study's numbers; serialised to ``config.json`` first."""
+
+    name: str
+    """Folder name under ``results/``."""
+    agents: tuple[str, ...]
+    """Agent names (see ``studies.agents.AGENTS``)."""
+    representations: tuple[str, ...] = ("ego_0",)
+    """Representations for learners; an agent skips those it cannot use."""
+    grids: tuple[tuple[int, int], ...] = ((3, 3),)
+    """(rows, cols) of every grid."""
+    scenarios: tuple[str, ...] = ("corr_corr",)
+    """DPN sensor models (SPEC.md section 3)."""
+    gammas: tuple[float, ...] = (1.0,)
+    """Discount factors of the learners (every row records its gamma)."""
+    seeds: tuple[int, ...] = (0,)
+    """Run seeds: one run per seed per combination."""
+    learning_episodes: int = 5_000
+    """Learning episodes per run (thesis: 50,000 in Sets A/B, 100,000 in Set C)."""
+    block_episodes: int = 500
+    """Learning episodes between test blocks (thesis: 5,000 / 10,000)."""
+    test_episodes: int = 100
+    """Test episodes per block, from the shared bank (thesis: 100)."""
+    max_steps: int = 1000
+    """Abort budget of every episode (thesis: 1000, Set C 2500)."""
+    timesteps: int = 100_000
+    """Env-step budget of the SB3 learners (their rows record episodes as well)."""
+    test_bank_start: int = 1_000_000
+    """Seed of the first test-bank episode; the bank is ``range(start, start + test_episodes)``,
+    disjoint from every learner's learning seeds."""
+    agent_options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Per agent, keyword overrides of its config (e.g. ``{"linear_q": {"alpha": 0.005}}``)."""
+
+    def __post_init__(self) -> None:
+        from studies.agents import AGENTS  # the registry imports agents lazily
+
+        if not self.name or "/" in self.name:
+            raise ValueError(f"name must be a non-empty folder name; got {self.name!r}")
+        for field_name in ("agents", "representations", "grids", "scenarios", "gammas", "seeds"):
+            value = getattr(self, field_name)
+            if isinstance(value, (str, bytes)) or not value:
+                raise ValueError(f"{field_name} must be a non-empty list; got {value!r}")
+            object.__setattr__(self, field_name, tuple(value))
+        object.__setattr__(self, "grids", tuple(tuple(int(v) for v in g) for g in self.grids))
+        unknown = [a for a in self.agents if a not in AGENTS]
+        if unknown:
+            raise ValueError(f"agent(s) {unknown} unknown; choose from {', '.join(AGENTS)}")
+        for name in self.agent_options:
+            if name not in self.agents:
+                raise ValueError(f"agent_options names {name!r}, which is not among agents {self.agents}")
+        for rows, cols in self.grids:
+            for rep in self.representations:
+                make_representation(rep, rows, cols)  # raises a ValueError naming the problem
+        bad = [s for s in self.scenarios if s not in SCENARIOS]
+        if bad:
+            raise ValueError(f"scenario(s) {bad} unknown; choose from {', '.join(SCENARIOS)}")
+        if any(not 0.0 <= g <= 1.0 for g in self.gammas):
+            raise ValueError(f"gammas must lie in [0, 1]; got {self.gammas}")
+        for field_name in ("learning_episodes", "block_episodes", "test_episodes", "max_steps", "timesteps"):
+            value = getattr(self, field_name)
+            if not isinstance(value, int) or value < (0 if field_name == "learning_episodes" else 1):
+                raise ValueError(f"{field_name} must be a positive integer; got {value!r}")
+
+    def to_json(self) -> str:
+        """Canonical JSON (sorted keys), the bytes written to ``config.json``."""
+        return json.dumps(dataclasses.asdict(self), sort_keys=True, indent=2) + "\n"
+
+    @classmethod
+    def from_json(cls, text: str) -> StudyConfig:
+        """Inverse of `to_json`."""
+        data = json.loads(text)
+        data["grids"] = [tuple(g) for g in data["grids"]]
+        return cls(**data)
+
+    def replace(self, **changes: Any) -> StudyConfig:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    def runs(self) -> list[RunSpec]:
+        """Every run of the study, in a fixed order."""
+        from studies.agents import AGENTS
+
+        out = []
+        for agent in self.agents:
+            spec = AGENTS[agent]
+            reps = [r for r in self.representations if spec.accepts(r)] or [spec.default_representation]
+            if spec.fixed_representation:
+                reps = [spec.default_representation]
+            gammas = self.gammas if spec.learns else (None,)
+            for (rows, cols) in self.grids:
+                for scenario in self.scenarios:
+                    for rep in reps:
+                        for gamma in gammas:
+                            groups = [self.seeds] if spec.batches_seeds else [(s,) for s in self.seeds]
+                            for seeds in groups:
+                                out.append(RunSpec(
+                                    study=self.name, agent=agent, representation=rep, rows=rows,
+                                    cols=cols, scenario=scenario, gamma=gamma, seeds=tuple(seeds),
+                                    learning_episodes=self.learning_episodes if spec.learns else 0,
+                                    block_episodes=self.block_episodes, test_episodes=self.test_episodes,
+                                    max_steps=self.max_steps, test_bank_start=self.test_bank_start,
+                                    timesteps=self.timesteps if spec.learns else 0,
+                                    options=tuple(sorted(self.agent_options.get(agent, {}).items())),
+                                ))
+        return out
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One job: an agent on one setting with one or more run seeds; rows carry every factor.
+
+    Agents that batch runs (the thesis learners' lanes) get all seeds in one job.
+    """
+
+    study: str
+    agent: str
+    representation: str
+    rows: int
+    cols: int
+    scenario: str
+    gamma: float | None
+    seeds: tuple[int, ...]
+    learning_episodes: int
+    block_episodes: int
+    test_episodes: int
+    max_steps: int
+    test_bank_start: int
+    timesteps: int = 0
+    options: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def run_id(self) -> str:
+        """A readable, unique file name for the run."""
+        blob = json.dumps(dataclasses.asdict(self), sort_keys=True, default=str).encode()
+        digest = hashlib.sha1(blob).hexdigest()[:10]
+        gamma = "na" if self.gamma is None else f"{self.gamma:g}"
+        seeds = f"s{self.seeds[0]}" + (f"-{self.seeds[-1]}" if len(self.seeds) > 1 else "")
+        return (f"{self.agent}-{self.representation}-{self.rows}x{self.cols}-{self.scenario}"
+                f"-g{gamma}-{seeds}-{digest}")
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """The env of this run's episodes."""
+        return dict(rows=self.rows, cols=self.cols, scenario=self.scenario,
+                    representation=self.representation, max_steps=self.max_steps)
+
+    @property
+    def test_seeds(self) -> list[int]:
+        """The shared test bank."""
+        return list(range(self.test_bank_start, self.test_bank_start + self.test_episodes))
+
+    def factors(self) -> dict[str, Any]:
+        """The columns every row of this job carries (``run_seed`` is set per row)."""
+        return dict(study=self.study, agent=self.agent, representation=self.representation,
+                    rows=self.rows, cols=self.cols, scenario=self.scenario, gamma=self.gamma)

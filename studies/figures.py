@@ -1,0 +1,130 @@
+"""Every figure of a study, drawn from its CSVs with seaborn.
+
+The plot functions are pure: they take a DataFrame (and an optional ``ax``), draw, and return
+the axes; only `draw_study` writes PNG files, under ``<study>/figures/``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # figures are files; no display is needed or assumed
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import seaborn as sns  # noqa: E402
+
+LABEL = ["agent", "representation", "gamma"]
+
+
+def _label(frame: pd.DataFrame) -> pd.Series:
+    gamma = frame["gamma"].map(lambda g: "" if pd.isna(g) or g == "na" else f", γ={float(g):g}")
+    rep = frame["representation"].where(frame["representation"] != "belief_state", "")
+    return frame["agent"] + rep.map(lambda r: f" {r}" if r else "") + gamma
+
+
+def learning_curves(tests: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axes:
+    """Test return vs learning episodes (thesis Figs. 21-30): mean over runs, 95% band.
+
+    ``tests`` holds test-episode rows of one setting; each run's block mean is one sample.
+    """
+    ax = ax or plt.gca()
+    learners = tests[tests["learning_episodes"].notna()].copy()
+    blocks = (learners.assign(curve=_label(learners))
+              .groupby(["curve", "run_seed", "learning_episodes"], as_index=False)["return"].mean())
+    sns.lineplot(data=blocks, x="learning_episodes", y="return", hue="curve", errorbar=("ci", 95),
+                 n_boot=1000, seed=0, marker="o", ax=ax)
+    ax.set_xlabel("learning episodes")
+    ax.set_ylabel("mean test return")
+    return ax
+
+
+def normalised_scores(summary: pd.DataFrame, by: str = "rows", ax: plt.Axes | None = None) -> plt.Axes:
+    """Normalised score (0 = report at once, 1 = information ceiling) per agent, by ``by``."""
+    ax = ax or plt.gca()
+    frame = summary.assign(curve=_label(summary))
+    frame = frame.assign(grid=frame["rows"].astype(str) + "x" + frame["cols"].astype(str))
+    x = "grid" if by == "rows" else by
+    order = sorted(frame[x].unique(), key=str)
+    hues = sorted(frame["curve"].unique())
+    width = 0.8 / max(1, len(hues))
+    for i, hue in enumerate(hues):
+        part = frame[frame["curve"] == hue].groupby(x)[
+            ["normalised_score_mean", "normalised_score_ci_low", "normalised_score_ci_high"]].mean()
+        part = part.reindex(order)
+        pos = np.arange(len(order)) + (i - (len(hues) - 1) / 2) * width
+        mean = part["normalised_score_mean"].to_numpy()
+        err = np.vstack([mean - part["normalised_score_ci_low"].to_numpy(),
+                         part["normalised_score_ci_high"].to_numpy() - mean])
+        ax.bar(pos, mean, width, yerr=err, label=hue, capsize=2)
+    ax.set_xticks(np.arange(len(order)), order)
+    ax.axhline(0.0, color="grey", lw=0.8)
+    ax.axhline(1.0, color="grey", lw=0.8, ls="--")
+    ax.set_ylabel("normalised score")
+    ax.set_xlabel(x)
+    ax.legend(fontsize="small")
+    return ax
+
+
+def episode_picture(image: np.ndarray, title: str, ax: plt.Axes | None = None) -> plt.Axes:
+    """An env's ``rgb_array`` frame: belief heatmap with the helicopter's path."""
+    ax = ax or plt.gca()
+    ax.imshow(image)
+    ax.set_title(title, fontsize="small")
+    ax.set_axis_off()
+    return ax
+
+
+def _episode_frame(rows: int, cols: int, scenario: str, seed: int = 0) -> tuple[np.ndarray, str]:
+    from baselines import make_policy  # a reference policy: no checkpoint is kept in results/
+    from leak_env import LeakDetectionEnv
+
+    env = LeakDetectionEnv(rows=rows, cols=cols, scenario=scenario, representation="belief_state",
+                           render_mode="rgb_array")
+    policy = make_policy("seek", rows, cols, env.params)
+    obs, _ = env.reset(seed=seed)
+    info: dict = {}
+    for _ in range(env.params.max_steps):
+        action, _ = policy.predict(obs[None])
+        obs, _, terminated, _, info = env.step(int(np.asarray(action).reshape(-1)[0]))
+        if terminated:
+            break
+    return env.render(), f"seek-and-sense, {rows}x{cols} {scenario}, seed {seed}: {info.get('outcome')}"
+
+
+def draw_study(folder: Path) -> list[Path]:
+    """Draw every figure of a finished study into ``folder/figures``; return the paths."""
+    folder = Path(folder)
+    out_dir = folder / "figures"
+    out_dir.mkdir(exist_ok=True)
+    tests = pd.read_csv(folder / "tests.csv")
+    summary = pd.read_csv(folder / "summary.csv")
+    paths = []
+    sns.set_theme(style="whitegrid")
+    for (rows, cols, scenario), group in tests.groupby(["rows", "cols", "scenario"]):
+        if group["learning_episodes"].fillna(0).max() <= 0:
+            continue
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        learning_curves(group, ax)
+        ax.set_title(f"{rows}x{cols}, {scenario}")
+        paths.append(_save(fig, out_dir / f"curves_{rows}x{cols}_{scenario}.png"))
+    for by in ("rows", "scenario"):
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        normalised_scores(summary, by, ax)
+        paths.append(_save(fig, out_dir / f"normalised_by_{'grid' if by == 'rows' else by}.png"))
+    rows, cols = int(tests["rows"].iloc[0]), int(tests["cols"].iloc[0])
+    image, title = _episode_frame(rows, cols, str(tests["scenario"].iloc[0]))
+    fig, ax = plt.subplots(figsize=(4, 4))
+    episode_picture(image, title, ax)
+    paths.append(_save(fig, out_dir / "episode.png"))
+    return paths
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

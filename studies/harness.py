@@ -1,0 +1,224 @@
+"""Running a study: one file per finished job, written atomically, resumable, on a backend.
+
+Layout of ``results/<study>/``: ``config.json`` (written before the first job), ``runs/`` (one
+CSV per finished job plus its ``.meta.json``; a job is finished exactly when its CSV exists),
+then, once every job is done, ``tests.csv`` (one row per test episode), ``learning.csv`` (one
+row per learning block), ``summary.csv`` and ``meta.json``. Wall-clock times go to the meta
+files only, so the CSVs of two runs of the same config are byte-identical.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from datetime import datetime, timezone
+from importlib import metadata
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+from studies.config import RunSpec, StudyConfig
+
+BACKENDS = ("local", "ray", "serial")
+FIRST_COLUMNS = (
+    "kind", "study", "agent", "representation", "rows", "cols", "scenario", "gamma", "run_seed",
+    "block", "learning_episodes", "learning_steps", "test_episode", "episode_seed", "return",
+    "length", "outcome", "sense", "move", "distance",
+)
+WALL_KEYS = ("wall_s", "train_wall_s")
+PACKAGES = ("numpy", "numba", "gymnasium", "scipy", "pandas", "torch", "stable-baselines3", "sb3-contrib", "ray")
+
+
+def atomic_write(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename: never half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def to_csv(rows: Sequence[dict[str, Any]]) -> str:
+    """Rows -> CSV text with `FIRST_COLUMNS` first, then the other keys in sorted order."""
+    keys = {k for row in rows for k in row}
+    columns = [c for c in FIRST_COLUMNS if c in keys] + sorted(keys - set(FIRST_COLUMNS))
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_cell(row.get(c)) for c in columns])
+    return buffer.getvalue()
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    """A CSV as a list of dicts of strings."""
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def execute_job(spec: RunSpec, folder: str) -> float:
+    """Run one job, write its CSV and meta atomically; return its wall seconds."""
+    from studies.agents import AGENTS
+
+    start = time.perf_counter()
+    rows, walls = [], []
+    for row in AGENTS[spec.agent].run(spec):
+        walls.extend(float(row.pop(k)) for k in WALL_KEYS if k in row)
+        rows.append({**row, **spec.factors()})  # the study's names win over an agent's own
+    wall = time.perf_counter() - start
+    runs = Path(folder) / "runs"
+    meta = {"run_id": spec.run_id, "wall_s": wall, "blocks_wall_s": walls, "rows": len(rows)}
+    atomic_write(runs / f"{spec.run_id}.meta.json", json.dumps(meta, indent=2) + "\n")
+    atomic_write(runs / f"{spec.run_id}.csv", to_csv(rows))
+    return wall
+
+
+def prepare(config: StudyConfig, root: Path) -> Path:
+    """Create the study folder and its ``config.json``; refuse a changed config."""
+    folder = root / config.name
+    path = folder / "config.json"
+    text = config.to_json()
+    if path.exists() and path.read_text() != text:
+        raise ValueError(
+            f"{path} holds a different config than the one asked for; a study folder keeps one "
+            "config. Use another study name (--name) or delete the folder to start afresh."
+        )
+    if not path.exists():
+        atomic_write(path, text)
+    return folder
+
+
+def pending_jobs(config: StudyConfig, folder: Path) -> list[RunSpec]:
+    """The jobs of the study whose CSV is not there yet."""
+    return [s for s in config.runs() if not (folder / "runs" / f"{s.run_id}.csv").exists()]
+
+
+def _progress(total: int, quiet: bool) -> Callable[[], None]:
+    if quiet or os.environ.get("CI") or not sys.stderr.isatty():
+        return lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="run", desc="runs")
+    return lambda: bar.update(1)
+
+
+def run_jobs(
+    jobs: Sequence[RunSpec], folder: Path, backend: str = "local", workers: int | None = None,
+    address: str | None = None, quiet: bool = False,
+) -> None:
+    """Execute ``jobs`` on a backend; each finished job is on disk as soon as it ends."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r} is unknown; choose one of {', '.join(BACKENDS)}")
+    tick = _progress(len(jobs), quiet)
+    if not jobs:
+        return
+    if backend == "serial":
+        for spec in jobs:
+            execute_job(spec, str(folder))
+            tick()
+    elif backend == "local":
+        workers = workers or min(len(jobs), os.cpu_count() or 1)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+            for future in as_completed([pool.submit(execute_job, s, str(folder)) for s in jobs]):
+                future.result()
+                tick()
+    else:
+        import ray
+
+        ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
+        remote = ray.remote(num_cpus=1)(execute_job)
+        waiting = [remote.remote(s, str(folder)) for s in jobs]
+        while waiting:
+            done, waiting = ray.wait(waiting, num_returns=1)
+            ray.get(done)
+            tick()
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for name in PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def _git_commit() -> str | None:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def collect(config: StudyConfig, folder: Path) -> dict[str, list[dict[str, str]]]:
+    """Read every job's rows, in the study's job order, split by ``kind``."""
+    out: dict[str, list[dict[str, str]]] = {"test": [], "learning": []}
+    for spec in config.runs():
+        for row in read_csv(folder / "runs" / f"{spec.run_id}.csv"):
+            out.setdefault(row.get("kind", "test"), []).append(row)
+    return out
+
+
+def run_study(
+    config: StudyConfig, root: str | Path = "results", backend: str = "local", workers: int | None = None,
+    address: str | None = None, quiet: bool = False, summarise: Callable[[Path], None] | None = None,
+) -> Path:
+    """Run (or resume) a study and write its combined CSVs; return the study folder."""
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    folder = prepare(config, Path(root))
+    jobs = pending_jobs(config, folder)
+    t0 = time.perf_counter()
+    run_jobs(jobs, folder, backend, workers, address, quiet)
+    rows = collect(config, folder)
+    atomic_write(folder / "tests.csv", _csv_of(rows["test"]))
+    atomic_write(folder / "learning.csv", _csv_of(rows["learning"]))
+    if summarise is not None:
+        summarise(folder)
+    walls = {}
+    for spec in config.runs():
+        meta = json.loads((folder / "runs" / f"{spec.run_id}.meta.json").read_text())
+        walls[spec.run_id] = meta["wall_s"]
+    meta = {
+        "study": config.name, "git_commit": _git_commit(), "packages": _versions(),
+        "python": sys.version.split()[0], "machine": platform.platform(), "cpus": os.cpu_count(),
+        "backend": backend, "started": started,
+        "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "wall_s_this_invocation": time.perf_counter() - t0, "jobs_run_now": len(jobs),
+        "wall_s_per_run": walls,
+    }
+    atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")
+    return folder
+
+
+def _csv_of(rows: Iterable[dict[str, str]]) -> str:
+    rows = list(rows)
+    if not rows:
+        return ""
+    return to_csv(rows)

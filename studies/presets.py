@@ -1,0 +1,76 @@
+"""Named studies: ``python -m studies run <preset>``.
+
+A preset is one or more `StudyConfig` parts (a part is one product of factors; the thesis's
+experiments are unions of products, e.g. Set A 7.1 tries five bin counts on 2x2 but two on
+3x3). Each part has its own folder ``results/<part name>/``.
+"""
+
+from __future__ import annotations
+
+from studies.config import StudyConfig
+
+TEN_SEEDS = tuple(range(10))
+THESIS_GAMMAS = (0.99, 1.0)  # the thesis's discount, and the undiscounted objective it tests (SPEC 9)
+REFERENCE = ("report_at_once", "seek", "centre", "infotaxis")
+SET_AB = dict(learning_episodes=50_000, block_episodes=5_000, test_episodes=100, max_steps=1000)
+SET_C = dict(learning_episodes=100_000, block_episodes=10_000, test_episodes=100, max_steps=2500)
+
+
+def _thesis(name: str, grid: tuple[int, int], reps: tuple[str, ...], **kw) -> StudyConfig:
+    agents = tuple(sorted({"tabular_q" if r.startswith("bins_") else "linear_q" for r in reps}))
+    budget = SET_C if grid == (10, 10) else SET_AB
+    return StudyConfig(name=name, agents=agents, representations=reps, grids=(grid,),
+                       gammas=THESIS_GAMMAS, seeds=TEN_SEEDS, **{**budget, **kw})
+
+
+def _presets() -> dict[str, list[StudyConfig]]:
+    p: dict[str, list[StudyConfig]] = {}
+    p["smoke"] = [StudyConfig(
+        name="smoke", agents=("linear_q", "tabular_q", "report_at_once", "seek"),
+        representations=("ego_0", "bins_2"), grids=((2, 2), (3, 3)), seeds=(0, 1),
+        learning_episodes=200, block_episodes=100, test_episodes=20, max_steps=100,
+    )]
+    p["quick"] = [StudyConfig(
+        name="quick", agents=("linear_q", "dqn", "ppo", *REFERENCE),
+        representations=("ego_0", "ego_1", "ego_2"), grids=((3, 3), (5, 5)), seeds=(0, 1, 2),
+        learning_episodes=3_000, block_episodes=1_000, test_episodes=200, max_steps=200,
+    )]
+    p["thesis_a1"] = [
+        _thesis("thesis_a1_2x2", (2, 2), ("bins_2", "bins_3", "bins_4", "bins_5", "bins_10")),
+        _thesis("thesis_a1_3x3", (3, 3), ("bins_2", "bins_3")),
+    ]
+    continuous = ("prob", "entropy", "ego_full", "ego_0", "ego_1")
+    p["thesis_a2"] = [
+        _thesis("thesis_a2_2x2", (2, 2), ("bins_10", *continuous)),
+        _thesis("thesis_a2_3x3", (3, 3), ("bins_3", *continuous)),
+    ]
+    p["thesis_b"] = [
+        _thesis("thesis_b_reps", (5, 5), ("ego_full", "ego_2", "ego_1", "ego_0")),
+        _thesis("thesis_b_models", (5, 5), ("ego_2", "ego_1"), scenarios=(
+            "corr_corr", "corr_soft", "corr_hard", "wrong_corr", "wrong_soft", "wrong_hard")),
+    ]
+    p["thesis_c"] = [_thesis("thesis_c", (10, 10), ("ego_5", "ego_2", "ego_1"))]
+    p["thesis"] = p["thesis_a1"] + p["thesis_a2"] + p["thesis_b"] + p["thesis_c"]
+    learners = ("dqn", "ppo", "recurrent_ppo", "qrdqn")
+    best_rep = {(3, 3): "ego_0", (5, 5): "ego_2", (10, 10): "ego_5"}  # thesis Sections 7.2-7.4
+    p["compare"] = [
+        StudyConfig(
+            name=f"compare_{g[0]}x{g[1]}", agents=("linear_q", *learners, *REFERENCE),
+            representations=(rep,), grids=(g,), scenarios=("corr_corr", "corr_soft", "wrong_corr"),
+            gammas=(1.0,), seeds=tuple(range(5)), learning_episodes=20_000, block_episodes=5_000,
+            test_episodes=200, max_steps=1000,
+        )
+        for g, rep in best_rep.items()
+    ]
+    return p
+
+
+PRESETS: dict[str, list[StudyConfig]] = _presets()
+"""Preset name -> its study parts."""
+
+
+def preset(name: str) -> list[StudyConfig]:
+    """The parts of a preset; a ValueError names the valid presets."""
+    if name not in PRESETS:
+        raise ValueError(f"preset {name!r} is unknown; choose one of {', '.join(PRESETS)}")
+    return PRESETS[name]

@@ -1,0 +1,182 @@
+"""The study harness: configs, resumability, determinism, backends, statistics, figures."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from studies import stats
+from studies.config import StudyConfig
+from studies.harness import run_study
+from studies.presets import PRESETS, preset
+from studies.summary import summarise
+
+TINY = dict(
+    name="tiny", agents=("report_at_once", "seek"), grids=((2, 2),), seeds=(0, 1, 2),
+    test_episodes=15, max_steps=60,
+)
+
+
+def _study_cli(root, *extra):
+    return [sys.executable, "-m", "studies", "run", "smoke", "--root", str(root), "--quiet", *extra]
+
+
+def test_config_round_trip():
+    config = PRESETS["thesis_b"][1]
+    assert StudyConfig.from_json(config.to_json()) == config
+    assert json.loads(config.to_json())["scenarios"][-1] == "wrong_hard"
+
+
+def test_unknown_agent_and_preset_name_the_valid_ones():
+    with pytest.raises(ValueError, match=r"agent\(s\) \['dqm'\] unknown; choose from .*linear_q.*report_at_once"):
+        StudyConfig(name="x", agents=("dqm",))
+    with pytest.raises(ValueError, match="preset 'thesis_d' is unknown; choose one of .*thesis_a1.*compare"):
+        preset("thesis_d")
+    with pytest.raises(ValueError, match="representation 'ego_x' is unknown"):
+        StudyConfig(name="x", agents=("linear_q",), representations=("ego_x",))
+    with pytest.raises(ValueError, match="agent_options names 'dqn'"):
+        StudyConfig(name="x", agents=("linear_q",), agent_options={"dqn": {}})
+    with pytest.raises(ValueError, match="learning_episodes must be a positive integer"):
+        StudyConfig(name="x", agents=("linear_q",), learning_episodes=-5)
+
+
+def test_changed_config_in_an_existing_folder_is_refused(tmp_path):
+    run_study(StudyConfig(**TINY), tmp_path, backend="serial", quiet=True)
+    with pytest.raises(ValueError, match="holds a different config"):
+        run_study(StudyConfig(**{**TINY, "seeds": (0, 1)}), tmp_path, backend="serial", quiet=True)
+
+
+def test_resume_skips_finished_runs(tmp_path, monkeypatch):
+    config = StudyConfig(**TINY)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    before = {p.name: p.stat().st_mtime_ns for p in (folder / "runs").glob("*.csv")}
+    assert len(before) == len(config.runs()) == 6
+    victim = sorted(before)[0]
+    (folder / "runs" / victim).unlink()
+    calls = []
+    import studies.harness as harness
+
+    real = harness.execute_job
+    monkeypatch.setattr(harness, "execute_job", lambda spec, f: calls.append(spec.run_id) or real(spec, f))
+    run_study(config, tmp_path, backend="serial", quiet=True)
+    assert [f"{c}.csv" for c in calls] == [victim]
+    after = {p.name: p.stat().st_mtime_ns for p in (folder / "runs").glob("*.csv")}
+    assert {k: v for k, v in after.items() if k != victim} == {k: v for k, v in before.items() if k != victim}
+
+
+def test_killed_study_resumes_to_the_same_bytes(tmp_path):
+    """SIGKILL a study mid-way (a real kill, not an exception), resume it, compare with a clean run."""
+    over = ["--set", 'agents=["report_at_once","seek","centre"]', "--set", "seeds=[0,1,2,3]",
+            "--set", "test_episodes=40", "--backend", "serial", "--no-figures"]
+    clean = subprocess.run(_study_cli(tmp_path / "clean", *over), capture_output=True, text=True)
+    assert clean.returncode == 0, clean.stderr
+    runs = tmp_path / "killed" / "smoke" / "runs"
+    proc = subprocess.Popen(_study_cli(tmp_path / "killed", *over), stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(runs.glob("*.csv"))) < 2:
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = len(list(runs.glob("*.csv")))
+    assert 2 <= finished < 24, "the kill must land mid-study"
+    for csv_file in runs.glob("*.csv"):  # every file that exists is complete
+        assert csv_file.read_text().endswith("\n") and csv_file.read_text().count("\n") == 41
+    resumed = subprocess.run(_study_cli(tmp_path / "killed", *over), capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    for name in ("tests.csv", "summary.csv", "paired.csv"):
+        assert (tmp_path / "killed" / "smoke" / name).read_bytes() == (tmp_path / "clean" / "smoke" / name).read_bytes()
+    meta = json.loads((tmp_path / "killed" / "smoke" / "meta.json").read_text())
+    assert meta["jobs_run_now"] == 24 - finished
+
+
+def test_smoke_twice_gives_identical_csvs(tmp_path):
+    """The CI smoke run, end to end (local process pool, figures included), twice."""
+    for root in ("a", "b"):
+        done = subprocess.run(_study_cli(tmp_path / root), capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+    a, b = tmp_path / "a" / "smoke", tmp_path / "b" / "smoke"
+    names = sorted(p.name for p in a.glob("*.csv"))
+    assert names == ["aggregate.csv", "learning.csv", "paired.csv", "summary.csv", "tests.csv"]
+    for name in names:
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    assert len(list((a / "figures").glob("*.png"))) >= 4
+    tests = pd.read_csv(a / "tests.csv")
+    assert set(tests["agent"]) == {"linear_q", "tabular_q", "report_at_once", "seek"}
+
+
+def test_local_and_ray_backends_agree(tmp_path):
+    pytest.importorskip("ray")
+    import ray
+
+    config = StudyConfig(**TINY)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        ray_folder = run_study(config, tmp_path / "ray", backend="ray", quiet=True, summarise=summarise)
+    finally:
+        ray.shutdown()
+    local_folder = run_study(config, tmp_path / "local", backend="local", workers=2, quiet=True,
+                             summarise=summarise)
+    for name in ("tests.csv", "summary.csv"):
+        assert (ray_folder / name).read_bytes() == (local_folder / name).read_bytes()
+
+
+def test_statistics_on_hand_computed_inputs():
+    assert stats.iqm(np.arange(1, 9)) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    x = np.array([[1.0, 0.0], [3.0, 5.0]])
+    y = np.array([[2.0, 5.0], [2.0, 1.0]])
+    # task 0: pairs (1>2 no, 1>2 no, 3>2, 3>2) -> 0.5; task 1: (0>5, 0>1, 5=5 -> 1/2, 5>1) -> 0.375
+    assert stats.probability_of_improvement(x, y) == pytest.approx((0.5 + 0.375) / 2)
+    assert stats.bootstrap_mean([4.0]) == (4.0, 4.0, 4.0)
+    interval = stats.bootstrap_mean(np.array([0.0, 1.0] * 50), seed=1)
+    assert interval.mean == 0.5 and 0.38 < interval.ci_low < 0.5 < interval.ci_high < 0.62
+    assert stats.normalised_score(-889.0, -889.0, -560.0) == 0.0
+    assert stats.normalised_score(-560.0, -889.0, -560.0) == 1.0
+    assert stats.paired_difference([1.0, 2.0, 3.0], [0.0, 0.0, 0.0]).mean == 2.0
+    with pytest.raises(ValueError, match="same shape"):
+        stats.paired_difference([1.0], [1.0, 2.0])
+    constant = stats.stratified_bootstrap(np.full((3, 2), 0.7))
+    assert constant == pytest.approx((0.7, 0.7, 0.7))
+
+
+def test_figure_functions_draw_on_a_tiny_frame():
+    import matplotlib.pyplot as plt
+
+    from studies.figures import learning_curves, normalised_scores
+
+    tests = pd.DataFrame({
+        "agent": ["linear_q"] * 8, "representation": ["ego_0"] * 8, "gamma": [1.0] * 8,
+        "run_seed": [0, 0, 1, 1] * 2, "learning_episodes": [100] * 4 + [200] * 4,
+        "return": [-900.0, -800, -950, -700, -600, -650, -700, -500],
+    })
+    fig, ax = plt.subplots()
+    assert learning_curves(tests, ax) is ax
+    assert len(ax.lines) >= 1 and ax.get_xlabel() == "learning episodes"
+    summary = pd.DataFrame({
+        "agent": ["a", "b"], "representation": ["ego_0", "belief_state"], "gamma": [1.0, "na"],
+        "rows": [3, 3], "cols": [3, 3], "scenario": ["corr_corr"] * 2,
+        "normalised_score_mean": [0.5, 0.9], "normalised_score_ci_low": [0.4, 0.8],
+        "normalised_score_ci_high": [0.6, 1.0],
+    })
+    fig2, ax2 = plt.subplots()
+    assert normalised_scores(summary, "rows", ax2) is ax2
+    assert len(ax2.patches) == 2
+    plt.close("all")
+
+
+def test_study_folder_has_config_before_jobs(tmp_path, monkeypatch):
+    import studies.harness as harness
+
+    seen = []
+    monkeypatch.setattr(harness, "run_jobs", lambda jobs, folder, *a: seen.append((folder / "config.json").exists()))
+    monkeypatch.setattr(harness, "collect", lambda c, f: {"test": [], "learning": []})
+    with pytest.raises(FileNotFoundError):
+        run_study(StudyConfig(**TINY), tmp_path, backend="serial", quiet=True)
+    assert seen == [True]
+    assert StudyConfig.from_json(Path(tmp_path / "tiny" / "config.json").read_text()) == StudyConfig(**TINY)
