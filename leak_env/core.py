@@ -140,7 +140,8 @@ def root_key(seed: int) -> np.uint64:
 
 def reset(tables: Tables, state: BatchState, mask: np.ndarray) -> None:
     """Start the next episode of each env where ``mask`` (batch,) bool is set, in place."""
-    kernels.reset_batch(
+    kernel = kernels.reset_parallel if mask.shape[0] >= kernels.PARALLEL_MIN_BATCH else kernels.reset_serial
+    kernel(
         mask, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
         state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
         tables.rows, tables.cols, tables.p, tables.rho, tables.nature_latent,
@@ -154,13 +155,28 @@ def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
     is left as it ended until `reset`.
     """
     rewards = np.empty(actions.shape[0])
-    kernels.step_batch(
+    kernel = kernels.step_parallel if actions.shape[0] >= kernels.PARALLEL_MIN_BATCH else kernels.step_serial
+    kernel(
         actions, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts,
         state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
         tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
         tables.sensor_params, tables.q, tables.log_q, tables.log_1mq, tables.dist,
     )
     return rewards
+
+
+def belief_batch(
+    lam: np.ndarray, q: np.ndarray, log_q: np.ndarray, log_1mq: np.ndarray, dist: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Leak beliefs (batch, cells) from soft-evidence log-odds (batch, cells), with an ok mask.
+
+    ``q, log_q, log_1mq`` come from `contamination_tables`, ``dist`` from `distance_matrix`;
+    ``ok[b]`` is False where the evidence is impossible under every leak location.
+    """
+    lam = np.ascontiguousarray(lam, dtype=np.float64)
+    big = lam.shape[0] >= kernels.PARALLEL_MIN_BATCH
+    kernel = kernels.leak_belief_parallel if big else kernels.leak_belief_serial
+    return kernel(lam, q, log_q, log_1mq, dist)
 
 
 def logit_z(tables: Tables, state: BatchState) -> np.ndarray:
@@ -223,7 +239,7 @@ def leak_belief(z: np.ndarray, p: float = 1.0, rho: float = 0.2) -> np.ndarray:
     flat = z.reshape(1, -1)
     with np.errstate(divide="ignore"):
         lam = np.log(flat) - np.log1p(-flat)
-    belief, ok = kernels.leak_belief_batch(lam, q, log_q, log_1mq, distance_matrix(rows, cols))
+    belief, ok = belief_batch(lam, q, log_q, log_1mq, distance_matrix(rows, cols))
     if not ok[0]:
         raise ValueError("z has probability 0 under every leak location (p, rho)")
     return belief[0].reshape(rows, cols)

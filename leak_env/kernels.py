@@ -15,6 +15,7 @@ fixed-sensor readings (common random numbers).
 from __future__ import annotations
 
 import math
+import types
 
 import numba as nb
 import numpy as np
@@ -207,7 +208,6 @@ def _belief_one(
     return True
 
 
-@nb.njit(cache=True, parallel=True)
 def leak_belief_batch(
     lam: np.ndarray,
     q: np.ndarray,
@@ -233,7 +233,6 @@ def _binomial(u: float, cdf: np.ndarray) -> int:
     return k
 
 
-@nb.njit(cache=True, parallel=True)
 def reset_batch(
     mask: np.ndarray,
     root_key: np.ndarray,
@@ -289,7 +288,6 @@ def reset_batch(
         declared[b] = -1
 
 
-@nb.njit(cache=True, parallel=True)
 def step_batch(
     actions: np.ndarray,
     ep_key: np.ndarray,
@@ -385,3 +383,27 @@ def step_batch(
         if step + 1 >= max_steps:
             rewards[b] += reward_table[3]
             outcome[b] = ABORT
+
+
+def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202
+    """``func`` compiled by numba; the serial copy gets its own name (and cache file).
+
+    Small batches (a single env, an evaluation of a few episodes) run serially: numba's
+    thread pool costs more than it saves there, and far more when the cores are busy.
+    """
+    if not parallel:
+        func = types.FunctionType(func.__code__, func.__globals__, f"{func.__name__}_serial",
+                                  func.__defaults__, func.__closure__)
+        func.__qualname__ = func.__name__
+    return nb.njit(cache=True, parallel=parallel)(func)
+
+
+PARALLEL_MIN_BATCH = 64
+"""Batches at least this large use the multi-threaded kernels."""
+
+leak_belief_parallel = _compiled(leak_belief_batch, True)
+leak_belief_serial = _compiled(leak_belief_batch, False)
+reset_parallel = _compiled(reset_batch, True)
+reset_serial = _compiled(reset_batch, False)
+step_parallel = _compiled(step_batch, True)
+step_serial = _compiled(step_batch, False)

@@ -20,6 +20,11 @@ READINGS_PER_STEP = (5, 3, 1)
 STRUCTURES = ("causal", "direct")
 
 
+def _is_real(value: object) -> bool:
+    """True for Python and NumPy real numbers (not bools)."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def _check_open_unit(name: str, value: float) -> float:
     value = float(value)
     if not 0.0 < value < 1.0:
@@ -146,17 +151,17 @@ class ModelParams:
             raise ValueError("dpn and nature must be leak_env.SensorModel instances")
         if self.nature.structure != "causal":
             raise ValueError("nature must be a causal SensorModel (SPEC.md section 2)")
-        if not (isinstance(self.p, (int, float)) and 0.0 < self.p <= 1.0):
-            raise ValueError(f"p must lie in (0, 1]; got {self.p!r}")
-        if not (isinstance(self.rho, (int, float)) and 0.0 <= self.rho <= 1.0):
-            raise ValueError(f"rho must lie in [0, 1]; got {self.rho!r}")
+        if not (_is_real(self.p) and 0.0 < self.p <= 1.0):
+            raise ValueError(f"p must be a number in (0, 1]; got {self.p!r}")
+        if not (_is_real(self.rho) and 0.0 <= self.rho <= 1.0):
+            raise ValueError(f"rho must be a number in [0, 1]; got {self.rho!r}")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)):
             raise ValueError(f"max_steps must be an integer >= 1; got {self.max_steps!r}")
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be an integer >= 1; got {self.max_steps!r}")
         for name in ("step_reward", "wrong_report_reward", "correct_report_reward", "abort_reward"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not _is_real(value) or not math.isfinite(value):
                 raise ValueError(f"{name} must be a finite number; got {value!r}")
             object.__setattr__(self, name, float(value))
         object.__setattr__(self, "p", float(self.p))

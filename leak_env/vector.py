@@ -121,7 +121,7 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
         self._started |= mask
         self._pending &= ~mask
         core.reset(self.tables, self.state, mask)
-        return self._obs(), self._info(np.ones(self.num_envs, np.bool_))
+        return self._obs(), self._info(np.zeros(self.num_envs, np.bool_))
 
     def _info(self, done: np.ndarray) -> dict[str, Any]:
         """Batched info of every env.
