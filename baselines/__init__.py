@@ -1,0 +1,47 @@
+"""baselines: non-learning reference policies, the information ceiling, and SB3 learners.
+
+The reference policies are SB3-style predictors on the ``belief_state`` representation, run by
+`leak_env.evaluation.evaluate` like every other agent; ``python -m baselines.reference_eval``
+measures and tunes them. This module imports no torch or Stable-Baselines3.
+"""
+
+from baselines.ceiling import ceiling_return, exact_information_ceiling, information_ceiling
+from baselines.reference import (
+    TEST_BANK_START,
+    TUNING_BANK_START,
+    CentreConfig,
+    CentreThenSense,
+    RandomPolicy,
+    ReferencePolicy,
+    ReportAtOnce,
+    SeekAndSense,
+    SeekConfig,
+    WaitConfig,
+    WaitThenReport,
+    parse_belief_state,
+)
+from baselines.reference_infotaxis import BeliefLookahead, Infotaxis, InfotaxisConfig
+from baselines.reference_stats import POLICY_NAMES, make_policy
+
+__all__ = [
+    "POLICY_NAMES",
+    "TEST_BANK_START",
+    "TUNING_BANK_START",
+    "BeliefLookahead",
+    "CentreConfig",
+    "CentreThenSense",
+    "Infotaxis",
+    "InfotaxisConfig",
+    "RandomPolicy",
+    "ReferencePolicy",
+    "ReportAtOnce",
+    "SeekAndSense",
+    "SeekConfig",
+    "WaitConfig",
+    "WaitThenReport",
+    "ceiling_return",
+    "exact_information_ceiling",
+    "information_ceiling",
+    "make_policy",
+    "parse_belief_state",
+]

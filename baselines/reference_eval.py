@@ -1,0 +1,222 @@
+"""``python -m baselines.reference_eval``: measure, tune and bound the reference policies.
+
+Examples::
+
+    python -m baselines.reference_eval measure --rows 5 --cols 5 --bank 1000
+    python -m baselines.reference_eval tune --shapes 3x3 5x5 --bank 1000 --policies seek
+    python -m baselines.reference_eval ceiling --rows 10 --cols 10 --samples 100000
+
+``measure`` plays every policy on the test bank (seeds ``0..bank-1``), prints mean return and
+correct-report rate with 95% bootstrap intervals next to the information ceiling, and the
+paired bootstrap interval of the best policy's lead over the next. ``tune`` grid-searches a
+policy's parameters on the tuning bank (seeds ``TUNING_BANK_START + i``, disjoint from the
+test bank and from `thesis_agents`' bank at ``10**6``) and prints the table.
+
+Tuning record (``tune --bank 500 --max-steps 1000``, corr_corr, mean return on the tuning bank;
+the defaults of the config dataclasses are these choices):
+
+TUNING_RECORD_PLACEHOLDER
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from baselines.ceiling import ceiling_return, exact_information_ceiling, information_ceiling
+from baselines.reference import TEST_BANK_START, TUNING_BANK_START
+from baselines.reference_stats import POLICY_NAMES, env_params, make_policy, paired_difference, summarise
+from leak_env.evaluation import evaluate_many
+
+TUNING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
+    "wait": {"senses": (0, 5, 10, 20, 40, 80, 160)},
+    "seek": {"threshold": (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0), "patience": (1, 2, 3, 4, 6, 8, 12, 16)},
+    "centre": {"threshold": (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0), "budget": (0, 1, 2, 3, 5, 8, 12, 20)},
+    "infotaxis": {"horizon": (1, 2, 3, 4), "step_cost": (1e-3, 5e-4, 2.5e-4)},
+}
+"""The grid searched by ``tune`` for each tunable policy."""
+
+
+def env_kwargs_of(rows: int, cols: int, scenario: str = "corr_corr", max_steps: int = 1000) -> dict[str, Any]:
+    """`LeakDetectionEnv` keyword arguments of a reference-policy evaluation."""
+    return {"rows": rows, "cols": cols, "scenario": scenario, "representation": "belief_state",
+            "max_steps": max_steps}
+
+
+def ceiling(rows: int, cols: int, scenario: str = "corr_corr", samples: int = 200_000,
+            seed: int = 0) -> dict[str, float]:
+    """The information ceiling: exact up to 9 cells (interval of width 0), else Monte Carlo."""
+    if rows * cols <= 9:
+        acc = exact_information_ceiling(rows, cols, scenario)
+        low = high = acc
+    else:
+        acc, low, high = information_ceiling(rows, cols, samples, seed, scenario)
+    return {"correct": acc, "correct_ci_low": low, "correct_ci_high": high,
+            "return_bound": ceiling_return(acc)}
+
+
+def measure(
+    rows: int,
+    cols: int,
+    seeds: Sequence[int],
+    scenario: str = "corr_corr",
+    max_steps: int = 1000,
+    policies: Sequence[str] = POLICY_NAMES,
+) -> dict[str, list[dict[str, Any]]]:
+    """Evaluation rows of every named policy (tuned defaults) on one bank, by policy name."""
+    kwargs = env_kwargs_of(rows, cols, scenario, max_steps)
+    params = env_params(kwargs)
+    predictors = [make_policy(name, rows, cols, params) for name in policies]
+    return dict(zip(policies, evaluate_many(predictors, kwargs, seeds), strict=True))
+
+
+def compare(results: Mapping[str, list[dict[str, Any]]], seed: int = 0) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Summaries sorted by mean return, and the paired comparison of the best with the next."""
+    rng = np.random.default_rng(seed)
+    table = sorted(({"policy": name, **summarise(rows, rng)} for name, rows in results.items()),
+                   key=lambda s: -s["mean_return"])
+    lead: dict[str, Any] = {}
+    if len(table) >= 2:
+        best, nxt = table[0]["policy"], table[1]["policy"]
+        lead = {"best": best, "next": nxt, **paired_difference(results[best], results[nxt], rng)}
+    return table, lead
+
+
+def tune(
+    policy: str,
+    rows: int,
+    cols: int,
+    seeds: Sequence[int],
+    scenario: str = "corr_corr",
+    max_steps: int = 1000,
+    grid: Mapping[str, Sequence[Any]] | None = None,
+) -> list[dict[str, Any]]:
+    """Grid search of one policy's parameters on a bank: one summary per grid point, best first."""
+    grid = TUNING_GRIDS[policy] if grid is None else grid
+    names = list(grid)
+    points = [dict(zip(names, values, strict=True)) for values in itertools.product(*(grid[n] for n in names))]
+    kwargs = env_kwargs_of(rows, cols, scenario, max_steps)
+    params = env_params(kwargs)
+    predictors = [make_policy(policy, rows, cols, params, **point) for point in points]
+    rng = np.random.default_rng(0)
+    table = [{**point, **summarise(r, rng)} for point, r in zip(points, evaluate_many(predictors, kwargs, seeds),
+                                                               strict=True)]
+    return sorted(table, key=lambda s: -s["mean_return"])
+
+
+def _fmt_row(s: Mapping[str, Any]) -> str:
+    return (f"{s['mean_return']:8.1f} [{s['return_ci_low']:7.1f}, {s['return_ci_high']:7.1f}]  "
+            f"{s['correct']:6.1%} [{s['correct_ci_low']:6.1%}, {s['correct_ci_high']:6.1%}]  "
+            f"abort {s['abort']:5.1%}  length {s['length']:6.1f}  sense {s['sense']:5.1f}")
+
+
+def _cmd_measure(args: argparse.Namespace) -> None:
+    seeds = list(range(args.bank_start, args.bank_start + args.bank))
+    start = time.perf_counter()
+    results = measure(args.rows, args.cols, seeds, args.scenario, args.max_steps, args.policies)
+    table, lead = compare(results)
+    bound = ceiling(args.rows, args.cols, args.scenario, args.samples)
+    print(f"{args.rows}x{args.cols} {args.scenario}, max_steps={args.max_steps}, bank seeds "
+          f"{seeds[0]}..{seeds[-1]} ({len(seeds)} episodes), {time.perf_counter() - start:.1f} s")
+    print(f"{'policy':<15}{'mean return [95% CI]':>27}  {'correct [95% CI]':>24}")
+    for s in table:
+        print(f"{s['policy']:<15}{_fmt_row(s)}")
+    print(f"{'ceiling':<15}{bound['return_bound']:8.1f} (bound)            {bound['correct']:6.1%} "
+          f"[{bound['correct_ci_low']:6.1%}, {bound['correct_ci_high']:6.1%}]")
+    if lead:
+        verdict = "significant" if lead["ci_low"] > 0 else "not significant"
+        print(f"best: {lead['best']}, ahead of {lead['next']} by {lead['difference']:.1f} per episode "
+              f"[paired 95% bootstrap CI {lead['ci_low']:.1f}, {lead['ci_high']:.1f}; one-sided paired "
+              f"t-test p={lead['p_greater']:.2g}]: {verdict}")
+
+
+def tune_jointly(
+    policy: str,
+    shapes: Sequence[tuple[int, int]],
+    seeds: Sequence[int],
+    scenario: str = "corr_corr",
+    max_steps: int = 1000,
+) -> list[dict[str, Any]]:
+    """`tune` on several grids; grid points ranked by the mean over grids of their mean return."""
+    names = list(TUNING_GRIDS[policy])
+    joint: dict[tuple[Any, ...], dict[str, Any]] = {}
+    for rows, cols in shapes:
+        for s in tune(policy, rows, cols, seeds, scenario, max_steps):
+            key = tuple(s[n] for n in names)
+            entry = joint.setdefault(key, {n: s[n] for n in names})
+            entry[f"{rows}x{cols}"] = s
+    for entry in joint.values():
+        entry["mean_over_grids"] = float(np.mean([entry[f"{r}x{c}"]["mean_return"] for r, c in shapes]))
+    return sorted(joint.values(), key=lambda e: -e["mean_over_grids"])
+
+
+def _cmd_tune(args: argparse.Namespace) -> None:
+    seeds = list(range(TUNING_BANK_START, TUNING_BANK_START + args.bank))
+    shapes = [tuple(int(v) for v in shape.split("x")) for shape in args.shapes]
+    for policy in args.policies:
+        if policy not in TUNING_GRIDS:
+            print(f"{policy}: nothing to tune")
+            continue
+        start = time.perf_counter()
+        table = tune_jointly(policy, shapes, seeds, args.scenario, args.max_steps)
+        names = list(TUNING_GRIDS[policy])
+        print(f"tune {policy} on {' '.join(args.shapes)} {args.scenario}, tuning seeds {seeds[0]}.."
+              f"{seeds[-1]}, {time.perf_counter() - start:.1f} s; ranked by the mean over grids")
+        for entry in table[: args.top]:
+            print("  " + "  ".join(f"{n}={entry[n]!s:<7}" for n in names) + f" mean {entry['mean_over_grids']:7.1f}")
+            for shape in args.shapes:
+                print(f"    {shape:>5} " + _fmt_row(entry[shape]))
+
+
+def _cmd_ceiling(args: argparse.Namespace) -> None:
+    acc, low, high = information_ceiling(args.rows, args.cols, args.samples, args.seed, args.scenario)
+    line = f"{args.rows}x{args.cols} {args.scenario}: Monte Carlo {acc:.2%} [{low:.2%}, {high:.2%}]"
+    if args.rows * args.cols <= 9:
+        line += f", exact {exact_information_ceiling(args.rows, args.cols, args.scenario):.4%}"
+    print(line + f"; return bound {ceiling_return(acc):.1f}")
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The command line."""
+    parser = argparse.ArgumentParser(prog="python -m baselines.reference_eval", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in ("measure", "tune", "ceiling"):
+        p = sub.add_parser(name)
+        p.add_argument("--rows", type=int, default=3)
+        p.add_argument("--cols", type=int, default=3)
+        p.add_argument("--scenario", default="corr_corr")
+        p.add_argument("--samples", type=int, default=200_000, help="Monte Carlo worlds of the ceiling")
+        if name == "ceiling":
+            p.add_argument("--seed", type=int, default=0)
+            continue
+        p.add_argument("--max-steps", type=int, default=1000)
+        p.add_argument("--bank", type=int, default=500, help="episodes")
+        p.add_argument("--policies", nargs="+", choices=POLICY_NAMES, default=list(POLICY_NAMES))
+        if name == "measure":
+            p.add_argument("--bank-start", type=int, default=TEST_BANK_START)
+        else:
+            p.add_argument("--shapes", nargs="+", default=["3x3", "5x5"], help="grids tuned jointly, RxC")
+            p.add_argument("--top", type=int, default=10, help="grid points printed, best first")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command; returns the exit status."""
+    args = parse_args(argv)
+    try:
+        {"measure": _cmd_measure, "tune": _cmd_tune, "ceiling": _cmd_ceiling}[args.command](args)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

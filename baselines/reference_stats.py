@@ -1,0 +1,119 @@
+"""Building reference policies by name, and the statistics of their evaluation rows.
+
+Rows are `leak_env.evaluation.evaluate`'s; summaries hold numbers (``mean, ci_low, ci_high``).
+Every interval is a 95% percentile bootstrap over the bank's episodes; comparisons are paired
+on the bank (the same seeds give the same worlds and fixed-sensor readings).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from baselines.reference import (
+    CentreConfig,
+    CentreThenSense,
+    RandomPolicy,
+    ReferencePolicy,
+    ReportAtOnce,
+    SeekAndSense,
+    SeekConfig,
+    WaitConfig,
+    WaitThenReport,
+)
+from baselines.reference_infotaxis import Infotaxis, InfotaxisConfig
+from leak_env.env import LeakDetectionEnv
+from leak_env.model import ModelParams
+
+POLICY_NAMES = ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")
+"""Names `make_policy` knows, in the order tables list them."""
+
+_CONFIGS: dict[str, tuple[type[ReferencePolicy], type | None]] = {
+    "random": (RandomPolicy, None),
+    "report_at_once": (ReportAtOnce, None),
+    "wait": (WaitThenReport, WaitConfig),
+    "seek": (SeekAndSense, SeekConfig),
+    "centre": (CentreThenSense, CentreConfig),
+    "infotaxis": (Infotaxis, InfotaxisConfig),
+}
+
+
+def env_params(env_kwargs: Mapping[str, Any]) -> ModelParams:
+    """The validated `ModelParams` of a `LeakDetectionEnv`'s keyword arguments."""
+    return LeakDetectionEnv(**{**env_kwargs, "representation": "belief_state"}).params
+
+
+def make_policy(
+    name: str, rows: int, cols: int, params: ModelParams | None = None, **overrides: Any
+) -> ReferencePolicy:
+    """Build the reference policy ``name`` with its (tuned) default config and ``overrides``.
+
+    ``random`` takes ``seed``; the others take the fields of their config dataclass.
+    """
+    if name not in _CONFIGS:
+        raise ValueError(f"policy {name!r} is unknown; choose one of {', '.join(POLICY_NAMES)}")
+    cls, config_cls = _CONFIGS[name]
+    if config_cls is None:
+        return cls(rows, cols, params, **overrides)
+    return cls(rows, cols, params, config=replace(config_cls(), **overrides))
+
+
+def policy_config(policy: ReferencePolicy) -> dict[str, Any]:
+    """The JSON-ready parameters of a policy (its config fields; ``seed`` is not recoverable)."""
+    config = getattr(policy, "config", None)
+    return {} if config is None else dict(vars(config))
+
+
+def bootstrap_ci(
+    values: np.ndarray, rng: np.random.Generator, draws: int = 10_000, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of the mean of ``values`` (drawn in chunks to bound memory)."""
+    values = np.asarray(values, dtype=np.float64)
+    if values.size == 0:
+        raise ValueError("bootstrap_ci needs at least one value")
+    means = np.empty(draws)
+    chunk = max(1, 4_000_000 // values.size)
+    for lo in range(0, draws, chunk):
+        hi = min(draws, lo + chunk)
+        means[lo:hi] = values[rng.integers(0, values.size, size=(hi - lo, values.size))].mean(axis=1)
+    low, high = np.percentile(means, [50 * (1 - level), 50 * (1 + level)])
+    return float(low), float(high)
+
+
+def summarise(rows: Sequence[Mapping[str, Any]], rng: np.random.Generator) -> dict[str, float]:
+    """Mean return and correct-report rate with bootstrap intervals, plus outcome and action rates."""
+    ret = np.array([r["return"] for r in rows], dtype=np.float64)
+    correct = np.array([r["outcome"] == "correct" for r in rows], dtype=np.float64)
+    ret_low, ret_high = bootstrap_ci(ret, rng)
+    cor_low, cor_high = bootstrap_ci(correct, rng)
+    return {
+        "episodes": len(rows),
+        "mean_return": float(ret.mean()), "return_ci_low": ret_low, "return_ci_high": ret_high,
+        "correct": float(correct.mean()), "correct_ci_low": cor_low, "correct_ci_high": cor_high,
+        "abort": float(np.mean([r["outcome"] == "abort" for r in rows])),
+        "length": float(np.mean([r["length"] for r in rows])),
+        "sense": float(np.mean([r["sense"] for r in rows])),
+        "move": float(np.mean([r["move"] for r in rows])),
+    }
+
+
+def paired_difference(
+    a: Sequence[Mapping[str, Any]], b: Sequence[Mapping[str, Any]], rng: np.random.Generator
+) -> dict[str, float]:
+    """Mean of ``return(a) - return(b)`` per bank episode with its paired bootstrap interval.
+
+    Also the one-sided paired t-test p-value of "a's mean return exceeds b's".
+    """
+    from scipy.stats import ttest_rel
+
+    if [r["episode_seed"] for r in a] != [r["episode_seed"] for r in b]:
+        raise ValueError("paired comparisons need rows of the same bank, in the same order")
+    ra = np.array([r["return"] for r in a], dtype=np.float64)
+    rb = np.array([r["return"] for r in b], dtype=np.float64)
+    low, high = bootstrap_ci(ra - rb, rng)
+    # Identical returns are no evidence either way (and make the t statistic undefined).
+    p = 1.0 if np.all(ra == rb) else float(ttest_rel(ra, rb, alternative="greater").pvalue)
+    return {"difference": float((ra - rb).mean()), "ci_low": low, "ci_high": high, "p_greater": p}
