@@ -1,0 +1,162 @@
+"""Evaluating any predictor on a bank of seeded episodes: one path and one row format for all.
+
+A *predictor* is anything with Stable-Baselines3's ``predict(obs, state=None,
+episode_start=None, deterministic=True) -> (actions, state)`` taking a batch of observations:
+the thesis's learners, reference policies, SB3 models. `evaluate` plays episode ``j`` of the
+bank as an env reset with ``seed=seeds[j]`` (so every predictor faces the same worlds and the
+same fixed-sensor readings: common random numbers) and returns one row per episode.
+
+All episodes of a bank, and of several predictors with `evaluate_many`, run as one batch over
+the batched core: one ``core.step`` and one representation call per time step, and one
+``predict`` call per predictor on the observations of its episodes still running.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+
+from leak_env import core
+from leak_env.env import LeakDetectionEnv
+
+SENSE = 4
+REPORT = 5
+
+ROW_KEYS = (
+    "test_episode", "episode_seed", "return", "length", "outcome", "sense", "move", "distance",
+)
+"""Keys of an evaluation row, in order; ``distance`` is None where nothing was reported."""
+
+
+class Predictor(Protocol):
+    """SB3's predictor protocol, batched: (n, features) observations -> (n,) actions."""
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """Return the actions for ``observation`` and the (unused here) recurrent state."""
+        ...
+
+
+def _take(state: core.BatchState, index: np.ndarray) -> core.BatchState:
+    return core.BatchState(**{k: v[index] for k, v in vars(state).items()})
+
+
+def evaluate(
+    predictor: Predictor,
+    env_kwargs: Mapping[str, Any],
+    seeds: Sequence[int],
+    deterministic: bool = True,
+) -> list[dict[str, Any]]:
+    """Play one episode per seed with ``predictor``; return one row per episode, in seed order.
+
+    Args:
+        predictor: has ``predict(obs, state, episode_start, deterministic)``; it is called
+            with a (n, features) batch of the observations of the episodes still running,
+            in bank order. Recurrent state is not carried (``state=None`` every call).
+        env_kwargs: the arguments of `LeakDetectionEnv` (rows, cols, scenario,
+            representation, max_steps, ...); episodes end by a report or by the abort at
+            ``max_steps``.
+        seeds: the bank: episode ``j`` is the first episode of an env reset with ``seeds[j]``.
+        deterministic: passed to ``predict`` (greedy test episodes: True).
+
+    Returns:
+        Rows with the keys `ROW_KEYS`: ``test_episode`` (j), ``episode_seed``, ``return``
+        (undiscounted), ``length`` (actions), ``outcome`` ("correct", "wrong" or "abort"),
+        ``sense`` and ``move`` (action counts), ``distance`` (Manhattan distance between the
+        declared and the true leak cell, None on an abort).
+    """
+    return evaluate_many([predictor], env_kwargs, seeds, deterministic)[0]
+
+
+def evaluate_many(
+    predictors: Sequence[Predictor],
+    env_kwargs: Mapping[str, Any],
+    seeds: Sequence[int],
+    deterministic: bool = True,
+) -> list[list[dict[str, Any]]]:
+    """`evaluate` for several predictors on the same bank, in one batch.
+
+    Each predictor sees only its own episodes, in the same calls and order as alone, so its
+    rows (and any random stream it draws from) are those of ``evaluate(predictor, ...)``.
+
+    Returns:
+        One list of rows per predictor.
+    """
+    env = LeakDetectionEnv(**env_kwargs)
+    tables, representation = env.tables, env.representation
+    seeds = [int(s) for s in seeds]
+    n_pred, n_seeds = len(predictors), len(seeds)
+    batch = n_pred * n_seeds
+    if batch == 0:
+        return [[] for _ in predictors]
+    full = core.BatchState.empty(batch, tables.rows, tables.cols)
+    full.root_key[:] = np.tile([core.root_key(s) for s in seeds], n_pred)
+    core.reset(tables, full, np.ones(batch, np.bool_))
+
+    ret = np.zeros(batch)
+    length = np.zeros(batch, np.int64)
+    sense = np.zeros(batch, np.int64)
+    move = np.zeros(batch, np.int64)
+    outcome = np.zeros(batch, np.int8)
+    declared = np.full(batch, -1, np.int64)
+    leak = full.leak.copy()
+
+    # The running episodes live in a sub-batch (`ids` maps its rows to the full batch); finished
+    # ones are stepped with a harmless report until a quarter of the sub-batch has finished,
+    # then dropped: copying the state on every episode end would cost more than the steps.
+    ids = np.arange(batch)
+    state = full
+    running = np.ones(batch, np.bool_)
+    owner = ids // n_seeds
+    while ids.size:
+        obs = representation.observe(state)
+        actions = np.full(ids.size, REPORT, np.int64)
+        bounds = np.searchsorted(owner[ids], np.arange(n_pred + 1))
+        for p in range(n_pred):
+            lo, hi = bounds[p], bounds[p + 1]
+            mine = running[lo:hi]
+            if mine.any():
+                act, _ = predictors[p].predict(obs[lo:hi][mine], None, None, deterministic)
+                actions[lo:hi][mine] = np.asarray(act, dtype=np.int64).reshape(-1)
+        if actions.min() < 0 or actions.max() > REPORT:
+            raise ValueError("a predictor returned an action outside 0..5")
+        rewards = core.step(tables, state, actions)
+        live, act = ids[running], actions[running]
+        ret[live] += rewards[running]
+        length[live] += 1
+        sense[live] += act == SENSE
+        move[live] += act < SENSE
+        ended = running & (state.outcome != 0)
+        outcome[ids[ended]] = state.outcome[ended]
+        declared[ids[ended]] = state.declared[ended]
+        running &= ~ended
+        finished = ids.size - int(running.sum())
+        if finished and 4 * finished >= ids.size:
+            ids, state = ids[running], _take(state, running)
+            running = np.ones(ids.size, np.bool_)
+
+    dist = tables.dist
+    out: list[list[dict[str, Any]]] = []
+    for p in range(n_pred):
+        rows = []
+        for j, seed in enumerate(seeds):
+            i = p * n_seeds + j
+            rows.append({
+                "test_episode": j,
+                "episode_seed": seed,
+                "return": float(ret[i]),
+                "length": int(length[i]),
+                "outcome": core.OUTCOMES[int(outcome[i])],
+                "sense": int(sense[i]),
+                "move": int(move[i]),
+                "distance": None if declared[i] < 0 else int(dist[declared[i], leak[i]]),
+            })
+        out.append(rows)
+    return out

@@ -1,0 +1,226 @@
+"""Compiled per-step work of the learners, over a lane axis (one lane = one independent run).
+
+Explicit loops, one lane at a time, so a lane's arithmetic (summation order included) does not
+depend on how many lanes share the batch: batched runs reproduce sequential ones bit for bit.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+N_ACTIONS = 6
+REPORT = 5
+
+
+@nb.njit(cache=True, inline="always")
+def _greedy(q: np.ndarray, u: float) -> int:
+    """Argmax of one lane's q-values, ties broken uniformly by the uniform ``u`` in [0, 1)."""
+    top = q[0]
+    for a in range(1, N_ACTIONS):
+        if q[a] > top:
+            top = q[a]
+    ties = 0
+    for a in range(N_ACTIONS):
+        if q[a] == top:
+            ties += 1
+    pick = min(int(u * ties), ties - 1)
+    for a in range(N_ACTIONS):
+        if q[a] == top:
+            if pick == 0:
+                return a
+            pick -= 1
+    return N_ACTIONS - 1  # unreachable unless q holds NaN
+
+
+@nb.njit(cache=True)
+def select_actions(
+    q: np.ndarray, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, act: np.ndarray,
+    out: np.ndarray,
+) -> bool:
+    """Epsilon-greedy actions of the lanes in ``act``; the others get a (harmless) report.
+
+    Args:
+        q: (lanes, 6) q-values.
+        uniforms: (lanes, chunk, 3) each lane's pre-drawn uniforms; a lane that acts consumes
+            row ``cursor[i]``: [0] explore?, [1] the random action, [2] the greedy tie-break.
+        cursor: (lanes,) int64 next unused row per lane, advanced here.
+        epsilon: probability of a uniformly random action.
+        act: (lanes,) bool.
+        out: (lanes,) int64 actions, written.
+
+    Returns:
+        Whether some lane has used up its uniforms (they must be redrawn before the next call).
+    """
+    spent = False
+    for i in range(q.shape[0]):
+        if not act[i]:
+            out[i] = REPORT
+            continue
+        u = uniforms[i, cursor[i]]
+        cursor[i] += 1
+        spent |= cursor[i] == uniforms.shape[1]
+        if u[0] < epsilon:
+            out[i] = min(int(u[1] * N_ACTIONS), N_ACTIONS - 1)
+        else:
+            out[i] = _greedy(q[i], u[2])
+    return spent
+
+
+@nb.njit(cache=True)
+def linear_q(weights: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``Q(B, a) = theta_a . phi(B)`` (eq. 59's linear form): (lanes, 6, F), (lanes, F) -> (lanes, 6)."""
+    lanes, n_act, n_feat = weights.shape
+    out = np.zeros((lanes, n_act))
+    for i in range(lanes):
+        for a in range(n_act):
+            acc = 0.0
+            for f in range(n_feat):
+                acc += weights[i, a, f] * x[i, f]
+            out[i, a] = acc
+    return out
+
+
+@nb.njit(cache=True)
+def linear_td(
+    weights: np.ndarray, x: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+    terminal: np.ndarray, x_next: np.ndarray, learn: np.ndarray, gamma: float, alpha: float,
+) -> None:
+    """Semi-gradient Q-learning step (eqs. 29, 30, 59) of the lanes in ``learn``, in place.
+
+    ``theta_a += alpha * (v - theta_a . phi(B)) * phi(B)`` for the taken action ``a`` only, with
+    ``v = r`` on a terminal step (report or abort) and ``r + gamma * max_a' Q(B', a')`` otherwise.
+    """
+    lanes, n_act, n_feat = weights.shape
+    for i in range(lanes):
+        if not learn[i]:
+            continue
+        a = actions[i]
+        q_sa = 0.0
+        for f in range(n_feat):
+            q_sa += weights[i, a, f] * x[i, f]
+        target = rewards[i]
+        if not terminal[i]:
+            best = -np.inf
+            for b in range(n_act):
+                acc = 0.0
+                for f in range(n_feat):
+                    acc += weights[i, b, f] * x_next[i, f]
+                best = max(best, acc)
+            target += gamma * best
+        step = alpha * (target - q_sa)
+        for f in range(n_feat):
+            weights[i, a, f] += step * x[i, f]
+
+
+@nb.njit(cache=True)
+def tabular_td(
+    values: np.ndarray, row: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+    terminal: np.ndarray, row_next: np.ndarray, learn: np.ndarray, gamma: float, alpha: float,
+) -> None:
+    """Q-learning (eq. 25) on table rows: ``Q(s,a) += alpha * (v - Q(s,a))``, in place.
+
+    ``v = r`` on a terminal step, else ``r + gamma * max_a' Q(s', a')``; ``values`` is the
+    (rows, 6) store, ``row``/``row_next`` (lanes,) the rows of s and s'.
+    """
+    for i in range(row.shape[0]):
+        if not learn[i]:
+            continue
+        s, a = row[i], actions[i]
+        target = rewards[i]
+        if not terminal[i]:
+            best = values[row_next[i], 0]
+            for b in range(1, values.shape[1]):
+                best = max(best, values[row_next[i], b])
+            target += gamma * best
+        values[s, a] += alpha * (target - values[s, a])
+
+
+@nb.njit(cache=True, inline="always")
+def _entropy(p: float) -> float:
+    # Same expression as leak_env.representations.binary_entropy (bits, H(0) = H(1) = 0).
+    if p <= 0.0 or p >= 1.0:
+        return 0.0
+    return -(p * np.log2(p) + (1.0 - p) * np.log2(1.0 - p))
+
+
+@nb.njit(cache=True)
+def features(
+    belief: np.ndarray, pos: np.ndarray, cols: int, onehot: np.ndarray, n_onehot: int,
+    gather: np.ndarray, suburbs: np.ndarray, use_entropy: bool, out: np.ndarray,
+) -> None:
+    """A continuous representation from its tables (see `thesis_agents.features`), into ``out``.
+
+    Feature vector of a lane with the helicopter in flat cell ``h``: a one-hot of
+    ``onehot[h]`` (``n_onehot`` wide), then the per-cell values ``g`` (entropy or belief) of the
+    cells ``gather[h]`` (index ``cells`` reads 0), then the averages ``suburbs[h] @ g``; every
+    value rounded to float32 as the env's observations are.
+    """
+    lanes, cells = belief.shape
+    n_gather, n_sub = gather.shape[1], suburbs.shape[1]
+    g = np.zeros(cells + 1)
+    for i in range(lanes):
+        h = pos[i, 0] * cols + pos[i, 1]
+        for c in range(cells):
+            g[c] = _entropy(belief[i, c]) if use_entropy else belief[i, c]
+        out[i, :] = 0.0
+        out[i, onehot[h]] = 1.0
+        for k in range(n_gather):
+            out[i, n_onehot + k] = np.float32(g[gather[h, k]])
+        for s in range(n_sub):
+            acc = 0.0
+            for c in range(cells):
+                acc += suburbs[h, s, c] * g[c]
+            out[i, n_onehot + n_gather + s] = np.float32(acc)
+
+
+@nb.njit(cache=True)
+def episode_ends(
+    rewards: np.ndarray, outcome: np.ndarray, act: np.ndarray, episodes: int, ep_return: np.ndarray,
+    ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray, steps: np.ndarray,
+    outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray, next_act: np.ndarray,
+) -> tuple[int, int]:
+    """Book-keeping after a step of the lanes in ``act``; returns (lanes to reset, lanes acting next).
+
+    A lane whose episode ended is restarted while it has learning episodes left in the block
+    (``played < episodes``), else it stops acting (waits for the other lanes). ``outcomes``
+    (lanes, 4) counts the ended episodes by outcome code.
+    """
+    n_restart, n_next = 0, 0
+    for i in range(act.shape[0]):
+        terminal[i] = outcome[i] != 0
+        restart[i] = False
+        next_act[i] = act[i]
+        if not act[i]:
+            continue
+        ep_return[i] += rewards[i]
+        ep_length[i] += 1
+        if terminal[i]:
+            ret_sum[i] += ep_return[i]
+            steps[i] += ep_length[i]
+            ep_return[i], ep_length[i] = 0.0, 0
+            outcomes[i, outcome[i]] += 1
+            played[i] += 1
+            if played[i] < episodes:
+                restart[i] = True
+                n_restart += 1
+            else:
+                next_act[i] = False
+        if next_act[i]:
+            n_next += 1
+    return n_restart, n_next
+
+
+@nb.njit(cache=True)
+def linear_lockstep(
+    weights: np.ndarray, x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+    terminal: np.ndarray, act: np.ndarray, next_act: np.ndarray, belief: np.ndarray, pos: np.ndarray,
+    cols: int, onehot: np.ndarray, n_onehot: int, gather: np.ndarray, suburbs: np.ndarray,
+    use_entropy: bool, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float,
+    alpha: float,
+) -> bool:
+    """After a step: next features, the TD update of ``act`` lanes, next actions of ``next_act``
+    lanes; returns `select_actions`'s flag."""
+    features(belief, pos, cols, onehot, n_onehot, gather, suburbs, use_entropy, x_next)
+    linear_td(weights, x, actions, rewards, terminal, x_next, act, gamma, alpha)
+    return select_actions(linear_q(weights, x_next), uniforms, cursor, epsilon, next_act, actions)

@@ -1,0 +1,287 @@
+"""The thesis's protocol (Section 7): learning blocks alternating with greedy test blocks.
+
+`run_lanes` runs R independent learners (one per run seed) in lock-step lanes over the batched
+core: per time step, one ``core.step`` for all lanes and, for the linear learner, two compiled
+calls (book-keeping; features, TD update and next actions, see `thesis_agents.features`); the
+tabular learner reads the env's ``bins_k`` representation and its dicts instead.
+
+Design: a lane that has played its block's learning episodes waits (it is masked: it takes a
+harmless report on its finished episode and learns nothing) until every lane has; then all
+lanes take their test block together in one `leak_env.evaluation.evaluate_many` batch. A
+lane's random streams, arithmetic and test episodes do not depend on the other lanes, so its
+rows equal those of ``run(config, env_kwargs, seed)`` alone, except for ``wall_s``.
+
+Random streams of run seed ``s``: ``SeedSequence(s).spawn(3)`` gives the root key of the
+learning episodes (episode ``e`` of the run is episode ``e`` of that key), the exploration
+generator and the test tie-break generator. Test episode ``j`` of every block is an env
+reset with seed ``protocol.test_seeds()[j]``, the same for every agent and run.
+
+Learning episodes use the same env as test episodes, so they too end by the abort at
+``max_steps`` (a terminal step: no bootstrapping through it, SPEC.md section 5). With
+``epsilon = 0.05`` a random report comes every ~120 steps, so learning episodes almost never
+reach ``max_steps = 1000`` and the abort penalty is almost never seen while learning.
+
+Nothing here writes files: the generators yield rows (dicts), the study layer stores them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any
+
+import numba
+import numpy as np
+from gymnasium import spaces
+
+from leak_env import core
+from leak_env.env import LeakDetectionEnv
+from leak_env.evaluation import evaluate_many
+from thesis_agents import _kernels
+from thesis_agents.config import SET_A, AgentConfig, Protocol
+from thesis_agents.features import FeatureTables, feature_tables
+from thesis_agents.linear import LinearQ
+from thesis_agents.policy import LaneUniforms
+from thesis_agents.tabular import TabularQ
+
+ValueFunction = LinearQ | TabularQ
+
+
+def lane_streams(seed: int) -> tuple[np.uint64, np.random.Generator, np.random.Generator]:
+    """Run seed -> (learning root key, exploration generator, test tie-break generator)."""
+    env_seq, explore_seq, test_seq = np.random.SeedSequence(seed).spawn(3)
+    root = env_seq.generate_state(1, dtype=np.uint64)[0]
+    return root, np.random.default_rng(explore_seq), np.random.default_rng(test_seq)
+
+
+def make_values(config: AgentConfig, env: LeakDetectionEnv, lanes: int) -> ValueFunction:
+    """The learner of ``config`` for the env's representation, with ``lanes`` lanes."""
+    rep = env.representation
+    discrete = isinstance(rep.space, spaces.MultiDiscrete)
+    if config.learner == "tabular":
+        if not discrete:
+            raise ValueError(f"the tabular learner needs a bins_<k> representation; got {rep.name!r}")
+        return TabularQ(lanes, config, rep.name)
+    if discrete:
+        raise ValueError(f"the linear learner needs a continuous representation; got {rep.name!r}")
+    return LinearQ(rep.size, lanes, config, rep.name)
+
+
+def learn_block(
+    env: LeakDetectionEnv,
+    values: ValueFunction,
+    state: core.BatchState,
+    explore: LaneUniforms,
+    episodes: int,
+) -> Books:
+    """Play ``episodes`` epsilon-greedy learning episodes in every lane, learning from each step.
+
+    The linear learner on a continuous representation takes the compiled path
+    (`linear_block`); the others read the env's representation each step.
+
+    Returns:
+        The block's per-lane book-keeping: returns, env-steps, outcomes.
+    """
+    lanes = state.t.shape[0]
+    if episodes == 0:
+        return Books(lanes)
+    if isinstance(values, LinearQ):
+        tables = feature_tables(env.representation, env.rows, env.cols)
+        if tables is not None:
+            return linear_block(env, values, tables, state, explore, episodes)
+    return generic_block(env, values, state, explore, episodes)
+
+
+def generic_block(
+    env: LeakDetectionEnv, values: ValueFunction, state: core.BatchState, explore: LaneUniforms,
+    episodes: int,
+) -> Books:
+    """`learn_block` through the env's representation and the learner's own methods."""
+    tables, rep, epsilon = env.tables, env.representation, values.config.epsilon
+    lanes = state.t.shape[0]
+    books = Books(lanes)
+    act = np.ones(lanes, np.bool_)
+    core.reset(tables, state, act)
+    x = values.encode(rep.observe(state), act)
+    actions = np.empty(lanes, np.int64)
+    explore.select(values.q_values(x), epsilon, act, actions)
+    while True:
+        rewards = core.step(tables, state, actions)
+        n_restart, n_next = books.after_step(rewards, state, act, episodes)
+        if n_restart:
+            core.reset(tables, state, books.restart)
+        # Terminal lanes bootstrap from nothing, so a restarted lane's new first state can
+        # share this representation call with the others' next states.
+        x_next = values.encode(rep.observe(state), books.next_act)
+        values.td_update(x, actions, rewards, books.terminal, x_next, act)
+        if not n_next:
+            return books
+        explore.select(values.q_values(x_next), epsilon, books.next_act, actions)
+        x, act = x_next, books.next_act.copy()
+
+
+def linear_block(
+    env: LeakDetectionEnv, values: LinearQ, feats: FeatureTables, state: core.BatchState,
+    explore: LaneUniforms, episodes: int,
+) -> Books:
+    """`learn_block` for the linear learner, one compiled call per time step.
+
+    Features, TD update and action choice of all lanes happen in `_kernels.linear_lockstep`,
+    with the same arithmetic as `generic_block` (tested).
+    """
+    tables, cfg = env.tables, values.config
+    lanes = state.t.shape[0]
+    books = Books(lanes)
+    act = np.ones(lanes, np.bool_)
+    core.reset(tables, state, act)
+    x, x_next = np.empty((lanes, feats.size)), np.empty((lanes, feats.size))
+    _kernels.features(state.belief, state.pos, *feats[:-1], x)
+    actions = np.empty(lanes, np.int64)
+    explore.select(values.q_values(x), cfg.epsilon, act, actions)
+    while True:
+        rewards = core.step(tables, state, actions)
+        n_restart, n_next = books.after_step(rewards, state, act, episodes)
+        if n_restart:
+            core.reset(tables, state, books.restart)
+        spent = _kernels.linear_lockstep(
+            values.weights, x, x_next, actions, rewards, books.terminal, act, books.next_act,
+            state.belief, state.pos, *feats[:-1], explore.uniforms, explore.cursor,
+            cfg.epsilon, cfg.gamma, cfg.alpha,
+        )
+        if spent:
+            explore.refill()
+        if not n_next:
+            return books
+        x, x_next = x_next, x
+        act, books.next_act = books.next_act, act
+
+
+class Books:
+    """Per-lane episode book-keeping of a learning block (see `_kernels.episode_ends`)."""
+
+    def __init__(self, lanes: int) -> None:
+        self.ep_return, self.ret_sum = np.zeros(lanes), np.zeros(lanes)  # (lanes,)
+        self.ep_length, self.steps = np.zeros(lanes, np.int64), np.zeros(lanes, np.int64)
+        self.played = np.zeros(lanes, np.int64)  # (lanes,) episodes finished in this block
+        self.outcomes = np.zeros((lanes, 4), np.int64)  # (lanes, 4) of them by core.OUTCOMES code
+        self.terminal = np.zeros(lanes, np.bool_)  # (lanes,) the last step ended the episode
+        self.restart = np.zeros(lanes, np.bool_)  # (lanes,) reset before the next step
+        self.next_act = np.zeros(lanes, np.bool_)  # (lanes,) lanes that take the next step
+
+    def after_step(
+        self, rewards: np.ndarray, state: core.BatchState, act: np.ndarray, episodes: int
+    ) -> tuple[int, int]:
+        """Account for one step; returns (lanes to reset, lanes acting next)."""
+        return _kernels.episode_ends(
+            rewards, state.outcome, act, episodes, self.ep_return, self.ep_length, self.played,
+            self.ret_sum, self.steps, self.outcomes, self.terminal, self.restart, self.next_act,
+        )
+
+
+def run_lanes(
+    config: AgentConfig,
+    env_kwargs: Mapping[str, Any],
+    seeds: Sequence[int],
+    protocol: Protocol = SET_A,
+    threads: int = 1,
+    after_block: Callable[[int, list[Any]], None] | None = None,
+) -> Iterator[dict[str, Any]]:
+    """Run one thesis run per seed, batched in lanes; yield its rows as they are produced.
+
+    Args:
+        config: the learner and its hyper-parameters.
+        env_kwargs: `LeakDetectionEnv` arguments (rows, cols, scenario, representation,
+            max_steps, ...), for learning and test episodes alike.
+        seeds: the run seeds, one lane each.
+        protocol: block sizes and the test bank.
+        threads: numba threads of the env kernels during learning and test blocks
+            (restored after each). 1 by default: a lock-step batch of a few lanes gains little from
+            threads, and on a busy 2-core machine a parallel kernel waits for a descheduled
+            worker (measured: 1 ms instead of 8 us per step of a 2x2 batch).
+        after_block: called as ``after_block(block, agents)`` after each learning block,
+            before its test block, with one predictor per lane (e.g. to ``save`` them); the
+            agents read the learners' live values.
+
+    Yields:
+        After each learning block, one ``kind="learning"`` row per lane (``episodes``,
+        ``steps``, ``mean_return``, and ``correct``/``wrong``/``aborted`` episode counts of
+        the block, ``wall_s`` of the whole batch's block, ``table_entries`` or
+        ``weight_norm``), then ``kind="test"`` rows, one per lane and test episode (the
+        `leak_env.evaluation.ROW_KEYS`). Every row carries ``agent``,
+        ``representation``, ``rows``, ``cols``, ``scenario``, ``gamma``, ``run_seed``,
+        ``block`` (1-based; 0 for ``test_at_start``), ``learning_episodes`` and
+        ``learning_steps`` (totals so far).
+    """
+    env = LeakDetectionEnv(**env_kwargs)
+    seeds = [int(s) for s in seeds]
+    lanes = len(seeds)
+    values = make_values(config, env, lanes)
+    streams = [lane_streams(s) for s in seeds]
+    state = core.BatchState.empty(lanes, env.rows, env.cols)
+    state.root_key[:] = [root for root, _, _ in streams]
+    explore = LaneUniforms([rng for _, rng, _ in streams])
+    agents = [values.agent(i, test_rng) for i, (_, _, test_rng) in enumerate(streams)]
+    test_seeds = protocol.test_seeds()
+    common = {
+        "agent": config.learner, "representation": env.representation.name, "rows": env.rows,
+        "cols": env.cols, "scenario": env.params.dpn.name, "gamma": config.gamma,
+    }
+    total_eps, total_steps = np.zeros(lanes, np.int64), np.zeros(lanes, np.int64)
+
+    def lane_info(i: int, block: int) -> dict[str, Any]:
+        return {
+            **common, "run_seed": seeds[i], "block": block,
+            "learning_episodes": int(total_eps[i]), "learning_steps": int(total_steps[i]),
+        }
+
+    def test_rows(block: int) -> Iterator[dict[str, Any]]:
+        if not test_seeds:
+            return
+        with _numba_threads(threads):
+            results = evaluate_many(agents, env_kwargs, test_seeds)
+        for i, rows in enumerate(results):
+            info = lane_info(i, block)
+            for row in rows:
+                yield {"kind": "test", **info, **row}
+
+    if protocol.test_at_start:
+        yield from test_rows(0)
+    size_key = "table_entries" if isinstance(values, TabularQ) else "weight_norm"
+    for block, episodes in enumerate(protocol.blocks, start=1):
+        start = time.perf_counter()
+        with _numba_threads(threads):
+            books = learn_block(env, values, state, explore, episodes)
+        wall = time.perf_counter() - start
+        total_eps += episodes
+        total_steps += books.steps
+        size = values.size()
+        for i in range(lanes):
+            correct, wrong, aborted = books.outcomes[i, 1:].tolist()
+            yield {
+                "kind": "learning", **lane_info(i, block), "episodes": episodes,
+                "steps": int(books.steps[i]), "mean_return": float(books.ret_sum[i] / episodes),
+                "correct": correct, "wrong": wrong, "aborted": aborted, "wall_s": wall,
+                size_key: size[i].item(),
+            }
+        if after_block is not None:
+            after_block(block, agents)
+        yield from test_rows(block)
+
+
+def run(
+    config: AgentConfig, env_kwargs: Mapping[str, Any], seed: int, protocol: Protocol = SET_A,
+    threads: int = 1,
+) -> Iterator[dict[str, Any]]:
+    """One thesis run: `run_lanes` with a single lane."""
+    return run_lanes(config, env_kwargs, [seed], protocol, threads)
+
+
+@contextlib.contextmanager
+def _numba_threads(threads: int) -> Iterator[None]:
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
