@@ -7,8 +7,6 @@ measures and tunes them. This module imports no torch or Stable-Baselines3.
 
 from baselines.ceiling import ceiling_return, exact_information_ceiling, information_ceiling
 from baselines.reference import (
-    TEST_BANK_START,
-    TUNING_BANK_START,
     CentreConfig,
     CentreThenSense,
     RandomPolicy,
@@ -22,6 +20,7 @@ from baselines.reference import (
 )
 from baselines.reference_infotaxis import BeliefLookahead, Infotaxis, InfotaxisConfig
 from baselines.reference_stats import POLICY_NAMES, make_policy
+from leak_env.evaluation import TEST_BANK_START, TUNING_BANK_START
 
 __all__ = [
     "POLICY_NAMES",

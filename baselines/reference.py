@@ -8,7 +8,7 @@ step count, so "wait k steps" is "sense in place k times" (the MEMS counts count
 "stops improving" is "the argmax cell's MEMS evidence is saturated" (see `SeekAndSense`).
 
 Tuned defaults come from ``python -m baselines.reference_eval tune`` on the tuning bank
-(seeds ``TUNING_BANK_START + i``), disjoint from the test bank (seeds ``0..n-1``); see
+(seeds ``TUNING_BANK_START + i``), disjoint from the shared test bank (`leak_env.evaluation.TEST_BANK_START`); see
 `baselines.reference_eval`.
 """
 
@@ -23,12 +23,6 @@ from leak_env.core import check_grid, distance_matrix
 from leak_env.model import ModelParams
 
 NORTH, SOUTH, EAST, WEST, SENSE, REPORT = range(6)
-
-TEST_BANK_START = 0
-"""Seed of test episode 0 of the reference policies' measurements (episode ``j``: seed ``j``)."""
-TUNING_BANK_START = 2_000_000
-"""Seed of tuning episode 0. Not ``10**6``: that is `thesis_agents`' test bank, and tuning on it
-would bias any later comparison of reference policies with the learners there."""
 
 
 class BeliefView(NamedTuple):

@@ -6,7 +6,7 @@ Examples::
     python -m baselines.reference_eval tune --shapes 3x3 5x5 --bank 1000 --policies seek
     python -m baselines.reference_eval ceiling --rows 10 --cols 10 --samples 100000
 
-``measure`` plays every policy on the test bank (seeds ``0..bank-1``), prints mean return and
+``measure`` plays every policy on the test bank (seeds ``TEST_BANK_START + j``), prints mean return and
 correct-report rate with 95% bootstrap intervals next to the information ceiling, and the
 paired bootstrap interval of the best policy's lead over the next. ``tune`` grid-searches a
 policy's parameters on the tuning bank (seeds ``TUNING_BANK_START + i``, disjoint from the
@@ -30,9 +30,8 @@ from typing import Any
 import numpy as np
 
 from baselines.ceiling import ceiling_return, exact_information_ceiling, information_ceiling
-from baselines.reference import TEST_BANK_START, TUNING_BANK_START
 from baselines.reference_stats import POLICY_NAMES, env_params, make_policy, paired_difference, summarise
-from leak_env.evaluation import evaluate_many
+from leak_env.evaluation import TEST_BANK_START, TUNING_BANK_START, evaluate_many
 
 TUNING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
     "wait": {"senses": (0, 5, 10, 20, 40, 80, 160)},

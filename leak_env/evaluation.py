@@ -24,6 +24,12 @@ from leak_env.env import LeakDetectionEnv
 SENSE = 4
 REPORT = 5
 
+TEST_BANK_START = 1_000_000
+"""Seed of test episode 0 of the project's shared test bank: test episode ``j`` is an env reset
+with seed ``TEST_BANK_START + j``. Learners' learning seeds stay below it."""
+TUNING_BANK_START = 2_000_000
+"""Seed of tuning episode 0: tuning (thresholds, Optuna) never sees the test bank."""
+
 ROW_KEYS = (
     "test_episode", "episode_seed", "return", "length", "outcome", "sense", "move", "distance",
 )

@@ -11,15 +11,14 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+from leak_env.evaluation import TEST_BANK_START
+
 LEARNERS = ("linear", "tabular")
+# Test episode j is an env reset with seed TEST_BANK_START + j. Learning streams are spawned
+# children of SeedSequence(run_seed) (non-empty spawn key), so they never share a test
+# seed's stream.
 
-TEST_BANK_START = 1_000_000
-"""Seed of test episode 0; test episode ``j`` is an env reset with seed ``TEST_BANK_START + j``.
 
-Learning streams are spawned children of ``SeedSequence(run_seed)`` (non-empty spawn key)
-while a test episode's key comes from ``SeedSequence(seed)`` itself, so the two never share
-a SeedSequence, whatever the run seeds.
-"""
 
 
 def _check_fraction(name: str, value: float, low_open: bool) -> float:
