@@ -26,17 +26,15 @@ def _label(frame: pd.DataFrame) -> pd.Series:
     return frame["agent"] + rep.map(lambda r: f" {r}" if r else "") + gamma
 
 
-def learning_curves(tests: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axes:
+def learning_curves(curves: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axes:
     """Test return vs learning episodes (thesis Figs. 21-30): mean over runs, 95% band.
 
-    ``tests`` holds test-episode rows of one setting; each run's block mean is one sample.
+    ``curves`` holds one setting's rows of ``curves.csv``: one test-block mean per run.
     """
     ax = ax or plt.gca()
-    learners = tests[tests["learning_episodes"].notna()].copy()
-    blocks = (learners.assign(curve=_label(learners))
-              .groupby(["curve", "run_seed", "learning_episodes"], as_index=False)["return"].mean())
-    sns.lineplot(data=blocks, x="learning_episodes", y="return", hue="curve", errorbar=("ci", 95),
-                 n_boot=1000, seed=0, marker="o", ax=ax)
+    learners = curves[curves["learning_episodes"].fillna(0) > 0]
+    sns.lineplot(data=learners.assign(curve=_label(learners)), x="learning_episodes", y="mean_return",
+                 hue="curve", errorbar=("ci", 95), n_boot=1000, seed=0, marker="o", ax=ax)
     ax.set_xlabel("learning episodes")
     ax.set_ylabel("mean test return")
     return ax
@@ -100,11 +98,11 @@ def draw_study(folder: Path) -> list[Path]:
     folder = Path(folder)
     out_dir = folder / "figures"
     out_dir.mkdir(exist_ok=True)
-    tests = pd.read_csv(folder / "tests.csv")
+    curves = pd.read_csv(folder / "curves.csv")
     summary = pd.read_csv(folder / "summary.csv")
     paths = []
     sns.set_theme(style="whitegrid")
-    for (rows, cols, scenario), group in tests.groupby(["rows", "cols", "scenario"]):
+    for (rows, cols, scenario), group in curves.groupby(["rows", "cols", "scenario"]):
         if group["learning_episodes"].fillna(0).max() <= 0:
             continue
         fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -115,8 +113,8 @@ def draw_study(folder: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(7, 4.5))
         normalised_scores(summary, by, ax)
         paths.append(_save(fig, out_dir / f"normalised_by_{'grid' if by == 'rows' else by}.png"))
-    rows, cols = int(tests["rows"].iloc[0]), int(tests["cols"].iloc[0])
-    image, title = _episode_frame(rows, cols, str(tests["scenario"].iloc[0]))
+    rows, cols = int(summary["rows"].iloc[0]), int(summary["cols"].iloc[0])
+    image, title = _episode_frame(rows, cols, str(summary["scenario"].iloc[0]))
     fig, ax = plt.subplots(figsize=(4, 4))
     episode_picture(image, title, ax)
     paths.append(_save(fig, out_dir / "episode.png"))

@@ -1,10 +1,14 @@
 """Summaries of a study's ``tests.csv``: per-setting intervals, normalised scores, pairings.
 
-Writes ``summary.csv`` (per agent x setting, last test block: mean return, chance of a correct
-report, abort rate, mean length, normalised score, each with a 95% bootstrap interval over
-runs, or over test episodes where a setting has a single run), ``paired.csv`` (differences
-between agents on the shared bank) and ``aggregate.csv`` (IQM of normalised scores across
-settings with stratified-bootstrap intervals, and probabilities of improvement).
+Writes, next to it:
+
+- ``curves.csv``: per run and test block, the learning curves;
+- ``summary.csv``: per agent x setting, last test block: mean return, chance of a correct
+  report, abort rate, mean length and normalised score, each with a 95% bootstrap interval
+  over runs (over test episodes where a setting has a single run);
+- ``paired.csv``: differences between agents on the shared bank;
+- ``aggregate.csv``: IQM of normalised scores across settings with stratified-bootstrap
+  intervals, and probabilities of improvement.
 """
 
 from __future__ import annotations
@@ -39,12 +43,35 @@ def report_at_once_return(rows: int, cols: int) -> float:
     return -1000.0 * (1.0 - 1.0 / (rows * cols))
 
 
-def load_tests(folder: Path) -> pd.DataFrame:
-    """The last test block of every run, with ``gamma`` "na" for reference policies."""
+def load_all_tests(folder: Path) -> pd.DataFrame:
+    """Every test-episode row, with ``gamma`` "na" for reference policies."""
     frame = pd.read_csv(folder / "tests.csv", keep_default_na=False, na_values=[""])
     frame["gamma"] = frame["gamma"].map(lambda g: "na" if pd.isna(g) else f"{float(g):g}")
+    return frame
+
+
+def last_block(frame: pd.DataFrame) -> pd.DataFrame:
+    """The last test block of every run."""
     last = frame.groupby(AGENT + SETTING + ["run_seed"])["block"].transform("max")
     return frame[frame["block"] == last].copy()
+
+
+def curves_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per run and test block: mean return, correct and abort rates, mean length.
+
+    These are the learning curves, small enough to commit where the per-episode ``tests.csv``
+    is not.
+    """
+    keys = AGENT + SETTING + ["run_seed", "block", "learning_episodes", "learning_steps"]
+    return frame.groupby(keys, sort=True).agg(
+        mean_return=("return", "mean"),
+        correct_rate=("outcome", lambda s: float((s == "correct").mean())),
+        abort_rate=("outcome", lambda s: float((s == "abort").mean())),
+        mean_length=("length", "mean"),
+        mean_sense=("sense", "mean"),
+        mean_move=("move", "mean"),
+        episodes=("return", "size"),
+    ).reset_index()
 
 
 def per_run(tests: pd.DataFrame) -> pd.DataFrame:
@@ -135,8 +162,9 @@ def aggregate_table(runs: pd.DataFrame) -> pd.DataFrame:
 
 def summarise(folder: Path) -> None:
     """Write ``summary.csv``, ``paired.csv`` and ``aggregate.csv`` of a finished study."""
-    tests = load_tests(folder)
+    every = load_all_tests(folder)
+    tests = last_block(every)
     runs = per_run(tests)
     for name, table in (("summary", summary_table(tests, runs)), ("paired", paired_table(tests)),
-                        ("aggregate", aggregate_table(runs))):
+                        ("aggregate", aggregate_table(runs)), ("curves", curves_table(every))):
         atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))

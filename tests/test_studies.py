@@ -103,7 +103,7 @@ def test_smoke_twice_gives_identical_csvs(tmp_path):
         assert done.returncode == 0, done.stderr
     a, b = tmp_path / "a" / "smoke", tmp_path / "b" / "smoke"
     names = sorted(p.name for p in a.glob("*.csv"))
-    assert names == ["aggregate.csv", "learning.csv", "paired.csv", "summary.csv", "tests.csv"]
+    assert names == ["aggregate.csv", "curves.csv", "learning.csv", "paired.csv", "summary.csv", "tests.csv"]
     for name in names:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     assert len(list((a / "figures").glob("*.png"))) >= 4
@@ -150,13 +150,13 @@ def test_figure_functions_draw_on_a_tiny_frame():
 
     from studies.figures import learning_curves, normalised_scores
 
-    tests = pd.DataFrame({
-        "agent": ["linear_q"] * 8, "representation": ["ego_0"] * 8, "gamma": [1.0] * 8,
-        "run_seed": [0, 0, 1, 1] * 2, "learning_episodes": [100] * 4 + [200] * 4,
-        "return": [-900.0, -800, -950, -700, -600, -650, -700, -500],
+    curves = pd.DataFrame({
+        "agent": ["linear_q"] * 4, "representation": ["ego_0"] * 4, "gamma": [1.0] * 4,
+        "run_seed": [0, 1] * 2, "learning_episodes": [100, 100, 200, 200],
+        "mean_return": [-900.0, -800, -600, -650],
     })
     fig, ax = plt.subplots()
-    assert learning_curves(tests, ax) is ax
+    assert learning_curves(curves, ax) is ax
     assert len(ax.lines) >= 1 and ax.get_xlabel() == "learning episodes"
     summary = pd.DataFrame({
         "agent": ["a", "b"], "representation": ["ego_0", "belief_state"], "gamma": [1.0, "na"],
