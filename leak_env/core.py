@@ -17,6 +17,8 @@ from leak_env import kernels
 from leak_env.model import READINGS_PER_STEP, SENSORS, ModelParams, SensorModel, resolve_scenario
 
 OUTCOMES = ("running", "correct", "wrong", "abort")
+LLR_TABLE_LIMIT = 20_000
+"""Largest ``|k_true - k_false|`` tabulated; larger differences are computed on the fly."""
 """Names of the outcome codes stored in `BatchState.outcome`."""
 
 
@@ -70,6 +72,7 @@ class Tables(NamedTuple):
     nature_latent: np.ndarray  # (2,) P(X=T | Gas=T), P(X=T | Gas=F)
     nature_cdf: np.ndarray  # (3, 2, 6) CDF of true readings per step, by sensor and latent
     sensor_params: np.ndarray  # (3, 9) DPN model, see kernels.sensor_llr
+    llr_lookup: np.ndarray  # (3, 2L+1) kernels.llr_table of sensor_params
     q: np.ndarray  # (distances,) p * rho**d
     log_q: np.ndarray  # (distances,)
     log_1mq: np.ndarray  # (distances,)
@@ -86,13 +89,15 @@ def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
     cdf[:, :, 5] = 1.0
     n_dist = rows + cols - 1
     q, log_q, log_1mq = contamination_tables(params.p, params.rho, n_dist)
+    dpn = sensor_params(params.dpn)
     rewards = np.array(
         [params.step_reward, params.wrong_report_reward, params.correct_report_reward,
          params.abort_reward]
     )
     return Tables(
         rows, cols, params.max_steps, params.p, params.rho, rewards, np.array(params.nature.latent), cdf,
-        sensor_params(params.dpn), q, log_q, log_1mq, distance_matrix(rows, cols),
+        dpn, kernels.llr_table(dpn, min(5 * params.max_steps, LLR_TABLE_LIMIT)), q, log_q, log_1mq,
+        distance_matrix(rows, cols),
     )
 
 
@@ -160,7 +165,7 @@ def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
         actions, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts,
         state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
         tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-        tables.sensor_params, tables.q, tables.log_q, tables.log_1mq, tables.dist,
+        tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.dist,
     )
     return rewards
 

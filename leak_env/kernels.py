@@ -99,6 +99,30 @@ def sensor_llr(k_true: float, k_false: float, sp: np.ndarray) -> float:
 
 
 @nb.njit(cache=True)
+def llr_table(sensor_params: np.ndarray, length: int) -> np.ndarray:
+    """`sensor_llr` tabulated on ``n = k_true - k_false`` in ``-length..length``, per sensor.
+
+    Valid for a sensor whose CPT is symmetric (``P(S=T|j=1) = 1 - P(S=T|j=0)``, so the
+    log-ratio of a false reading is minus that of a true one): then the readings enter only
+    through ``n``. Every scenario's sensors are symmetric; `step_batch` checks before use.
+    """
+    out = np.empty((3, 2 * length + 1))
+    for s in range(3):
+        for n in range(-length, length + 1):
+            out[s, n + length] = sensor_llr(max(n, 0), max(-n, 0), sensor_params[s])
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _cell_llr(k_true: int, k_false: int, s: int, sensor_params: np.ndarray, table: np.ndarray) -> float:
+    half = (table.shape[1] - 1) // 2
+    n = k_true - k_false
+    if sensor_params[s, 0] == -sensor_params[s, 1] and -half <= n <= half:
+        return table[s, n + half]
+    return sensor_llr(k_true, k_false, sensor_params[s])
+
+
+@nb.njit(cache=True)
 def logit_soft_evidence(counts: np.ndarray, sensor_params: np.ndarray) -> np.ndarray:
     """``logit P(Gas_c | readings_c)`` with a uniform Gas prior (eq. 43).
 
@@ -307,6 +331,7 @@ def step_batch(
     reward_table: np.ndarray,
     nature_cdf: np.ndarray,
     sensor_params: np.ndarray,
+    llr_lookup: np.ndarray,
     q: np.ndarray,
     log_q: np.ndarray,
     log_1mq: np.ndarray,
@@ -319,6 +344,7 @@ def step_batch(
         reward_table: (step, wrong, correct, abort) rewards.
         nature_cdf: (3, 2, 6) per sensor and latent (T, F), the CDF of the number of true
             readings in one step (Binomial(5), Binomial(3), Binomial(1)), padded with 1.
+        llr_lookup: (3, 2L+1) `llr_table` of the DPN model: no exp or log per reading.
         Other arrays: see `leak_env.core.BatchState` and `leak_env.core.Tables`.
     """
     batch = actions.shape[0]
@@ -366,14 +392,14 @@ def step_batch(
                 k = _binomial(uniform(fixed, (step * cells + c) * 2 + s), nature_cdf[s, lat])
                 counts[b, s, 0, c] += k
                 counts[b, s, 1, c] += (5 if s == 0 else 3) - k
-                llr[b, s, c] = sensor_llr(counts[b, s, 0, c], counts[b, s, 1, c], sensor_params[s])
+                llr[b, s, c] = _cell_llr(counts[b, s, 0, c], counts[b, s, 1, c], s, sensor_params, llr_lookup)
         if a == 4:
             here = pos[b, 0] * cols + pos[b, 1]
             lat = 0 if latent[b, 2, here] else 1
             k = _binomial(uniform(stream_key(ep_key[b], MEMS), step), nature_cdf[2, lat])
             counts[b, 2, 0, here] += k
             counts[b, 2, 1, here] += 1 - k
-            llr[b, 2, here] = sensor_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], sensor_params[2])
+            llr[b, 2, here] = _cell_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], 2, sensor_params, llr_lookup)
         lam = np.empty(cells)
         for c in range(cells):
             lam[c] = llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c]

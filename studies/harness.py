@@ -192,6 +192,7 @@ def run_study(
 ) -> Path:
     """Run (or resume) a study and write its combined CSVs; return the study folder."""
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    commit = _git_commit()  # the code that runs now, not whatever is checked out at the end
     folder = prepare(config, Path(root))
     jobs = pending_jobs(config, folder)
     t0 = time.perf_counter()
@@ -206,7 +207,7 @@ def run_study(
         meta = json.loads((folder / "runs" / f"{spec.run_id}.meta.json").read_text())
         walls[spec.run_id] = meta["wall_s"]
     meta = {
-        "study": config.name, "git_commit": _git_commit(), "packages": _versions(),
+        "study": config.name, "git_commit": commit, "packages": _versions(),
         "python": sys.version.split()[0], "machine": platform.platform(), "cpus": os.cpu_count(),
         "backend": backend, "started": started,
         "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
