@@ -1,0 +1,389 @@
+"""Stable-Baselines3 learners (DQN, QR-DQN, PPO, RecurrentPPO) trained and tested like the thesis's.
+
+`train_and_evaluate` builds the learner of a config (`baselines.sb3_configs`) on
+``leak_env.sb3.LeakDetectionVecEnv`` (SB3's DummyVecEnv when it learns on one env) and
+tests its greedy policy (and, for the PPO family, its stochastic policy) on a fixed bank of
+seeded episodes after every ``eval_every_episodes`` learning episodes, through
+`leak_env.evaluation.evaluate`: the rows are the thesis learners' rows plus the run and
+block fields.
+
+What the learner sees while it learns (SPEC.md section 9; the config fields say why):
+the env of ``env_kwargs`` with ``max_steps = config.train_max_steps``, rewards multiplied
+by ``config.reward_scale``, optionally the time feature. Test episodes run ``env_kwargs``
+unchanged (``max_steps`` 1000 by default) and report unscaled returns.
+
+Reproducibility: SB3's ``seed=`` seeds the learning envs (env ``i`` is reset with
+``seed + i``), the action space and, as SB3 does, the global torch / NumPy / ``random``
+generators; evaluation runs inside a forked torch generator seeded from (seed, block), so
+testing, stochastic or not, never changes the learning run. One thread (`single_thread`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+import torch
+from gymnasium import spaces
+from sb3_contrib import QRDQN, RecurrentPPO
+from stable_baselines3 import DQN, PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecMonitor
+from torch.nn import functional as F
+
+from baselines.sb3_configs import SB3Config
+from leak_env.env import LeakDetectionEnv
+from leak_env.evaluation import REPORT, TEST_BANK_START, evaluate
+from leak_env.sb3 import LeakDetectionVecEnv
+
+ALGORITHM_NAMES = ("dqn", "qrdqn", "ppo", "recurrent_ppo")
+__all__ = [
+    "ALGORITHM_NAMES", "TEST_BANK_START", "DoubleDQN", "EpisodeAdapter", "ScaleReward", "VecTimeFeature",
+    "evaluate_model", "make_learning_env", "make_model", "single_thread", "time_feature", "train_and_evaluate",
+]
+
+
+class ScaleReward(VecEnvWrapper):
+    """Multiply every reward by a fixed ``scale`` (not a running statistic: the objective stays put)."""
+
+    def __init__(self, venv: VecEnv, scale: float) -> None:
+        super().__init__(venv)
+        self.scale = float(scale)
+
+    def reset(self) -> np.ndarray:
+        """Reset the wrapped env."""
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        """Step the wrapped env and scale its rewards."""
+        obs, rewards, dones, infos = self.venv.step_wait()
+        return obs, (rewards * self.scale).astype(np.float32), dones, infos
+
+
+class VecTimeFeature(VecEnvWrapper):
+    """sb3-contrib's ``TimeFeatureWrapper`` at VecEnv level: append ``max(0, 1 - t / horizon)``.
+
+    ``t`` is the number of actions taken in the current episode; the terminal observation of
+    a finished episode gets its own final feature.
+    """
+
+    def __init__(self, venv: VecEnv, horizon: int) -> None:
+        space = venv.observation_space
+        assert isinstance(space, spaces.Box) and len(space.shape) == 1, "needs a flat Box observation"
+        low = np.append(space.low, 0.0).astype(np.float32)
+        high = np.append(space.high, 1.0).astype(np.float32)
+        super().__init__(venv, observation_space=spaces.Box(low, high, dtype=np.float32))
+        self.horizon = int(horizon)
+        self.t = np.zeros(venv.num_envs, np.int64)
+
+    def reset(self) -> np.ndarray:
+        """Reset the wrapped env; every episode starts at t = 0."""
+        self.t[:] = 0
+        return time_feature(self.venv.reset(), self.t, self.horizon)
+
+    def step_wait(self) -> Any:
+        """Step the wrapped env; add the feature to observations and terminal observations."""
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.t += 1
+        for i in np.flatnonzero(dones):
+            term = infos[i]["terminal_observation"][None]
+            infos[i]["terminal_observation"] = time_feature(term, self.t[i : i + 1], self.horizon)[0]
+        self.t[dones] = 0
+        return time_feature(obs, self.t, self.horizon), rewards, dones, infos
+
+
+def time_feature(obs: np.ndarray, t: np.ndarray, horizon: int) -> np.ndarray:
+    """(n, k) observations and (n,) step counts -> (n, k + 1) with ``max(0, 1 - t / horizon)``."""
+    feature = np.maximum(0.0, 1.0 - np.asarray(t, np.float64) / horizon).astype(np.float32)
+    return np.concatenate([np.asarray(obs, np.float32), feature[:, None]], axis=1)
+
+
+class DoubleDQN(DQN):
+    """SB3's DQN with the double-Q target (van Hasselt et al. 2016).
+
+    The online net picks the next action, the target net values it; everything else is
+    SB3's ``DQN.train``.
+    """
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """SB3's ``DQN.train`` with ``argmax_a Q_online(s', a)`` valued by ``Q_target``."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        losses = []
+        for _ in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            discounts = data.discounts if data.discounts is not None else self.gamma
+            with torch.no_grad():
+                next_actions = self.q_net(data.next_observations).argmax(dim=1, keepdim=True)
+                next_q = torch.gather(self.q_net_target(data.next_observations), 1, next_actions)
+                target = data.rewards + (1 - data.dones) * discounts * next_q
+            current = torch.gather(self.q_net(data.observations), 1, data.actions.long())
+            loss = F.smooth_l1_loss(current, target)
+            losses.append(loss.item())
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", np.mean(losses))
+
+
+def single_thread() -> None:
+    """One CPU thread for torch and for leak_env's numba kernels (process-wide).
+
+    The kernels are ``parallel=True``; on a batch of one to a few dozen envs, waking their
+    thread pool every step costs more than the step, 20 times more on a loaded 2-core machine.
+    """
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
+
+
+def make_learning_env(
+    config: SB3Config, env_kwargs: Mapping[str, Any], vec_env: str = "auto"
+) -> VecEnv:
+    """The env a learner learns on: ``env_kwargs`` with ``max_steps = config.train_max_steps``.
+
+    Args:
+        config: gives ``n_envs``, ``train_max_steps``, ``reward_scale``, ``time_feature``.
+        env_kwargs: `LeakDetectionEnv` arguments.
+        vec_env: ``"batched"`` (`LeakDetectionVecEnv`, one batched call per step),
+            ``"dummy"`` (SB3's DummyVecEnv of `LeakDetectionEnv` s; the same episodes) or
+            ``"auto"``: batched for ``n_envs > 1``, dummy for one env (measured by
+            `baselines.sb3_benchmark`: the batched env is 2.4-5.5x faster at 16-64 envs,
+            0.6-0.7x at one).
+
+    Returns:
+        VecMonitor (unscaled episode returns in ``info["episode"]``) -> `ScaleReward`
+        -> `VecTimeFeature` if asked.
+    """
+    kwargs = {**env_kwargs, "max_steps": config.train_max_steps}
+    if vec_env == "auto":
+        vec_env = "batched" if config.n_envs > 1 else "dummy"
+    if vec_env == "batched":
+        venv: VecEnv = LeakDetectionVecEnv(config.n_envs, **kwargs)
+    elif vec_env == "dummy":
+        venv = DummyVecEnv([lambda: LeakDetectionEnv(**kwargs) for _ in range(config.n_envs)])
+    else:
+        raise ValueError(f"vec_env {vec_env!r} is unknown; choose 'auto', 'batched' or 'dummy'")
+    venv = ScaleReward(VecMonitor(venv), config.reward_scale)
+    if config.time_feature:
+        venv = VecTimeFeature(venv, config.train_max_steps)
+    return venv
+
+
+def make_model(
+    config: SB3Config, env: VecEnv, seed: int, log_dir: str | Path | None = None
+) -> BaseAlgorithm:
+    """The SB3 algorithm of ``config`` on ``env``, on the CPU, seeded with SB3's ``seed=``.
+
+    With ``log_dir``, SB3 writes its CSV (``progress.csv``) and TensorBoard logs there.
+    """
+    kwargs = {**config.sb3_kwargs(), "policy_kwargs": config.policy_kwargs(), "seed": seed, "device": "cpu"}
+    if config.algo == "dqn":
+        model: BaseAlgorithm = (DoubleDQN if config.double_q else DQN)("MlpPolicy", env, **kwargs)
+    elif config.algo == "qrdqn":
+        model = QRDQN("MlpPolicy", env, **kwargs)
+    elif config.algo == "ppo":
+        model = PPO("MlpPolicy", env, **kwargs)
+    elif config.algo == "recurrent_ppo":
+        model = RecurrentPPO("MlpLstmPolicy", env, **kwargs)
+    else:
+        raise ValueError(f"algo {config.algo!r} is unknown; choose one of {', '.join(ALGORITHM_NAMES)}")
+    if log_dir is not None:
+        formats = ["csv", "tensorboard"]
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError as err:
+            raise ImportError("log_dir needs the tensorboard package: pip install tensorboard") from err
+        model.set_logger(configure(str(log_dir), formats))
+    return model
+
+
+class EpisodeAdapter:
+    """A predictor for `leak_env.evaluation.evaluate` that keeps per-episode memory.
+
+    `evaluate` calls ``predict`` with the observations of the episodes still running, in
+    bank order, and passes ``state=None``. This adapter knows which episodes end after each
+    call (those it made report, and those reaching ``max_steps``), so it carries each
+    running episode's LSTM state (RecurrentPPO) and step count (for the time feature) itself.
+    Use one adapter per `evaluate` call; it starts a new bank when the last episode ends.
+
+    Args:
+        model: an SB3 model (recurrent or not).
+        max_steps: the test episodes' ``max_steps``.
+        time_horizon: append `time_feature` with this horizon (None: no feature).
+    """
+
+    def __init__(self, model: BaseAlgorithm, max_steps: int, time_horizon: int | None = None) -> None:
+        self.model, self.max_steps, self.time_horizon = model, int(max_steps), time_horizon
+        self.t = np.zeros(0, np.int64)  # (running,) actions taken by each running episode
+        self.memory: tuple[np.ndarray, ...] | None = None  # (layers, running, hidden) each
+
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, None]:
+        """Actions for the running episodes' observations; see the class docstring."""
+        n = len(observation)
+        starts = np.zeros(n, np.bool_)
+        if self.t.size == 0:
+            self.t, self.memory, starts[:] = np.zeros(n, np.int64), None, True
+        elif n != self.t.size:
+            raise RuntimeError(f"expected the observations of {self.t.size} running episodes; got {n}")
+        obs = observation if self.time_horizon is None else time_feature(observation, self.t, self.time_horizon)
+        actions, memory = self.model.predict(obs, state=self.memory, episode_start=starts,
+                                             deterministic=deterministic)
+        actions = np.asarray(actions).reshape(n)
+        self.t += 1
+        keep = (actions != REPORT) & (self.t < self.max_steps)
+        self.t = self.t[keep]
+        self.memory = None if memory is None else tuple(m[:, keep] for m in memory)
+        return actions, None
+
+
+def evaluate_model(
+    model: BaseAlgorithm, config: SB3Config, env_kwargs: Mapping[str, Any], seeds: Sequence[int],
+    deterministic: bool = True, torch_seed: int = 0,
+) -> list[dict[str, Any]]:
+    """Test ``model`` on the bank ``seeds`` through `leak_env.evaluation.evaluate`.
+
+    Recurrent models and time-feature models go through an `EpisodeAdapter`; the others are
+    passed to `evaluate` as they are. Sampling (``deterministic=False``) draws from a torch
+    generator forked from the global one and seeded with ``torch_seed``.
+    """
+    predictor: Any = model
+    if config.algo == "recurrent_ppo" or config.time_feature:
+        max_steps = int(env_kwargs.get("max_steps", 1000))
+        predictor = EpisodeAdapter(model, max_steps, config.train_max_steps if config.time_feature else None)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(torch_seed)
+        return evaluate(predictor, env_kwargs, seeds, deterministic)
+
+
+class _Blocks(BaseCallback):
+    """Counts finished learning episodes from ``dones``; calls ``test`` every ``every`` of them."""
+
+    def __init__(self, every: int, test: Callable[[dict[str, Any]], None]) -> None:
+        super().__init__()
+        self.every, self.test = every, test
+        self.episodes = 0
+        self.next_mark = every
+        self.block: list[tuple[float, int, str]] = []  # (return, length, outcome) since the last test
+
+    def _on_step(self) -> bool:
+        dones, infos = self.locals["dones"], self.locals["infos"]
+        for i in np.flatnonzero(dones):
+            self.episodes += 1
+            ep = infos[i]["episode"]
+            self.block.append((float(ep["r"]), int(ep["l"]), str(infos[i].get("outcome"))))
+        if self.episodes >= self.next_mark:
+            self.flush()
+            self.next_mark = (self.episodes // self.every + 1) * self.every
+        return True
+
+    def flush(self) -> None:
+        """Hand the learning block so far to ``test`` and start a new one."""
+        ret, length, outcome = zip(*self.block, strict=True) if self.block else ((), (), ())
+        self.test({
+            "episodes": len(ret), "steps": int(sum(length)),
+            "mean_return": float(np.mean(ret)) if ret else float("nan"),
+            "correct": float(np.mean([o == "correct" for o in outcome])) if ret else float("nan"),
+            "abort": float(np.mean([o == "abort" for o in outcome])) if ret else float("nan"),
+        })
+        self.block = []
+
+
+def train_and_evaluate(
+    config: SB3Config,
+    env_kwargs: Mapping[str, Any],
+    test_seeds: Sequence[int],
+    seed: int,
+    total_timesteps: int,
+    eval_every_episodes: int,
+    eval_at_start: bool = False,
+    stochastic_eval: bool | None = None,
+    log_dir: str | Path | None = None,
+    vec_env: str = "auto",
+) -> Iterator[dict[str, Any]]:
+    """Train one SB3 learner for ``total_timesteps`` env steps, testing it in blocks.
+
+    Args:
+        config: the learner (`baselines.sb3_configs`).
+        env_kwargs: `LeakDetectionEnv` arguments of the task; test episodes use them as given,
+            learning episodes with ``max_steps = config.train_max_steps``.
+        test_seeds: the bank (e.g. ``TEST_BANK_START + j``); must not contain a learning env
+            seed ``seed .. seed + n_envs - 1``.
+        seed: the run seed (SB3's ``seed=``).
+        total_timesteps: learning env steps (SB3's ``total_timesteps``).
+        eval_every_episodes: test after every this many finished learning episodes (counted
+            over all learning envs), and once more at the end of training.
+        eval_at_start: also test the untrained policy, as block 0.
+        stochastic_eval: also test with sampled actions (default: for PPO and RecurrentPPO).
+        log_dir: where SB3 writes its CSV and TensorBoard logs (default: nowhere).
+        vec_env: ``"auto"``, ``"batched"`` or ``"dummy"``, see `make_learning_env`.
+
+    Yields:
+        Per block, one ``kind="learning"`` row (``episodes``, ``steps``, ``mean_return``
+        (unscaled, of learning episodes), ``correct``, ``abort``), then one ``kind="test"``
+        row per test episode (the `leak_env.evaluation.ROW_KEYS` and ``deterministic``).
+        Every row has ``agent``, ``representation``, ``rows``, ``cols``, ``scenario``,
+        ``gamma``, ``train_max_steps``, ``time_feature``, ``run_seed``, ``block`` (1-based;
+        0 at start), ``learning_episodes``, ``learning_steps``, ``train_wall_s`` (learning
+        time so far, tests excluded) and ``wall_s`` (since the start, tests included).
+        SB3's ``learn`` is one blocking call (stopping it from a callback would drop a
+        transition or a rollout), so the rows come when training ends.
+    """
+    if eval_every_episodes < 1:
+        raise ValueError(f"eval_every_episodes must be >= 1; got {eval_every_episodes}")
+    clash = set(range(seed, seed + config.n_envs)) & {int(s) for s in test_seeds}
+    if clash:
+        raise ValueError(f"learning env seeds {sorted(clash)} are in the test bank; pick another run seed")
+    single_thread()
+    env = LeakDetectionEnv(**env_kwargs)
+    if not isinstance(env.observation_space, spaces.Box):
+        raise ValueError(f"SB3 learners need a continuous representation; got {env.representation.name!r}")
+    if stochastic_eval is None:
+        stochastic_eval = config.algo in ("ppo", "recurrent_ppo")
+    start = time.perf_counter()
+    model = make_model(config, make_learning_env(config, env_kwargs, vec_env), seed, log_dir)
+    common = {
+        "agent": config.algo, "representation": env.representation.name, "rows": env.rows,
+        "cols": env.cols, "scenario": env.params.dpn.name, "gamma": config.gamma,
+        "train_max_steps": config.train_max_steps, "time_feature": config.time_feature, "run_seed": seed,
+    }
+    rows: list[dict[str, Any]] = []
+    totals = {"block": 0, "learning_episodes": 0, "learning_steps": 0, "test_wall": 0.0}
+
+    def test(learning: dict[str, Any] | None) -> None:
+        tick = time.perf_counter()
+        if learning is not None:
+            totals["block"] += 1
+            totals["learning_episodes"] += learning["episodes"]
+        totals["learning_steps"] = int(model.num_timesteps)
+        info = {
+            **common, "block": totals["block"], "learning_episodes": totals["learning_episodes"],
+            "learning_steps": totals["learning_steps"],
+            "train_wall_s": tick - start - totals["test_wall"], "wall_s": tick - start,
+        }
+        if learning is not None:
+            rows.append({"kind": "learning", **info, **learning})
+        torch_seed = int(np.random.SeedSequence([seed, totals["block"]]).generate_state(1)[0])
+        for deterministic in (True, False) if stochastic_eval else (True,):
+            for row in evaluate_model(model, config, env_kwargs, test_seeds, deterministic, torch_seed):
+                rows.append({"kind": "test", **info, "deterministic": deterministic, **row})
+        totals["test_wall"] += time.perf_counter() - tick
+
+    if eval_at_start:
+        test(None)
+    blocks = _Blocks(eval_every_episodes, test)
+    model.learn(total_timesteps=total_timesteps, callback=blocks)
+    if blocks.block:
+        blocks.flush()
+    yield from rows
