@@ -30,11 +30,18 @@ def _presets() -> dict[str, list[StudyConfig]]:
         representations=("ego_0", "bins_2"), grids=((2, 2), (3, 3)), seeds=(0, 1),
         learning_episodes=200, block_episodes=100, test_episodes=20, max_steps=100,
     )]
-    p["quick"] = [StudyConfig(
-        name="quick", agents=("linear_q", "dqn", "ppo", *REFERENCE),
-        representations=("ego_0", "ego_1", "ego_2"), grids=((3, 3), (5, 5)), seeds=(0, 1, 2),
-        learning_episodes=3_000, block_episodes=1_000, test_episodes=200, max_steps=200,
-    )]
+    p["quick"] = [
+        StudyConfig(
+            name="quick_thesis", agents=("linear_q", *REFERENCE), representations=("ego_0", "ego_1", "ego_2"),
+            grids=((3, 3), (5, 5)), seeds=(0, 1, 2), learning_episodes=3_000, block_episodes=1_000,
+            test_episodes=200, max_steps=1000,
+        ),
+        StudyConfig(
+            name="quick_sb3", agents=("dqn", "ppo", *REFERENCE), representations=("prob",),
+            grids=((3, 3), (5, 5)), seeds=(0, 1), timesteps=30_000, block_episodes=1_000,
+            test_episodes=200, max_steps=1000,
+        ),
+    ]
     p["thesis_a1"] = [
         _thesis("thesis_a1_2x2", (2, 2), ("bins_2", "bins_3", "bins_4", "bins_5", "bins_10")),
         _thesis("thesis_a1_3x3", (3, 3), ("bins_2", "bins_3")),

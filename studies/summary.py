@@ -44,9 +44,16 @@ def report_at_once_return(rows: int, cols: int) -> float:
 
 
 def load_all_tests(folder: Path) -> pd.DataFrame:
-    """Every test-episode row, with ``gamma`` "na" for reference policies."""
+    """Every test-episode row, ready to group.
+
+    ``gamma`` is "na" for reference policies, and ``_sampled`` is appended to the agent of
+    test episodes played with sampled (not greedy) actions.
+    """
     frame = pd.read_csv(folder / "tests.csv", keep_default_na=False, na_values=[""])
     frame["gamma"] = frame["gamma"].map(lambda g: "na" if pd.isna(g) else f"{float(g):g}")
+    if "deterministic" in frame:  # PPO-family rows are tested greedy and sampled: two agents
+        sampled = frame["deterministic"].astype(str).str.lower() == "false"
+        frame.loc[sampled, "agent"] = frame.loc[sampled, "agent"] + "_sampled"
     return frame
 
 
