@@ -5,7 +5,7 @@ Writes, next to it:
 - ``curves.csv``: per run and test block, the learning curves;
 - ``summary.csv``: per agent x setting, last test block: mean return, chance of a correct
   report, abort rate, mean length and normalised score, each with a 95% bootstrap interval
-  over runs (over test episodes where a setting has a single run);
+  over runs (over test episodes where a setting has a single run, or identical runs);
 - ``paired.csv``: differences between agents on the shared bank;
 - ``aggregate.csv``: IQM of normalised scores across settings with stratified-bootstrap
   intervals, and probabilities of improvement.
@@ -109,7 +109,8 @@ def summary_table(tests: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     for key, group in runs.groupby(AGENT + SETTING, sort=True):
         row = dict(zip(AGENT + SETTING, key, strict=True))
         row["runs"] = len(group)
-        over_runs = len(group) > 1
+        # Runs of a deterministic policy are identical: their spread says nothing, use episodes.
+        over_runs = len(group) > 1 and group["mean_return"].nunique() > 1
         row["ci_over"] = "runs" if over_runs else "episodes"
         mask = np.ones(len(tests), bool)
         for col, value in zip(AGENT + SETTING, key, strict=True):
