@@ -13,8 +13,7 @@ RESULTS = Path(__file__).resolve().parent.parent / "results"
 
 @pytest.mark.skipif(not list(RESULTS.glob("*/summary.csv")), reason="no committed results yet")
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
-def test_notebook_executes(path, monkeypatch):
-    monkeypatch.setenv("MPLBACKEND", "Agg")
+def test_notebook_executes(path):
     notebook = nbformat.read(path, as_version=4)
     nbclient.NotebookClient(notebook, timeout=300, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}}).execute()
