@@ -137,6 +137,15 @@ class BatchState:
             declared=np.full(batch, -1, np.int64),
         )
 
+    def take(self, index: np.ndarray) -> BatchState:
+        """A copy of the envs selected by ``index`` (a bool mask or integer indices)."""
+        return BatchState(**{k: v[index] for k, v in vars(self).items()})
+
+    def put(self, index: np.ndarray, sub: BatchState) -> None:
+        """Write ``sub`` back into the envs selected by ``index``, in place."""
+        for key, value in vars(sub).items():
+            getattr(self, key)[index] = value
+
 
 def root_key(seed: int) -> np.uint64:
     """The root key of a seeded env: one 64-bit word from ``np.random.SeedSequence(seed)``."""

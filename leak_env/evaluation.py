@@ -50,10 +50,6 @@ class Predictor(Protocol):
         ...
 
 
-def _take(state: core.BatchState, index: np.ndarray) -> core.BatchState:
-    return core.BatchState(**{k: v[index] for k, v in vars(state).items()})
-
-
 def evaluate(
     predictor: Predictor,
     env_kwargs: Mapping[str, Any],
@@ -145,7 +141,7 @@ def evaluate_many(
         running &= ~ended
         finished = ids.size - int(running.sum())
         if finished and 4 * finished >= ids.size:
-            ids, state = ids[running], _take(state, running)
+            ids, state = ids[running], state.take(running)
             running = np.ones(ids.size, np.bool_)
 
     dist = tables.dist

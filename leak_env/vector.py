@@ -160,9 +160,9 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
         if live.all():
             rewards = core.step(self.tables, self.state, actions)
         elif live.any():
-            sub = _take(self.state, live)
+            sub = self.state.take(live)
             rewards[live] = core.step(self.tables, sub, actions[live])
-            _put(self.state, live, sub)
+            self.state.put(live, sub)
         terminated = (self.state.outcome != 0) & live
         truncated = np.zeros(self.num_envs, np.bool_)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and terminated.any():
@@ -184,15 +184,6 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the batch lives in NumPy arrays."""
-
-
-def _take(state: core.BatchState, mask: np.ndarray) -> core.BatchState:
-    return core.BatchState(**{k: v[mask] for k, v in vars(state).items()})
-
-
-def _put(state: core.BatchState, mask: np.ndarray, sub: core.BatchState) -> None:
-    for key, value in vars(sub).items():
-        getattr(state, key)[mask] = value
 
 
 def _mask_info(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
