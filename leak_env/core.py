@@ -77,6 +77,7 @@ class Tables(NamedTuple):
     log_q: np.ndarray  # (distances,)
     log_1mq: np.ndarray  # (distances,)
     dist: np.ndarray  # (cells, cells) int64 Manhattan distances
+    index: np.ndarray  # (cells, cells) int32 kernels.factor_index of dist
 
 
 def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
@@ -94,10 +95,11 @@ def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
         [params.step_reward, params.wrong_report_reward, params.correct_report_reward,
          params.abort_reward]
     )
+    dist = distance_matrix(rows, cols)
     return Tables(
         rows, cols, params.max_steps, params.p, params.rho, rewards, np.array(params.nature.latent), cdf,
         dpn, kernels.llr_table(dpn, min(5 * params.max_steps, LLR_TABLE_LIMIT)), q, log_q, log_1mq,
-        distance_matrix(rows, cols),
+        dist, kernels.factor_index(dist, n_dist),
     )
 
 
@@ -174,7 +176,7 @@ def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
         actions, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts,
         state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
         tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-        tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.dist,
+        tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.index,
     )
     return rewards
 

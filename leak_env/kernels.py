@@ -36,6 +36,9 @@ MEMS readings, and report tie-breaks."""
 # Outcome codes stored in the batch state.
 RUNNING, CORRECT, WRONG, ABORT = 0, 1, 2, 3
 
+PARALLEL_MIN_BATCH = 64
+"""Batches at least this large use the multi-threaded kernels."""
+
 # Products of leak-belief factors whose |log-odds| add up to at most this stay inside
 # float64's range (e^600 < 1.8e308, e^-600 > 2.2e-308).
 _PRODUCT_LIMIT = 600.0
@@ -151,13 +154,22 @@ def _softplus(x: float) -> float:
     return math.log1p(math.exp(x))
 
 
+def factor_index(dist: np.ndarray, n_dist: int) -> np.ndarray:
+    """``index[l, c] = c * n_dist + d_M(l, c)``: where `_belief_one` finds cell ``c``'s factor for leak ``l``.
+
+    int32 (cells, cells), half the cache footprint of the int64 distances it is read off.
+    """
+    cells = dist.shape[0]
+    return (np.arange(cells, dtype=np.int64)[None, :] * n_dist + dist).astype(np.int32)
+
+
 @nb.njit(cache=True, inline="always")
 def _belief_one(
     lam: np.ndarray,
     q: np.ndarray,
     log_q: np.ndarray,
     log_1mq: np.ndarray,
-    dist: np.ndarray,
+    index: np.ndarray,
     factor: np.ndarray,
     out: np.ndarray,
 ) -> bool:
@@ -168,13 +180,18 @@ def _belief_one(
     ``P(L=l, xi) ∝ prod_c (q_lc z_c + (1-q_lc)(1-z_c))``. Dividing cell ``c``'s term by the
     constant ``1 - z_c`` (it cancels in the normalisation) leaves
     ``F[c, d] = (1 - q_d) + q_d e^lambda_c``, which depends on ``l`` only through
-    ``d = d_M(l, c)``: one exponential per cell instead of ``cells**2`` logarithms. ``F[c, d]``
-    lies between 1 and ``e^lambda_c``, so a product of factors whose ``|lambda|`` add up to
-    at most `_PRODUCT_LIMIT` cannot overflow or underflow; longer products are flushed into
-    a log-sum, and cells with larger ``|lambda|`` (saturated direct-model evidence) are kept
-    in log space throughout.
+    ``d = d_M(l, c)``: one exponential per cell, then ``cells**2`` table reads
+    (``factor[index[l, c]]``, `factor_index`). ``F[c, d]`` lies between 1 and
+    ``e^lambda_c``, so while the ``|lambda|`` add up to at most `_PRODUCT_LIMIT` every product
+    stays inside float64's range and is normalised as it is; otherwise products are flushed
+    into a log-sum, and cells with larger ``|lambda|`` (saturated direct-model evidence) are
+    kept in log space throughout.
+
+    Args:
+        factor: (cells * n_dist,) scratch.
     """
-    cells, n_dist = factor.shape
+    cells = lam.shape[0]
+    n_dist = q.shape[0]
     budget = 0.0
     for c in range(cells):
         lc = lam[c]
@@ -182,42 +199,52 @@ def _belief_one(
             e = math.exp(lc)
             budget += abs(lc)
             for d in range(n_dist):
-                factor[c, d] = (1.0 - q[d]) + q[d] * e
+                factor[c * n_dist + d] = (1.0 - q[d]) + q[d] * e
         else:
             budget = math.inf
             log_z, log_1mz = -_softplus(-lc), -_softplus(lc)
             for d in range(n_dist):
-                factor[c, d] = _logaddexp(log_q[d] + log_z, log_1mq[d] + log_1mz)
+                factor[c * n_dist + d] = _logaddexp(log_q[d] + log_z, log_1mq[d] + log_1mz)
+    if budget <= _PRODUCT_LIMIT:
+        total = 0.0
+        for loc in range(cells):
+            # Eight independent partial products keep the multiplier pipeline busy.
+            p0, p1, p2, p3, p4, p5, p6, p7 = 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0
+            row = index[loc]
+            c = 0
+            while c + 8 <= cells:
+                p0 *= factor[row[c]]
+                p1 *= factor[row[c + 1]]
+                p2 *= factor[row[c + 2]]
+                p3 *= factor[row[c + 3]]
+                p4 *= factor[row[c + 4]]
+                p5 *= factor[row[c + 5]]
+                p6 *= factor[row[c + 6]]
+                p7 *= factor[row[c + 7]]
+                c += 8
+            while c < cells:
+                p0 *= factor[row[c]]
+                c += 1
+            out[loc] = ((p0 * p1) * (p2 * p3)) * ((p4 * p5) * (p6 * p7))
+            total += out[loc]
+        for loc in range(cells):
+            out[loc] /= total
+        return True
     top = -math.inf
     for loc in range(cells):
-        if budget <= _PRODUCT_LIMIT:
-            # Four independent partial products keep the multiplier pipeline busy.
-            p0, p1, p2, p3 = 1.0, 1.0, 1.0, 1.0
-            row = dist[loc]
-            c = 0
-            while c + 4 <= cells:
-                p0 *= factor[c, row[c]]
-                p1 *= factor[c + 1, row[c + 1]]
-                p2 *= factor[c + 2, row[c + 2]]
-                p3 *= factor[c + 3, row[c + 3]]
-                c += 4
-            while c < cells:
-                p0 *= factor[c, row[c]]
-                c += 1
-            acc = math.log((p0 * p1) * (p2 * p3))
-        else:
-            acc, prod, run = 0.0, 1.0, 0.0
-            for c in range(cells):
-                lc = abs(lam[c])
-                if lc > _PRODUCT_LIMIT:
-                    acc += factor[c, dist[loc, c]]
-                    continue
-                if run + lc > _PRODUCT_LIMIT:
-                    acc += math.log(prod)
-                    prod, run = 1.0, 0.0
-                prod *= factor[c, dist[loc, c]]
-                run += lc
-            acc += math.log(prod)
+        row = index[loc]
+        acc, prod, run = 0.0, 1.0, 0.0
+        for c in range(cells):
+            lc = abs(lam[c])
+            if lc > _PRODUCT_LIMIT:
+                acc += factor[row[c]]
+                continue
+            if run + lc > _PRODUCT_LIMIT:
+                acc += math.log(prod)
+                prod, run = 1.0, 0.0
+            prod *= factor[row[c]]
+            run += lc
+        acc += math.log(prod)
         out[loc] = acc
         if acc > top:
             top = acc
@@ -241,19 +268,28 @@ def leak_belief_batch(
 ) -> tuple[np.ndarray, np.ndarray]:
     """`_belief_one` over a batch: (batch, cells) log-odds -> (belief, ok) with ok (batch,) bool."""
     batch, cells = lam.shape
+    n_dist = q.shape[0]
+    index = np.empty((cells, cells), dtype=np.int32)
+    for loc in range(cells):
+        for c in range(cells):
+            index[loc, c] = c * n_dist + dist[loc, c]
     out = np.empty((batch, cells))
     ok = np.empty(batch, dtype=np.bool_)
     for b in nb.prange(batch):
-        h = np.empty((cells, q.shape[0]))
-        ok[b] = _belief_one(lam[b], q, log_q, log_1mq, dist, h, out[b])
+        h = np.empty(cells * n_dist)
+        ok[b] = _belief_one(lam[b], q, log_q, log_1mq, index, h, out[b])
     return out, ok
 
 
 @nb.njit(cache=True, inline="always")
 def _binomial(u: float, cdf: np.ndarray) -> int:
+    """The number of true readings drawn by the uniform ``u``: entries of ``cdf`` (sorted) <= u.
+
+    Branch-free (the outcome is unpredictable); the last entry is 1 and never counted.
+    """
     k = 0
-    while k < cdf.shape[0] - 1 and u >= cdf[k]:
-        k += 1
+    for j in range(cdf.shape[0] - 1):
+        k += u >= cdf[j]
     return k
 
 
@@ -312,6 +348,106 @@ def reset_batch(
         declared[b] = -1
 
 
+@nb.njit(cache=True, inline="always")
+def step_one(
+    b: int,
+    a: int,
+    ep_key: np.ndarray,
+    pos: np.ndarray,
+    t: np.ndarray,
+    leak: np.ndarray,
+    latent: np.ndarray,
+    counts: np.ndarray,
+    llr: np.ndarray,
+    belief: np.ndarray,
+    outcome: np.ndarray,
+    declared: np.ndarray,
+    rows: int,
+    cols: int,
+    max_steps: int,
+    reward_table: np.ndarray,
+    nature_cdf: np.ndarray,
+    sensor_params: np.ndarray,
+    llr_lookup: np.ndarray,
+    q: np.ndarray,
+    log_q: np.ndarray,
+    log_1mq: np.ndarray,
+    index: np.ndarray,
+    lam: np.ndarray,
+    factor: np.ndarray,
+) -> float:
+    """Action ``a`` in env ``b`` of the batch (see `step_batch`); returns its reward.
+
+    ``lam`` (cells,) and ``factor`` (cells * n_dist,) are scratch. Compiled callers that own
+    a `leak_env.core.BatchState` (the thesis learners' block loop) call this directly.
+    """
+    cells = rows * cols
+    step = t[b]
+    t[b] = step + 1
+    if a == 5:
+        top = belief[b, 0]
+        for c in range(1, cells):
+            top = max(top, belief[b, c])
+        ties = 0
+        for c in range(cells):
+            if belief[b, c] == top:
+                ties += 1
+        pick = min(int(uniform(stream_key(ep_key[b], TIES), step) * ties), ties - 1)
+        for c in range(cells):
+            if belief[b, c] == top:
+                if pick == 0:
+                    declared[b] = c
+                    break
+                pick -= 1
+        if declared[b] == leak[b]:
+            outcome[b] = CORRECT
+            return reward_table[2]
+        outcome[b] = WRONG
+        return reward_table[1]
+    y, x = pos[b, 0], pos[b, 1]
+    if a == 0 and y > 0:
+        pos[b, 0] = y - 1
+    elif a == 1 and y < rows - 1:
+        pos[b, 0] = y + 1
+    elif a == 2 and x < cols - 1:
+        pos[b, 1] = x + 1
+    elif a == 3 and x > 0:
+        pos[b, 1] = x - 1
+    fixed = stream_key(ep_key[b], FIXED)
+    half = (llr_lookup.shape[1] - 1) // 2
+    for s in range(2):
+        size = 5 if s == 0 else 3
+        cdf_t, cdf_f = nature_cdf[s, 0], nature_cdf[s, 1]
+        table = llr_lookup[s]
+        symmetric = sensor_params[s, 0] == -sensor_params[s, 1]  # see llr_table
+        for c in range(cells):
+            u = uniform(fixed, (step * cells + c) * 2 + s)
+            k = _binomial(u, cdf_t) if latent[b, s, c] else _binomial(u, cdf_f)
+            k_true = counts[b, s, 0, c] + k
+            k_false = counts[b, s, 1, c] + size - k
+            counts[b, s, 0, c] = k_true
+            counts[b, s, 1, c] = k_false
+            n = k_true - k_false
+            if symmetric and -half <= n <= half:
+                llr[b, s, c] = table[n + half]
+            else:
+                llr[b, s, c] = sensor_llr(k_true, k_false, sensor_params[s])
+    if a == 4:
+        here = pos[b, 0] * cols + pos[b, 1]
+        lat = 0 if latent[b, 2, here] else 1
+        k = _binomial(uniform(stream_key(ep_key[b], MEMS), step), nature_cdf[2, lat])
+        counts[b, 2, 0, here] += k
+        counts[b, 2, 1, here] += 1 - k
+        llr[b, 2, here] = _cell_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], 2, sensor_params, llr_lookup)
+    for c in range(cells):
+        lam[c] = llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c]
+    _belief_one(lam, q, log_q, log_1mq, index, factor, belief[b])
+    if step + 1 >= max_steps:
+        outcome[b] = ABORT
+        return reward_table[0] + reward_table[3]
+    return reward_table[0]
+
+
 def step_batch(
     actions: np.ndarray,
     ep_key: np.ndarray,
@@ -335,7 +471,7 @@ def step_batch(
     q: np.ndarray,
     log_q: np.ndarray,
     log_1mq: np.ndarray,
-    dist: np.ndarray,
+    index: np.ndarray,
 ) -> None:
     """One action in every env (SPEC.md sections 1-5); state arrays are updated in place.
 
@@ -345,70 +481,22 @@ def step_batch(
         nature_cdf: (3, 2, 6) per sensor and latent (T, F), the CDF of the number of true
             readings in one step (Binomial(5), Binomial(3), Binomial(1)), padded with 1.
         llr_lookup: (3, 2L+1) `llr_table` of the DPN model: no exp or log per reading.
+        index: (cells, cells) `factor_index`.
         Other arrays: see `leak_env.core.BatchState` and `leak_env.core.Tables`.
     """
     batch = actions.shape[0]
     cells = rows * cols
-    n_dist = q.shape[0]
-    for b in nb.prange(batch):
-        a = actions[b]
-        step = t[b]
-        t[b] = step + 1
-        if a == 5:
-            top = belief[b, 0]
-            for c in range(1, cells):
-                top = max(top, belief[b, c])
-            ties = 0
-            for c in range(cells):
-                if belief[b, c] == top:
-                    ties += 1
-            pick = min(int(uniform(stream_key(ep_key[b], TIES), step) * ties), ties - 1)
-            for c in range(cells):
-                if belief[b, c] == top:
-                    if pick == 0:
-                        declared[b] = c
-                        break
-                    pick -= 1
-            if declared[b] == leak[b]:
-                rewards[b] = reward_table[2]
-                outcome[b] = CORRECT
-            else:
-                rewards[b] = reward_table[1]
-                outcome[b] = WRONG
-            continue
-        y, x = pos[b, 0], pos[b, 1]
-        if a == 0 and y > 0:
-            pos[b, 0] = y - 1
-        elif a == 1 and y < rows - 1:
-            pos[b, 0] = y + 1
-        elif a == 2 and x < cols - 1:
-            pos[b, 1] = x + 1
-        elif a == 3 and x > 0:
-            pos[b, 1] = x - 1
-        fixed = stream_key(ep_key[b], FIXED)
-        for c in range(cells):
-            for s in range(2):
-                lat = 0 if latent[b, s, c] else 1
-                k = _binomial(uniform(fixed, (step * cells + c) * 2 + s), nature_cdf[s, lat])
-                counts[b, s, 0, c] += k
-                counts[b, s, 1, c] += (5 if s == 0 else 3) - k
-                llr[b, s, c] = _cell_llr(counts[b, s, 0, c], counts[b, s, 1, c], s, sensor_params, llr_lookup)
-        if a == 4:
-            here = pos[b, 0] * cols + pos[b, 1]
-            lat = 0 if latent[b, 2, here] else 1
-            k = _binomial(uniform(stream_key(ep_key[b], MEMS), step), nature_cdf[2, lat])
-            counts[b, 2, 0, here] += k
-            counts[b, 2, 1, here] += 1 - k
-            llr[b, 2, here] = _cell_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], 2, sensor_params, llr_lookup)
+    # Scratch per chunk of envs (one chunk in the serial kernel's small batches).
+    chunks = 1 if batch < PARALLEL_MIN_BATCH else PARALLEL_MIN_BATCH
+    for chunk in nb.prange(chunks):
         lam = np.empty(cells)
-        for c in range(cells):
-            lam[c] = llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c]
-        h = np.empty((cells, n_dist))
-        _belief_one(lam, q, log_q, log_1mq, dist, h, belief[b])
-        rewards[b] = reward_table[0]
-        if step + 1 >= max_steps:
-            rewards[b] += reward_table[3]
-            outcome[b] = ABORT
+        factor = np.empty(cells * q.shape[0])
+        for b in range(chunk, batch, chunks):
+            rewards[b] = step_one(
+                b, actions[b], ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
+                declared, rows, cols, max_steps, reward_table, nature_cdf, sensor_params,
+                llr_lookup, q, log_q, log_1mq, index, lam, factor,
+            )
 
 
 def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202
@@ -423,9 +511,6 @@ def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202
         func.__qualname__ = func.__name__
     return nb.njit(cache=True, parallel=parallel)(func)
 
-
-PARALLEL_MIN_BATCH = 64
-"""Batches at least this large use the multi-threaded kernels."""
 
 leak_belief_parallel = _compiled(leak_belief_batch, True)
 leak_belief_serial = _compiled(leak_belief_batch, False)
