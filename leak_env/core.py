@@ -42,6 +42,10 @@ def sensor_params(model: SensorModel) -> np.ndarray:
     out = np.zeros((3, 9))
     out[:, 0] = np.log(reading[:, 0]) - np.log(reading[:, 1])
     out[:, 1] = np.log1p(-reading[:, 0]) - np.log1p(-reading[:, 1])
+    # A symmetric CPT (P(S=T|j=0) = 1 - P(S=T|j=1), e.g. 0.7 / 0.3) gets exactly opposite
+    # log-ratios, which `kernels.llr_table` needs: 1 - 0.7 is not 0.3 in float64.
+    symmetric = np.abs(reading[:, 0] + reading[:, 1] - 1.0) < 1e-12
+    out[symmetric, 1] = -out[symmetric, 0]
     if model.structure == "causal":
         w1, w0 = model.latent
     else:
