@@ -9,6 +9,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from leak_env import kernels
+
 N_ACTIONS = 6
 REPORT = 5
 
@@ -224,3 +226,64 @@ def linear_lockstep(
     features(belief, pos, cols, onehot, n_onehot, gather, suburbs, use_entropy, x_next)
     linear_td(weights, x, actions, rewards, terminal, x_next, act, gamma, alpha)
     return select_actions(linear_q(weights, x_next), uniforms, cursor, epsilon, next_act, actions)
+
+
+DONE, SPENT = 1, 2
+"""Flags returned by `linear_block_loop`: the block is over; some lane used up its uniforms."""
+
+
+@nb.njit(cache=True)
+def linear_block_loop(
+    tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
+    t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
+    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int,
+    ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
+    steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
+    next_act: np.ndarray, weights: np.ndarray, x: np.ndarray, x_next: np.ndarray,
+    actions: np.ndarray, act: np.ndarray, cols: int, onehot: np.ndarray, n_onehot: int,
+    gather: np.ndarray, suburbs: np.ndarray, use_entropy: bool, uniforms: np.ndarray,
+    cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
+) -> int:
+    """The time steps of a linear learning block, until it is over or a lane needs uniforms.
+
+    Per step, what ``thesis_agents.runner.linear_block`` did in Python: one env step of every
+    lane (`leak_env.kernels.step_serial`), `episode_ends`, resets, `linear_lockstep`. The
+    features and actions of the next step are left in ``x`` and ``actions``, the lanes that
+    take it in ``act``, so a call after a refill carries on where this one stopped.
+
+    Args:
+        tables: the `leak_env.core.Tables` of the env (a named tuple).
+        The state (`leak_env.core.BatchState`), book-keeping (`episode_ends`) and learner
+        (`linear_lockstep`) arrays, updated in place.
+
+    Returns:
+        `DONE` and/or `SPENT` flags (refill the uniforms on `SPENT`, stop on `DONE`).
+    """
+    lanes = actions.shape[0]
+    rewards = np.empty(lanes)
+    while True:
+        kernels.step_serial(
+            actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
+            tables.rows, tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
+            tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq,
+            tables.index,
+        )
+        n_restart, n_next = episode_ends(
+            rewards, outcome, act, episodes, ep_return, ep_length, played, ret_sum, steps, outcomes,
+            terminal, restart, next_act,
+        )
+        if n_restart:
+            kernels.reset_serial(
+                restart, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief,
+                outcome, declared, tables.rows, tables.cols, tables.p, tables.rho,
+                tables.nature_latent,
+            )
+        spent = linear_lockstep(
+            weights, x, x_next, actions, rewards, terminal, act, next_act, belief, pos, cols, onehot,
+            n_onehot, gather, suburbs, use_entropy, uniforms, cursor, epsilon, gamma, alpha,
+        )
+        x[:] = x_next
+        act[:] = next_act
+        flags = (0 if n_next else DONE) | (SPENT if spent else 0)
+        if flags:
+            return flags

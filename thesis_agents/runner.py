@@ -125,10 +125,10 @@ def linear_block(
     env: LeakDetectionEnv, values: LinearQ, feats: FeatureTables, state: core.BatchState,
     explore: LaneUniforms, episodes: int,
 ) -> Books:
-    """`learn_block` for the linear learner, one compiled call per time step.
+    """`learn_block` for the linear learner: the time steps run in `_kernels.linear_block_loop`.
 
-    Features, TD update and action choice of all lanes happen in `_kernels.linear_lockstep`,
-    with the same arithmetic as `generic_block` (tested).
+    Features, TD update and action choice of all lanes happen there, with the same arithmetic
+    as `generic_block` (tested); Python only redraws the lanes' uniforms between calls.
     """
     tables, cfg = env.tables, values.config
     lanes = state.t.shape[0]
@@ -140,21 +140,18 @@ def linear_block(
     actions = np.empty(lanes, np.int64)
     explore.select(values.q_values(x), cfg.epsilon, act, actions)
     while True:
-        rewards = core.step(tables, state, actions)
-        n_restart, n_next = books.after_step(rewards, state, act, episodes)
-        if n_restart:
-            core.reset(tables, state, books.restart)
-        spent = _kernels.linear_lockstep(
-            values.weights, x, x_next, actions, rewards, books.terminal, act, books.next_act,
-            state.belief, state.pos, *feats[:-1], explore.uniforms, explore.cursor,
-            cfg.epsilon, cfg.gamma, cfg.alpha,
+        flags = _kernels.linear_block_loop(
+            tables, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
+            state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
+            episodes, books.ep_return, books.ep_length, books.played, books.ret_sum, books.steps,
+            books.outcomes, books.terminal, books.restart, books.next_act, values.weights, x,
+            x_next, actions, act, *feats[:-1], explore.uniforms, explore.cursor, cfg.epsilon,
+            cfg.gamma, cfg.alpha,
         )
-        if spent:
+        if flags & _kernels.SPENT:
             explore.refill()
-        if not n_next:
+        if flags & _kernels.DONE:
             return books
-        x, x_next = x_next, x
-        act, books.next_act = books.next_act, act
 
 
 class Books:
