@@ -77,7 +77,7 @@ def test_linear_td_update_by_hand():
 
 def test_tabular_td_update_by_hand():
     values = TabularQ(lanes=1, config=AgentConfig(learner="tabular", gamma=0.9, alpha=0.5),
-                      representation="bins_2")
+                      representation="bins_2", nvec=(1, 2, 2, 2))
     s = values.encode(np.array([[0, 0, 1, 0]]))
     s_next = values.encode(np.array([[0, 1, 0, 1]]))
     values.values[s_next[0]] = [4.0, -2.0, 0.0, 1.0, 0.0, -7.0]
@@ -134,7 +134,7 @@ def test_linear_agent_predict_and_save_load(tmp_path):
 
 
 def test_tabular_agent_predict_and_save_load(tmp_path):
-    values = TabularQ(1, AgentConfig(learner="tabular"), "bins_2")
+    values = TabularQ(1, AgentConfig(learner="tabular"), "bins_2", (2, 2, 2, 2))
     rows = values.encode(np.array([[0, 1, 1, 0], [1, 1, 0, 0]]).reshape(2, 4)[:1])
     values.values[rows[0]] = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
     agent = values.agent(0, np.random.default_rng(0))
@@ -285,6 +285,32 @@ def test_compiled_path_equals_reference_path(monkeypatch):
     monkeypatch.setattr(runner_module, "feature_tables", lambda *args: None)
     reference = strip_wall(run_lanes(config, kw, [0, 1], PROTOCOL))
     assert fast == reference
+
+
+def test_compiled_tabular_path_equals_reference_path(monkeypatch):
+    kw = {"rows": 2, "cols": 3, "representation": "bins_3", "max_steps": 60}
+    config = AgentConfig(learner="tabular", gamma=0.99)
+    fast = strip_wall(run_lanes(config, kw, [0, 1], PROTOCOL))
+    monkeypatch.setattr(runner_module, "tabular_block", runner_module.generic_block)
+    reference = strip_wall(run_lanes(config, kw, [0, 1], PROTOCOL))
+    assert fast == reference
+    assert any(r["table_entries"] > 6 for r in fast if r["kind"] == "learning")
+
+
+def test_tabular_codes_round_trip_and_bad_input():
+    values = TabularQ(2, AgentConfig(learner="tabular"), "bins_3", (2, 3, 3, 3))
+    obs = np.array([[1, 2, 0, 2], [0, 0, 0, 0], [1, 2, 2, 2]])
+    # Mixed radix by hand: ((1 * 3 + 2) * 3 + 0) * 3 + 2 = 47; the last is 2*3*3*3 - 1 = 53.
+    assert values.codes(obs).tolist() == [47, 0, 53]
+    rows = values.encode(obs, lanes=np.array([0, 0, 1]))
+    assert rows.tolist() == [1, 2, 3] and values.size().tolist() == [12, 6]
+    assert values.encode(obs[:1], lanes=np.array([1]), insert=np.array([False])).tolist() == [0]
+    states, lane_rows = values.lane_entries(0)
+    assert states.tolist() == obs[:2].tolist() and lane_rows.tolist() == [1, 2]
+    with pytest.raises(ValueError, match="nvec"):
+        values.codes(np.array([[2, 0, 0, 0]]))
+    with pytest.raises(ValueError, match="2\\*\\*63"):
+        TabularQ(1, AgentConfig(learner="tabular"), "bins_2", (10, 10) + (2,) * 100)
 
 
 def test_same_seed_same_rows_and_seeds_differ():

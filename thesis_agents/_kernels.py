@@ -6,6 +6,8 @@ depend on how many lanes share the batch: batched runs reproduce sequential ones
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -283,6 +285,125 @@ def linear_block_loop(
             n_onehot, gather, suburbs, use_entropy, uniforms, cursor, epsilon, gamma, alpha,
         )
         x[:] = x_next
+        act[:] = next_act
+        flags = (0 if n_next else DONE) | (SPENT if spent else 0)
+        if flags:
+            return flags
+
+
+GROW = 4
+"""Flag returned by `tabular_block_loop`: the value store is full (grow it, call again)."""
+
+
+@nb.njit(cache=True)
+def mixed_radix(obs: np.ndarray, nvec: np.ndarray) -> np.ndarray:
+    """(n, size) digits -> (n,) int64 codes, first digit most significant (Horner)."""
+    out = np.empty(obs.shape[0], np.int64)
+    for i in range(obs.shape[0]):
+        code = 0
+        for j in range(nvec.shape[0]):
+            code = code * nvec[j] + obs[i, j]
+        out[i] = code
+    return out
+
+
+@nb.njit(cache=True)
+def mixed_radix_decode(codes: np.ndarray, nvec: np.ndarray) -> np.ndarray:
+    """The inverse of `mixed_radix`: (n,) codes -> (n, size) int64 digits."""
+    out = np.empty((codes.shape[0], nvec.shape[0]), np.int64)
+    for i in range(codes.shape[0]):
+        code = codes[i]
+        for j in range(nvec.shape[0] - 1, -1, -1):
+            out[i, j] = code % nvec[j]
+            code //= nvec[j]
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _table_row(
+    index: dict, lane: int, code: int, insert: bool, used: np.ndarray, entries: np.ndarray
+) -> int:
+    row = index.get((lane, code), -1)
+    if row >= 0:
+        return row
+    if not insert:
+        return 0
+    row = used[0]
+    used[0] += 1
+    index[(lane, code)] = row
+    entries[lane] += 1
+    return row
+
+
+@nb.njit(cache=True)
+def table_rows(
+    index: dict, lanes: np.ndarray, codes: np.ndarray, insert: np.ndarray, used: np.ndarray,
+    entries: np.ndarray, out: np.ndarray,
+) -> None:
+    """Rows of ``(lanes[i], codes[i])`` in ``index`` (see `thesis_agents.tabular.TabularQ`).
+
+    A missing state gets the next free row (``used``, advanced) where ``insert[i]``, else
+    row 0; ``entries`` counts the states per lane. The store must have room for every insert.
+    """
+    for i in range(codes.shape[0]):
+        out[i] = _table_row(index, lanes[i], codes[i], insert[i], used, entries)
+
+
+@nb.njit(cache=True)
+def tabular_block_loop(
+    tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
+    t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
+    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int,
+    ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
+    steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
+    next_act: np.ndarray, values: np.ndarray, index: dict, used: np.ndarray,
+    entries: np.ndarray, rows: np.ndarray, k: int, actions: np.ndarray, act: np.ndarray,
+    uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
+) -> int:
+    """`linear_block_loop` for the tabular learner on ``bins_k``.
+
+    Per step: the env step, `episode_ends`, resets, the next states' rows (the ``bins_k``
+    observation ``(y, x, min(floor(P * k), k - 1), ...)`` coded by `mixed_radix`, inserted for
+    the lanes that act next), `tabular_td` and `select_actions`. ``rows`` holds the current
+    states' rows between calls.
+
+    Returns:
+        `DONE`, `SPENT` and/or `GROW` flags; on `GROW` nothing of the step was done.
+    """
+    lanes = actions.shape[0]
+    rows_, cols, cells = tables.rows, tables.cols, tables.rows * tables.cols
+    rewards = np.empty(lanes)
+    rows_next = np.empty(lanes, np.int64)
+    q = np.empty((lanes, N_ACTIONS))
+    while True:
+        if used[0] + lanes > values.shape[0]:
+            return GROW
+        kernels.step_serial(
+            actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
+            rows_, cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
+            tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq,
+            tables.index,
+        )
+        n_restart, n_next = episode_ends(
+            rewards, outcome, act, episodes, ep_return, ep_length, played, ret_sum, steps, outcomes,
+            terminal, restart, next_act,
+        )
+        if n_restart:
+            kernels.reset_serial(
+                restart, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief,
+                outcome, declared, rows_, cols, tables.p, tables.rho, tables.nature_latent,
+            )
+        for i in range(lanes):
+            code = pos[i, 0] * cols + pos[i, 1]
+            for c in range(cells):
+                code = code * k + min(int(math.floor(belief[i, c] * k)), k - 1)
+            rows_next[i] = _table_row(index, i, code, next_act[i], used, entries)
+        tabular_td(values, rows, actions, rewards, terminal, rows_next, act, gamma, alpha)
+        for i in range(lanes):
+            for a in range(N_ACTIONS):
+                q[i, a] = values[rows_next[i], a]
+        spent = select_actions(q, uniforms, cursor, epsilon, next_act, actions)
+        rows[:] = rows_next
         act[:] = next_act
         flags = (0 if n_next else DONE) | (SPENT if spent else 0)
         if flags:

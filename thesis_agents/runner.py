@@ -62,7 +62,7 @@ def make_values(config: AgentConfig, env: LeakDetectionEnv, lanes: int) -> Value
     if config.learner == "tabular":
         if not discrete:
             raise ValueError(f"the tabular learner needs a bins_<k> representation; got {rep.name!r}")
-        return TabularQ(lanes, config, rep.name)
+        return TabularQ(lanes, config, rep.name, rep.space.nvec)
     if discrete:
         raise ValueError(f"the linear learner needs a continuous representation; got {rep.name!r}")
     return LinearQ(rep.size, lanes, config, rep.name)
@@ -77,8 +77,8 @@ def learn_block(
 ) -> Books:
     """Play ``episodes`` epsilon-greedy learning episodes in every lane, learning from each step.
 
-    The linear learner on a continuous representation takes the compiled path
-    (`linear_block`); the others read the env's representation each step.
+    Both learners take a compiled path (`linear_block`, `tabular_block`); `generic_block`,
+    which reads the env's representation each step, is the reference they are tested against.
 
     Returns:
         The block's per-lane book-keeping: returns, env-steps, outcomes.
@@ -90,6 +90,8 @@ def learn_block(
         tables = feature_tables(env.representation, env.rows, env.cols)
         if tables is not None:
             return linear_block(env, values, tables, state, explore, episodes)
+    if isinstance(values, TabularQ):
+        return tabular_block(env, values, state, explore, episodes)
     return generic_block(env, values, state, explore, episodes)
 
 
@@ -148,6 +150,37 @@ def linear_block(
             x_next, actions, act, *feats[:-1], explore.uniforms, explore.cursor, cfg.epsilon,
             cfg.gamma, cfg.alpha,
         )
+        if flags & _kernels.SPENT:
+            explore.refill()
+        if flags & _kernels.DONE:
+            return books
+
+
+def tabular_block(
+    env: LeakDetectionEnv, values: TabularQ, state: core.BatchState, explore: LaneUniforms,
+    episodes: int,
+) -> Books:
+    """`learn_block` for the tabular learner: the time steps run in `_kernels.tabular_block_loop`."""
+    tables, cfg = env.tables, values.config
+    lanes = state.t.shape[0]
+    books = Books(lanes)
+    act = np.ones(lanes, np.bool_)
+    core.reset(tables, state, act)
+    rows = values.encode(env.representation.observe(state), act)
+    actions = np.empty(lanes, np.int64)
+    explore.select(values.q_values(rows), cfg.epsilon, act, actions)
+    while True:
+        flags = _kernels.tabular_block_loop(
+            tables, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
+            state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
+            episodes, books.ep_return, books.ep_length, books.played, books.ret_sum, books.steps,
+            books.outcomes, books.terminal, books.restart, books.next_act, values.values,
+            values.index, values.used, values.entries_per_lane, rows, env.representation.k,
+            actions, act, explore.uniforms, explore.cursor, cfg.epsilon, cfg.gamma, cfg.alpha,
+        )
+        if flags & _kernels.GROW:
+            values.reserve(lanes)
+            continue
         if flags & _kernels.SPENT:
             explore.refill()
         if flags & _kernels.DONE:
