@@ -44,10 +44,12 @@ def _thesis(learner: str) -> Callable[[RunSpec], Rows]:
         from thesis_agents import AgentConfig, Protocol, run_lanes
 
         config = AgentConfig(learner=learner, gamma=spec.gamma, **dict(spec.options))
-        protocol = Protocol(
-            learning_episodes=spec.learning_episodes, test_every=spec.block_episodes,
-            test_episodes=spec.test_episodes, test_bank_start=spec.test_bank_start,
-        )
+        if spec.budget == "steps":
+            budget = {"learning_episodes": 0, "learning_steps": spec.timesteps,
+                      "test_every_steps": spec.block_steps}
+        else:
+            budget = {"learning_episodes": spec.learning_episodes, "test_every": spec.block_episodes}
+        protocol = Protocol(**budget, test_episodes=spec.test_episodes, test_bank_start=spec.test_bank_start)
         yield from run_lanes(config, spec.env_kwargs, spec.seeds, protocol)
 
     return run

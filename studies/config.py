@@ -14,6 +14,9 @@ from typing import Any
 
 from leak_env import SCENARIOS, make_representation
 
+BUDGETS = ("episodes", "steps")
+"""What a study's learning budget counts (`StudyConfig.budget`)."""
+
 
 @dataclass(frozen=True)
 class StudyConfig:
@@ -42,7 +45,15 @@ class StudyConfig:
     max_steps: int = 1000
     """Abort budget of every episode (thesis: 1000, Set C 2500)."""
     timesteps: int = 100_000
-    """Env-step budget of the SB3 learners (their rows record episodes as well)."""
+    """Env-step budget of the SB3 learners (their rows record episodes as well); with
+    ``budget="steps"``, of every learner."""
+    budget: str = "episodes"
+    """``"episodes"``: the thesis learners learn ``learning_episodes`` episodes (the thesis's
+    protocol) and the SB3 learners ``timesteps`` env steps. ``"steps"``: every learner learns
+    ``timesteps`` env steps (an equal budget), the thesis learners testing every
+    ``block_steps`` steps and cutting the episode running when the budget ends."""
+    block_steps: int = 25_000
+    """Learning env steps between the thesis learners' test blocks with ``budget="steps"``."""
     test_bank_start: int = 1_000_000
     """Seed of the first test-bank episode; the bank is ``range(start, start + test_episodes)``,
     disjoint from every learner's learning seeds."""
@@ -74,7 +85,10 @@ class StudyConfig:
             raise ValueError(f"scenario(s) {bad} unknown; choose from {', '.join(SCENARIOS)}")
         if any(not 0.0 <= g <= 1.0 for g in self.gammas):
             raise ValueError(f"gammas must lie in [0, 1]; got {self.gammas}")
-        for field_name in ("learning_episodes", "block_episodes", "test_episodes", "max_steps", "timesteps"):
+        if self.budget not in BUDGETS:
+            raise ValueError(f"budget must be one of {', '.join(BUDGETS)}; got {self.budget!r}")
+        for field_name in ("learning_episodes", "block_episodes", "test_episodes", "max_steps", "timesteps",
+                           "block_steps"):
             value = getattr(self, field_name)
             if not isinstance(value, int) or value < (0 if field_name == "learning_episodes" else 1):
                 raise ValueError(f"{field_name} must be a positive integer; got {value!r}")
@@ -105,6 +119,8 @@ class StudyConfig:
             if spec.fixed_representation:
                 reps = [spec.default_representation]
             gammas = self.gammas if spec.learns else (None,)
+            steps = spec.learns and self.budget == "steps"
+            by_episodes = spec.learns and not steps
             for (rows, cols) in self.grids:
                 for scenario in self.scenarios:
                     for rep in reps:
@@ -114,10 +130,11 @@ class StudyConfig:
                                 out.append(RunSpec(
                                     study=self.name, agent=agent, representation=rep, rows=rows,
                                     cols=cols, scenario=scenario, gamma=gamma, seeds=tuple(seeds),
-                                    learning_episodes=self.learning_episodes if spec.learns else 0,
+                                    learning_episodes=self.learning_episodes if by_episodes else 0,
                                     block_episodes=self.block_episodes, test_episodes=self.test_episodes,
                                     max_steps=self.max_steps, test_bank_start=self.test_bank_start,
                                     timesteps=self.timesteps if spec.learns else 0,
+                                    budget=self.budget, block_steps=self.block_steps if steps else 0,
                                     options=tuple(sorted(self.agent_options.get(agent, {}).items())),
                                 ))
         return out
@@ -145,11 +162,21 @@ class RunSpec:
     test_bank_start: int
     timesteps: int = 0
     options: tuple[tuple[str, Any], ...] = ()
+    budget: str = "episodes"
+    block_steps: int = 0
 
     @property
     def run_id(self) -> str:
-        """A readable, unique file name for the run."""
-        blob = json.dumps(dataclasses.asdict(self), sort_keys=True, default=str).encode()
+        """A readable, unique file name for the run.
+
+        Fields added after the first studies (``budget``, ``block_steps``) enter the digest
+        only when they differ from their defaults, so older study folders keep their ids.
+        """
+        data = dataclasses.asdict(self)
+        for name, default in (("budget", "episodes"), ("block_steps", 0)):
+            if data[name] == default:
+                del data[name]
+        blob = json.dumps(data, sort_keys=True, default=str).encode()
         digest = hashlib.sha1(blob).hexdigest()[:10]
         gamma = "na" if self.gamma is None else f"{self.gamma:g}"
         seeds = f"s{self.seeds[0]}" + (f"-{self.seeds[-1]}" if len(self.seeds) > 1 else "")

@@ -101,7 +101,8 @@ def prepare(config: StudyConfig, root: Path) -> Path:
     folder = root / config.name
     path = folder / "config.json"
     text = config.to_json()
-    if path.exists() and path.read_text() != text:
+    # Compared as configs, so a folder written before a field with a default was added resumes.
+    if path.exists() and type(config).from_json(path.read_text()) != config:
         raise ValueError(
             f"{path} holds a different config than the one asked for; a study folder keeps one "
             "config. Use another study name (--name) or delete the folder to start afresh."

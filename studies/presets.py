@@ -58,14 +58,16 @@ def _presets() -> dict[str, list[StudyConfig]]:
     ]
     p["thesis_c"] = [_thesis("thesis_c", (10, 10), ("ego_5", "ego_2", "ego_1"))]
     p["thesis"] = p["thesis_a1"] + p["thesis_a2"] + p["thesis_b"] + p["thesis_c"]
+    # Every learner gets the same env-step budget (rows record its episodes too) and
+    # optimises the undiscounted return the test measures (gamma = 1).
     learners = ("dqn", "ppo", "recurrent_ppo", "qrdqn")
     best_rep = {(3, 3): "ego_0", (5, 5): "ego_2", (10, 10): "ego_5"}  # thesis Sections 7.2-7.4
     p["compare"] = [
         StudyConfig(
             name=f"compare_{g[0]}x{g[1]}", agents=("linear_q", *learners, *REFERENCE),
             representations=(rep,), grids=(g,), scenarios=("corr_corr", "corr_soft", "wrong_corr"),
-            gammas=(1.0,), seeds=tuple(range(5)), learning_episodes=20_000, block_episodes=5_000,
-            test_episodes=200, max_steps=1000,
+            gammas=(1.0,), seeds=tuple(range(5)), budget="steps", timesteps=200_000, block_steps=50_000,
+            block_episodes=2_000, test_episodes=200, max_steps=1000,
         )
         for g, rep in best_rep.items()
     ]

@@ -20,3 +20,14 @@ def test_benchmark_quick_prints_every_figure():
     assert out.count("steps/s") == 6
     assert out.count("batch 1024") == 3
     assert "peak resident memory" in out
+
+
+def test_thesis_benchmark_quick_prints_every_configuration():
+    from thesis_agents.benchmark import CONFIGS
+
+    out = subprocess.run(
+        [sys.executable, "-m", "thesis_agents.benchmark", "--quick"], capture_output=True, text=True,
+        check=True,
+    ).stdout
+    assert out.count("us CPU per env-step") == len(CONFIGS)
+    assert "10x10 ego_5" in out and "tabular" in out

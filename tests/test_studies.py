@@ -53,6 +53,33 @@ def test_changed_config_in_an_existing_folder_is_refused(tmp_path):
         run_study(StudyConfig(**{**TINY, "seeds": (0, 1)}), tmp_path, backend="serial", quiet=True)
 
 
+def test_a_folder_written_before_a_defaulted_field_existed_resumes(tmp_path):
+    config = StudyConfig(**TINY)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    old = json.loads((folder / "config.json").read_text())
+    del old["budget"], old["block_steps"]
+    (folder / "config.json").write_text(json.dumps(old, sort_keys=True, indent=2) + "\n")
+    run_study(config, tmp_path, backend="serial", quiet=True)  # not refused, nothing recomputed
+    with pytest.raises(ValueError, match="holds a different config"):
+        run_study(config.replace(budget="steps"), tmp_path, backend="serial", quiet=True)
+
+
+def test_a_step_budget_is_the_same_for_every_learner(tmp_path):
+    config = StudyConfig(
+        name="steps", agents=("linear_q", "tabular_q", "seek"), representations=("ego_0", "bins_2"),
+        grids=((2, 2),), seeds=(0, 1), test_episodes=5, max_steps=50, budget="steps",
+        timesteps=900, block_steps=400,
+    )
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    tests = pd.read_csv(folder / "tests.csv")
+    learners = tests[tests.agent != "seek"]
+    last = learners[learners.block == learners.block.max()]
+    assert set(last.learning_steps) == {900} and sorted(set(learners.block)) == [1, 2, 3]
+    assert len(set(last.learning_episodes)) > 1  # the same steps, different episode counts
+    with pytest.raises(ValueError, match="budget must be one of episodes, steps"):
+        config.replace(budget="minutes")
+
+
 def test_resume_skips_finished_runs(tmp_path, monkeypatch):
     config = StudyConfig(**TINY)
     folder = run_study(config, tmp_path, backend="serial", quiet=True)

@@ -313,6 +313,37 @@ def test_tabular_codes_round_trip_and_bad_input():
         TabularQ(1, AgentConfig(learner="tabular"), "bins_2", (10, 10) + (2,) * 100)
 
 
+@pytest.mark.parametrize(("learner", "representation"), [("linear", "ego_0"), ("tabular", "bins_2")])
+def test_a_step_budget_cuts_blocks_at_exactly_that_many_steps(monkeypatch, learner, representation):
+    kw = {"rows": 3, "cols": 3, "representation": representation, "max_steps": 80}
+    config = AgentConfig(learner=learner, gamma=1.0)
+    protocol = Protocol(learning_steps=1000, test_every_steps=400, test_episodes=4)
+    assert [q[1] for q in protocol.quotas] == [400, 400, 200]
+    rows = strip_wall(run_lanes(config, kw, [3, 8], protocol))
+    learning = [r for r in rows if r["kind"] == "learning"]
+    assert [r["steps"] for r in learning] == [400, 400, 400, 400, 200, 200]
+    assert [r["learning_steps"] for r in learning if r["run_seed"] == 8] == [400, 800, 1000]
+    for r in learning:  # episodes end by report or abort; the one running at the quota is cut
+        assert r["episodes"] == r["correct"] + r["wrong"] + r["aborted"]
+    totals = {r["learning_episodes"] for r in learning if r["block"] == 3}
+    assert len(totals) == 2  # the two runs played different numbers of episodes
+    alone = strip_wall(run(config, kw, 8, protocol))
+    assert order([r for r in rows if r["run_seed"] == 8]) == order(alone)
+    def reference(env, values, feats, *args):
+        return runner_module.generic_block(env, values, *args)
+
+    monkeypatch.setattr(runner_module, "linear_block", reference)
+    monkeypatch.setattr(runner_module, "tabular_block", runner_module.generic_block)
+    assert strip_wall(run_lanes(config, kw, [3, 8], protocol)) == rows
+
+
+def test_a_step_budget_needs_a_block_size():
+    with pytest.raises(ValueError, match="test_every_steps"):
+        Protocol(learning_steps=100)
+    with pytest.raises(ValueError, match="learning_steps"):
+        Protocol(learning_steps=-1, test_every_steps=10)
+
+
 def test_same_seed_same_rows_and_seeds_differ():
     kw = {"rows": 2, "cols": 2, "representation": "ego_0", "max_steps": 60}
     config = AgentConfig(gamma=0.99)

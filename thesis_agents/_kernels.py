@@ -180,15 +180,19 @@ def features(
 
 @nb.njit(cache=True)
 def episode_ends(
-    rewards: np.ndarray, outcome: np.ndarray, act: np.ndarray, episodes: int, ep_return: np.ndarray,
-    ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray, steps: np.ndarray,
-    outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray, next_act: np.ndarray,
+    rewards: np.ndarray, outcome: np.ndarray, act: np.ndarray, episodes: int, step_quota: int,
+    ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
+    steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
+    next_act: np.ndarray,
 ) -> tuple[int, int]:
     """Book-keeping after a step of the lanes in ``act``; returns (lanes to reset, lanes acting next).
 
-    A lane whose episode ended is restarted while it has learning episodes left in the block
-    (``played < episodes``), else it stops acting (waits for the other lanes). ``outcomes``
-    (lanes, 4) counts the ended episodes by outcome code.
+    A lane whose episode ended is restarted while it has learning episodes and steps left in
+    the block (``played < episodes`` and ``steps < step_quota``), else it stops acting (waits
+    for the other lanes). A lane that reaches ``step_quota`` steps in the middle of an episode
+    stops there: the episode is cut, its steps count, it is not counted as played, and its
+    last step was not terminal (its TD target bootstraps). ``outcomes`` (lanes, 4) counts the
+    ended episodes by outcome code.
     """
     n_restart, n_next = 0, 0
     for i in range(act.shape[0]):
@@ -205,11 +209,15 @@ def episode_ends(
             ep_return[i], ep_length[i] = 0.0, 0
             outcomes[i, outcome[i]] += 1
             played[i] += 1
-            if played[i] < episodes:
+            if played[i] < episodes and steps[i] < step_quota:
                 restart[i] = True
                 n_restart += 1
             else:
                 next_act[i] = False
+        elif steps[i] + ep_length[i] >= step_quota:
+            steps[i] += ep_length[i]
+            ep_return[i], ep_length[i] = 0.0, 0
+            next_act[i] = False
         if next_act[i]:
             n_next += 1
     return n_restart, n_next
@@ -238,7 +246,7 @@ DONE, SPENT = 1, 2
 def linear_block_loop(
     tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
     t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
-    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int,
+    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int, step_quota: int,
     ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
     steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
     next_act: np.ndarray, weights: np.ndarray, x: np.ndarray, x_next: np.ndarray,
@@ -271,7 +279,7 @@ def linear_block_loop(
             tables.index,
         )
         n_restart, n_next = episode_ends(
-            rewards, outcome, act, episodes, ep_return, ep_length, played, ret_sum, steps, outcomes,
+            rewards, outcome, act, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps, outcomes,
             terminal, restart, next_act,
         )
         if n_restart:
@@ -353,7 +361,7 @@ def table_rows(
 def tabular_block_loop(
     tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
     t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
-    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int,
+    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int, step_quota: int,
     ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
     steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
     next_act: np.ndarray, values: np.ndarray, index: dict, used: np.ndarray,
@@ -385,7 +393,7 @@ def tabular_block_loop(
             tables.index,
         )
         n_restart, n_next = episode_ends(
-            rewards, outcome, act, episodes, ep_return, ep_length, played, ret_sum, steps, outcomes,
+            rewards, outcome, act, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps, outcomes,
             terminal, restart, next_act,
         )
         if n_restart:

@@ -66,6 +66,10 @@ class AgentConfig:
         return cls(**_known(cls, data))
 
 
+UNLIMITED = 2**63 - 1
+"""A block quota (of episodes or steps) that never binds."""
+
+
 @dataclass(frozen=True)
 class Protocol:
     """Alternating learning and test blocks (thesis Section 7; Sets A/B are the defaults)."""
@@ -80,12 +84,22 @@ class Protocol:
     """Seed of test episode 0 (see `TEST_BANK_START`)."""
     test_at_start: bool = False
     """Also test the initial (all-zero) values, as block 0."""
+    learning_steps: int = 0
+    """If positive, the budget is this many learning env steps per run instead of
+    ``learning_episodes``: a block ends after exactly ``test_every_steps`` steps of a lane, in
+    the middle of an episode if need be (for comparisons with learners budgeted in env steps)."""
+    test_every_steps: int = 0
+    """Learning env steps per block when ``learning_steps`` is set."""
 
     def __post_init__(self) -> None:
         _check_count("learning_episodes", self.learning_episodes, 0)
         _check_count("test_every", self.test_every, 1)
         _check_count("test_episodes", self.test_episodes, 0)
         _check_count("test_bank_start", self.test_bank_start, 0)
+        _check_count("learning_steps", self.learning_steps, 0)
+        _check_count("test_every_steps", self.test_every_steps, 0)
+        if self.learning_steps and self.test_every_steps < 1:
+            raise ValueError(f"test_every_steps must be >= 1 with learning_steps; got {self.test_every_steps}")
         if not isinstance(self.test_at_start, bool):
             raise ValueError(f"test_at_start must be a bool; got {self.test_at_start!r}")
 
@@ -94,6 +108,14 @@ class Protocol:
         """Learning episodes of each block; the last one is shorter if ``test_every`` does not divide."""
         full, rest = divmod(self.learning_episodes, self.test_every)
         return [self.test_every] * full + ([rest] if rest else [])
+
+    @property
+    def quotas(self) -> list[tuple[int, int]]:
+        """Per block, (learning episodes, learning steps); the unbudgeted one is 2**63 - 1."""
+        if not self.learning_steps:
+            return [(episodes, UNLIMITED) for episodes in self.blocks]
+        full, rest = divmod(self.learning_steps, self.test_every_steps)
+        return [(UNLIMITED, steps) for steps in [self.test_every_steps] * full + ([rest] if rest else [])]
 
     def test_seeds(self) -> list[int]:
         """The seed bank of the test blocks, shared by every agent and run."""

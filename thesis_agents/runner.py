@@ -39,7 +39,7 @@ from leak_env import core
 from leak_env.env import LeakDetectionEnv
 from leak_env.evaluation import evaluate_many
 from thesis_agents import _kernels
-from thesis_agents.config import SET_A, AgentConfig, Protocol
+from thesis_agents.config import SET_A, UNLIMITED, AgentConfig, Protocol
 from thesis_agents.features import FeatureTables, feature_tables
 from thesis_agents.linear import LinearQ
 from thesis_agents.policy import LaneUniforms
@@ -74,8 +74,12 @@ def learn_block(
     state: core.BatchState,
     explore: LaneUniforms,
     episodes: int,
+    step_quota: int = UNLIMITED,
 ) -> Books:
     """Play ``episodes`` epsilon-greedy learning episodes in every lane, learning from each step.
+
+    With a ``step_quota``, a lane also stops after that many env steps, in the middle of an
+    episode if need be (see `_kernels.episode_ends`).
 
     Both learners take a compiled path (`linear_block`, `tabular_block`); `generic_block`,
     which reads the env's representation each step, is the reference they are tested against.
@@ -84,20 +88,20 @@ def learn_block(
         The block's per-lane book-keeping: returns, env-steps, outcomes.
     """
     lanes = state.t.shape[0]
-    if episodes == 0:
+    if episodes == 0 or step_quota == 0:
         return Books(lanes)
     if isinstance(values, LinearQ):
         tables = feature_tables(env.representation, env.rows, env.cols)
         if tables is not None:
-            return linear_block(env, values, tables, state, explore, episodes)
+            return linear_block(env, values, tables, state, explore, episodes, step_quota)
     if isinstance(values, TabularQ):
-        return tabular_block(env, values, state, explore, episodes)
-    return generic_block(env, values, state, explore, episodes)
+        return tabular_block(env, values, state, explore, episodes, step_quota)
+    return generic_block(env, values, state, explore, episodes, step_quota)
 
 
 def generic_block(
     env: LeakDetectionEnv, values: ValueFunction, state: core.BatchState, explore: LaneUniforms,
-    episodes: int,
+    episodes: int, step_quota: int = UNLIMITED,
 ) -> Books:
     """`learn_block` through the env's representation and the learner's own methods."""
     tables, rep, epsilon = env.tables, env.representation, values.config.epsilon
@@ -110,7 +114,7 @@ def generic_block(
     explore.select(values.q_values(x), epsilon, act, actions)
     while True:
         rewards = core.step(tables, state, actions)
-        n_restart, n_next = books.after_step(rewards, state, act, episodes)
+        n_restart, n_next = books.after_step(rewards, state, act, episodes, step_quota)
         if n_restart:
             core.reset(tables, state, books.restart)
         # Terminal lanes bootstrap from nothing, so a restarted lane's new first state can
@@ -125,7 +129,7 @@ def generic_block(
 
 def linear_block(
     env: LeakDetectionEnv, values: LinearQ, feats: FeatureTables, state: core.BatchState,
-    explore: LaneUniforms, episodes: int,
+    explore: LaneUniforms, episodes: int, step_quota: int = UNLIMITED,
 ) -> Books:
     """`learn_block` for the linear learner: the time steps run in `_kernels.linear_block_loop`.
 
@@ -145,7 +149,8 @@ def linear_block(
         flags = _kernels.linear_block_loop(
             tables, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
             state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
-            episodes, books.ep_return, books.ep_length, books.played, books.ret_sum, books.steps,
+            episodes, step_quota, books.ep_return, books.ep_length, books.played, books.ret_sum,
+            books.steps,
             books.outcomes, books.terminal, books.restart, books.next_act, values.weights, x,
             x_next, actions, act, *feats[:-1], explore.uniforms, explore.cursor, cfg.epsilon,
             cfg.gamma, cfg.alpha,
@@ -158,7 +163,7 @@ def linear_block(
 
 def tabular_block(
     env: LeakDetectionEnv, values: TabularQ, state: core.BatchState, explore: LaneUniforms,
-    episodes: int,
+    episodes: int, step_quota: int = UNLIMITED,
 ) -> Books:
     """`learn_block` for the tabular learner: the time steps run in `_kernels.tabular_block_loop`."""
     tables, cfg = env.tables, values.config
@@ -173,7 +178,8 @@ def tabular_block(
         flags = _kernels.tabular_block_loop(
             tables, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
             state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
-            episodes, books.ep_return, books.ep_length, books.played, books.ret_sum, books.steps,
+            episodes, step_quota, books.ep_return, books.ep_length, books.played, books.ret_sum,
+            books.steps,
             books.outcomes, books.terminal, books.restart, books.next_act, values.values,
             values.index, values.used, values.entries_per_lane, rows, env.representation.k,
             actions, act, explore.uniforms, explore.cursor, cfg.epsilon, cfg.gamma, cfg.alpha,
@@ -200,11 +206,12 @@ class Books:
         self.next_act = np.zeros(lanes, np.bool_)  # (lanes,) lanes that take the next step
 
     def after_step(
-        self, rewards: np.ndarray, state: core.BatchState, act: np.ndarray, episodes: int
+        self, rewards: np.ndarray, state: core.BatchState, act: np.ndarray, episodes: int,
+        step_quota: int,
     ) -> tuple[int, int]:
         """Account for one step; returns (lanes to reset, lanes acting next)."""
         return _kernels.episode_ends(
-            rewards, state.outcome, act, episodes, self.ep_return, self.ep_length, self.played,
+            rewards, state.outcome, act, episodes, step_quota, self.ep_return, self.ep_length, self.played,
             self.ret_sum, self.steps, self.outcomes, self.terminal, self.restart, self.next_act,
         )
 
@@ -278,19 +285,21 @@ def run_lanes(
     if protocol.test_at_start:
         yield from test_rows(0)
     size_key = "table_entries" if isinstance(values, TabularQ) else "weight_norm"
-    for block, episodes in enumerate(protocol.blocks, start=1):
+    for block, (episodes, step_quota) in enumerate(protocol.quotas, start=1):
         start = time.perf_counter()
         with _numba_threads(threads):
-            books = learn_block(env, values, state, explore, episodes)
+            books = learn_block(env, values, state, explore, episodes, step_quota)
         wall = time.perf_counter() - start
-        total_eps += episodes
+        total_eps += books.played
         total_steps += books.steps
         size = values.size()
         for i in range(lanes):
             correct, wrong, aborted = books.outcomes[i, 1:].tolist()
+            played = int(books.played[i])
             yield {
-                "kind": "learning", **lane_info(i, block), "episodes": episodes,
-                "steps": int(books.steps[i]), "mean_return": float(books.ret_sum[i] / episodes),
+                "kind": "learning", **lane_info(i, block), "episodes": played,
+                "steps": int(books.steps[i]),
+                "mean_return": float(books.ret_sum[i] / played) if played else None,
                 "correct": correct, "wrong": wrong, "aborted": aborted, "wall_s": wall,
                 size_key: size[i].item(),
             }
