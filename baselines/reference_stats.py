@@ -26,6 +26,7 @@ from baselines.reference import (
 )
 from baselines.reference_infotaxis import Infotaxis, InfotaxisConfig
 from leak_env.env import LeakDetectionEnv
+from leak_env.evaluation import bootstrap_ci
 from leak_env.model import ModelParams
 
 POLICY_NAMES = ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")
@@ -65,22 +66,6 @@ def policy_config(policy: ReferencePolicy) -> dict[str, Any]:
     """The JSON-ready parameters of a policy (its config fields; ``seed`` is not recoverable)."""
     config = getattr(policy, "config", None)
     return {} if config is None else dict(vars(config))
-
-
-def bootstrap_ci(
-    values: np.ndarray, rng: np.random.Generator, draws: int = 10_000, level: float = 0.95
-) -> tuple[float, float]:
-    """Percentile-bootstrap interval of the mean of ``values`` (drawn in chunks to bound memory)."""
-    values = np.asarray(values, dtype=np.float64)
-    if values.size == 0:
-        raise ValueError("bootstrap_ci needs at least one value")
-    means = np.empty(draws)
-    chunk = max(1, 4_000_000 // values.size)
-    for lo in range(0, draws, chunk):
-        hi = min(draws, lo + chunk)
-        means[lo:hi] = values[rng.integers(0, values.size, size=(hi - lo, values.size))].mean(axis=1)
-    low, high = np.percentile(means, [50 * (1 - level), 50 * (1 + level)])
-    return float(low), float(high)
 
 
 def summarise(rows: Sequence[Mapping[str, Any]], rng: np.random.Generator) -> dict[str, float]:

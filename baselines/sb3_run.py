@@ -21,7 +21,7 @@ import numpy as np
 
 from baselines.sb3_agents import TEST_BANK_START, train_and_evaluate
 from baselines.sb3_configs import CONFIGS, config_from_dict
-from leak_env.evaluation import REPORT, evaluate
+from leak_env.evaluation import REPORT, bootstrap_ci, evaluate
 
 
 class ReportAtOnce:
@@ -33,13 +33,9 @@ class ReportAtOnce:
         return np.full(len(observation), REPORT), None
 
 
-def bootstrap_ci(values: Sequence[float], resamples: int = 10_000, seed: int = 0) -> tuple[float, float, float]:
-    """Mean and percentile 95% bootstrap interval of the mean: (mean, low, high)."""
-    x = np.asarray(values, np.float64)
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, x.size, size=(resamples, x.size))].mean(axis=1)
-    low, high = np.percentile(means, [2.5, 97.5])
-    return float(x.mean()), float(low), float(high)
+def mean_ci(values: Sequence[float]) -> tuple[float, float, float]:
+    """(mean, low, high): the mean with `leak_env.evaluation.bootstrap_ci`'s 95% interval (seed 0)."""
+    return (float(np.mean(values)), *bootstrap_ci(values, np.random.default_rng(0)))
 
 
 def summarise(tests: list[dict[str, Any]], baseline: list[dict[str, Any]] | None = None) -> dict[str, Any]:
@@ -47,14 +43,14 @@ def summarise(tests: list[dict[str, Any]], baseline: list[dict[str, Any]] | None
     ret = [r["return"] for r in tests]
     out: dict[str, Any] = {
         "episodes": len(tests),
-        "return": bootstrap_ci(ret),
-        "correct": bootstrap_ci([r["outcome"] == "correct" for r in tests]),
+        "return": mean_ci(ret),
+        "correct": mean_ci([r["outcome"] == "correct" for r in tests]),
         "abort": float(np.mean([r["outcome"] == "abort" for r in tests])),
         "length": float(np.mean([r["length"] for r in tests])),
     }
     if baseline is not None:
         by_seed = {r["episode_seed"]: r["return"] for r in baseline}
-        out["paired_diff"] = bootstrap_ci([r["return"] - by_seed[r["episode_seed"]] for r in tests])
+        out["paired_diff"] = mean_ci([r["return"] - by_seed[r["episode_seed"]] for r in tests])
     return out
 
 

@@ -162,3 +162,23 @@ def evaluate_many(
             })
         out.append(rows)
     return out
+
+
+def bootstrap_ci(
+    values: Sequence[float], rng: np.random.Generator, draws: int = 10_000, level: float = 0.95
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of the mean of ``values``, the project's one bootstrap.
+
+    ``draws`` resamples of ``values`` (with replacement) from ``rng``, drawn in chunks of at
+    most 4,000,000 numbers to bound memory; returns the (low, high) percentiles at ``level``.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if values.size == 0:
+        raise ValueError("bootstrap_ci needs at least one value")
+    means = np.empty(draws)
+    chunk = max(1, 4_000_000 // values.size)
+    for lo in range(0, draws, chunk):
+        hi = min(draws, lo + chunk)
+        means[lo:hi] = values[rng.integers(0, values.size, size=(hi - lo, values.size))].mean(axis=1)
+    low, high = np.percentile(means, [50 * (1 - level), 50 * (1 + level)])
+    return float(low), float(high)

@@ -11,6 +11,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy import stats as sps
 
+from leak_env.evaluation import bootstrap_ci
+
 
 class Interval(NamedTuple):
     """A point estimate with a 95% (by default) interval."""
@@ -27,10 +29,7 @@ def bootstrap_mean(values: np.ndarray, n_boot: int = 2000, seed: int = 0, level:
         raise ValueError("values must not be empty")
     if x.size == 1:
         return Interval(float(x[0]), float(x[0]), float(x[0]))
-    rng = np.random.default_rng(seed)
-    means = x[rng.integers(0, x.size, size=(n_boot, x.size))].mean(axis=1)
-    alpha = (1 - level) / 2
-    low, high = np.quantile(means, [alpha, 1 - alpha])
+    low, high = bootstrap_ci(x, np.random.default_rng(seed), n_boot, level)
     return Interval(float(x.mean()), float(low), float(high))
 
 

@@ -10,7 +10,7 @@ import pytest
 from scipy import stats
 
 from leak_env import LeakDetectionEnv, SensorModel, core, make_representation, table_entries_bound
-from leak_env.evaluation import ROW_KEYS, evaluate, evaluate_many
+from leak_env.evaluation import ROW_KEYS, bootstrap_ci, evaluate, evaluate_many
 from thesis_agents import (
     AgentConfig,
     LinearQ,
@@ -24,7 +24,7 @@ from thesis_agents import (
     run_lanes,
 )
 from thesis_agents import runner as runner_module
-from thesis_agents.cli import bootstrap_ci, main, report_at_once
+from thesis_agents.cli import main, report_at_once
 from thesis_agents.features import compute, feature_tables
 from thesis_agents.runner import make_values
 

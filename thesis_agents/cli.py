@@ -20,16 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from leak_env.evaluation import bootstrap_ci
 from thesis_agents.config import AgentConfig, Protocol
 from thesis_agents.runner import run_lanes
-
-
-def bootstrap_ci(values: np.ndarray, rng: np.random.Generator, draws: int = 10_000) -> tuple[float, float]:
-    """95% percentile-bootstrap interval of the mean of ``values``."""
-    values = np.asarray(values, dtype=np.float64)
-    means = values[rng.integers(0, values.size, size=(draws, values.size))].mean(axis=1)
-    low, high = np.percentile(means, [2.5, 97.5])
-    return float(low), float(high)
 
 
 def block_summary(tests: list[dict[str, Any]]) -> dict[str, float]:
