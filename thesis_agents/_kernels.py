@@ -243,6 +243,34 @@ DONE, SPENT = 1, 2
 
 
 @nb.njit(cache=True)
+def lanes_step(
+    tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
+    t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
+    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int, step_quota: int,
+    ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
+    steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
+    next_act: np.ndarray, actions: np.ndarray, act: np.ndarray, rewards: np.ndarray,
+) -> int:
+    """The env side of one lock-step: every lane's env step (`leak_env.kernels.step_serial`),
+    `episode_ends` and the resets it asks for; returns the number of lanes acting next."""
+    kernels.step_serial(
+        actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
+        tables.rows, tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
+        tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.index,
+    )
+    n_restart, n_next = episode_ends(
+        rewards, outcome, act, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps,
+        outcomes, terminal, restart, next_act,
+    )
+    if n_restart:
+        kernels.reset_serial(
+            restart, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
+            declared, tables.rows, tables.cols, tables.p, tables.rho, tables.nature_latent,
+        )
+    return n_next
+
+
+@nb.njit(cache=True)
 def linear_block_loop(
     tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
     t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
@@ -256,8 +284,8 @@ def linear_block_loop(
 ) -> int:
     """The time steps of a linear learning block, until it is over or a lane needs uniforms.
 
-    Per step, what ``thesis_agents.runner.linear_block`` did in Python: one env step of every
-    lane (`leak_env.kernels.step_serial`), `episode_ends`, resets, `linear_lockstep`. The
+    Per step, what ``thesis_agents.runner.generic_block`` does in Python: `lanes_step`, then
+    `linear_lockstep`. The
     features and actions of the next step are left in ``x`` and ``actions``, the lanes that
     take it in ``act``, so a call after a refill carries on where this one stopped.
 
@@ -272,22 +300,11 @@ def linear_block_loop(
     lanes = actions.shape[0]
     rewards = np.empty(lanes)
     while True:
-        kernels.step_serial(
-            actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
-            tables.rows, tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-            tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq,
-            tables.index,
+        n_next = lanes_step(
+            tables, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
+            declared, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps, outcomes,
+            terminal, restart, next_act, actions, act, rewards,
         )
-        n_restart, n_next = episode_ends(
-            rewards, outcome, act, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps, outcomes,
-            terminal, restart, next_act,
-        )
-        if n_restart:
-            kernels.reset_serial(
-                restart, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief,
-                outcome, declared, tables.rows, tables.cols, tables.p, tables.rho,
-                tables.nature_latent,
-            )
         spent = linear_lockstep(
             weights, x, x_next, actions, rewards, terminal, act, next_act, belief, pos, cols, onehot,
             n_onehot, gather, suburbs, use_entropy, uniforms, cursor, epsilon, gamma, alpha,
@@ -370,7 +387,7 @@ def tabular_block_loop(
 ) -> int:
     """`linear_block_loop` for the tabular learner on ``bins_k``.
 
-    Per step: the env step, `episode_ends`, resets, the next states' rows (the ``bins_k``
+    Per step: `lanes_step`, the next states' rows (the ``bins_k``
     observation ``(y, x, min(floor(P * k), k - 1), ...)`` coded by `mixed_radix`, inserted for
     the lanes that act next), `tabular_td` and `select_actions`. ``rows`` holds the current
     states' rows between calls.
@@ -379,28 +396,18 @@ def tabular_block_loop(
         `DONE`, `SPENT` and/or `GROW` flags; on `GROW` nothing of the step was done.
     """
     lanes = actions.shape[0]
-    rows_, cols, cells = tables.rows, tables.cols, tables.rows * tables.cols
+    cols, cells = tables.cols, tables.rows * tables.cols
     rewards = np.empty(lanes)
     rows_next = np.empty(lanes, np.int64)
     q = np.empty((lanes, N_ACTIONS))
     while True:
         if used[0] + lanes > values.shape[0]:
             return GROW
-        kernels.step_serial(
-            actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
-            rows_, cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-            tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq,
-            tables.index,
+        n_next = lanes_step(
+            tables, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
+            declared, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps, outcomes,
+            terminal, restart, next_act, actions, act, rewards,
         )
-        n_restart, n_next = episode_ends(
-            rewards, outcome, act, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps, outcomes,
-            terminal, restart, next_act,
-        )
-        if n_restart:
-            kernels.reset_serial(
-                restart, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief,
-                outcome, declared, rows_, cols, tables.p, tables.rho, tables.nature_latent,
-            )
         for i in range(lanes):
             code = pos[i, 0] * cols + pos[i, 1]
             for c in range(cells):
