@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from studies.harness import BACKENDS, run_study
-from studies.presets import PRESETS, preset
+from studies.presets import COMBINED, PRESETS, preset
 
 
 def _override(text: str) -> tuple[str, object]:
@@ -69,14 +69,25 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(err))
     from studies.summary import summarise
 
+    folders = []
     for part in parts:
         start = time.perf_counter()
         folder = run_study(part, args.root, args.backend, args.workers, args.address, args.quiet, summarise)
+        folders.append(folder)
         if not args.no_figures:
             from studies.figures import draw_study
 
             draw_study(folder)
         print(f"{part.name}: done in {time.perf_counter() - start:.1f} s -> {folder}", file=sys.stderr)
+    if args.preset in COMBINED:
+        from studies.summary import combine
+
+        combine(folders, Path(args.root) / args.preset)
+        if not args.no_figures:
+            from studies.figures import draw_combined
+
+            draw_combined(Path(args.root) / args.preset)
+        print(f"{args.preset}: ranking across its parts -> {Path(args.root) / args.preset}", file=sys.stderr)
     return 0
 
 

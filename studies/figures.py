@@ -121,6 +121,21 @@ def draw_study(folder: Path) -> list[Path]:
     return paths
 
 
+def draw_combined(folder: Path) -> list[Path]:
+    """The normalised-score figures of a `studies.summary.combine` folder, by grid and by scenario."""
+    folder = Path(folder)
+    out_dir = folder / "figures"
+    out_dir.mkdir(exist_ok=True)
+    summary = pd.read_csv(folder / "summary.csv").assign(representation="per part")
+    sns.set_theme(style="whitegrid")
+    paths = []
+    for by in ("rows", "scenario"):
+        fig, ax = plt.subplots(figsize=(9, 5))
+        normalised_scores(summary, by, ax)
+        paths.append(_save(fig, out_dir / f"normalised_by_{'grid' if by == 'rows' else by}.png"))
+    return paths
+
+
 def _save(fig: plt.Figure, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -77,6 +77,9 @@ def _presets() -> dict[str, list[StudyConfig]]:
 PRESETS: dict[str, list[StudyConfig]] = _presets()
 """Preset name -> its study parts."""
 
+COMBINED = ("compare",)
+"""Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
+
 
 def preset(name: str) -> list[StudyConfig]:
     """The parts of a preset; a ValueError names the valid presets."""

@@ -13,6 +13,7 @@ Writes, next to it:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import lru_cache
 from itertools import combinations
 from pathlib import Path
@@ -176,3 +177,22 @@ def summarise(folder: Path) -> None:
     for name, table in (("summary", summary_table(tests, runs)), ("paired", paired_table(tests)),
                         ("aggregate", aggregate_table(runs)), ("curves", curves_table(every))):
         atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
+
+
+def combine(folders: Sequence[Path], out: Path) -> None:
+    """Write one ranking across the parts of a preset (e.g. the grids of ``compare``) into ``out``.
+
+    ``summary.csv`` stacks the parts' summaries; ``aggregate.csv`` is `aggregate_table` over
+    every setting of every part, an agent counted as one whatever representation each part
+    gave it (``representation`` reads "per part" where a part ran the agent on one only).
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    parts = []
+    for folder in folders:
+        runs = per_run(last_block(load_all_tests(Path(folder))))
+        single = runs.groupby("agent")["representation"].transform("nunique") == 1
+        parts.append(runs.assign(representation=runs["representation"].where(~single, "per part")))
+    runs = pd.concat(parts, ignore_index=True)
+    summary = pd.concat([pd.read_csv(Path(f) / "summary.csv") for f in folders], ignore_index=True)
+    for name, table in (("summary", summary), ("aggregate", aggregate_table(runs))):
+        atomic_write(out / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))

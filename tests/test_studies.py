@@ -80,6 +80,25 @@ def test_a_step_budget_is_the_same_for_every_learner(tmp_path):
         config.replace(budget="minutes")
 
 
+def test_parts_of_a_preset_are_ranked_together(tmp_path):
+    from studies.figures import draw_combined
+    from studies.summary import combine
+
+    folders = [run_study(StudyConfig(**{**TINY, "name": f"part{n}", "grids": ((n, n),)}), tmp_path,
+                         backend="serial", quiet=True, summarise=summarise) for n in (2, 3)]
+    combine(folders, tmp_path / "both")
+    aggregate = pd.read_csv(tmp_path / "both" / "aggregate.csv")
+    assert set(aggregate["agent"]) == {"report_at_once/per part/na", "seek/per part/na"}
+    assert set(aggregate["tasks"]) == {2} and set(aggregate["runs"]) == {3}
+    summary = pd.read_csv(tmp_path / "both" / "summary.csv")
+    assert sorted(set(summary["rows"])) == [2, 3] and len(summary) == 4
+    # Seek beats reporting at once on both grids, so it improves on it in every pairing.
+    seek = aggregate.set_index("agent").loc["seek/per part/na"]
+    assert seek["p_improve_over[report_at_once/per part/na]"] == 1.0
+    assert [p.name for p in draw_combined(tmp_path / "both")] == ["normalised_by_grid.png",
+                                                                  "normalised_by_scenario.png"]
+
+
 def test_resume_skips_finished_runs(tmp_path, monkeypatch):
     config = StudyConfig(**TINY)
     folder = run_study(config, tmp_path, backend="serial", quiet=True)
