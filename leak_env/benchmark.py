@@ -1,8 +1,10 @@
 """Env-step throughput: ``python -m leak_env.benchmark [--quick]``.
 
 Random actions, reports included (so resets are counted), one process. Prints env-steps per
-second for the single Gymnasium env and for the native vector env, and the resident memory of
-the vector env at batch 1024 on 10x10.
+second of wall time and per second of CPU time (all threads: the vector env's kernel uses
+numba's thread pool) for the single Gymnasium env and for the native vector env, and the
+resident memory of the vector env at batch 1024 on 10x10. On a busy machine the CPU figure is
+the one to compare.
 """
 
 from __future__ import annotations
@@ -17,31 +19,32 @@ import numpy as np
 import leak_env  # noqa: F401  (registers LeakDetection-v0)
 
 
-def single_env_rate(rows: int, cols: int, steps: int, representation: str) -> float:
-    """Steps per second of ``gymnasium.make`` (with its default wrappers)."""
+def single_env_rate(rows: int, cols: int, steps: int, representation: str) -> tuple[float, float]:
+    """(wall, CPU) steps per second of ``gymnasium.make`` (with its default wrappers)."""
     env = gym.make("LeakDetection-v0", rows=rows, cols=cols, representation=representation)
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 6, size=steps)
     env.reset(seed=0)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for a in actions:
         _, _, terminated, _, _ = env.step(int(a))
         if terminated:
             env.reset()
-    return steps / (time.perf_counter() - start)
+    return steps / (time.perf_counter() - start), steps / (time.process_time() - cpu)
 
 
-def vector_env_rate(rows: int, cols: int, batch: int, steps: int, representation: str) -> float:
-    """Env-steps per second of ``gymnasium.make_vec`` (native, SAME_STEP autoreset)."""
+def vector_env_rate(rows: int, cols: int, batch: int, steps: int, representation: str) -> tuple[float, float]:
+    """(wall, CPU) env-steps per second of ``gymnasium.make_vec`` (native, SAME_STEP autoreset)."""
     env = gym.make_vec("LeakDetection-v0", num_envs=batch, rows=rows, cols=cols, representation=representation)
     rng = np.random.default_rng(0)
     actions = rng.integers(0, 6, size=(steps, batch))
     env.reset(seed=0)
     env.step(actions[0])  # compile outside the timing
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for a in actions[1:]:
         env.step(a)
-    return batch * (steps - 1) / (time.perf_counter() - start)
+    done = batch * (steps - 1)
+    return done / (time.perf_counter() - start), done / (time.process_time() - cpu)
 
 
 def main() -> None:
@@ -56,11 +59,11 @@ def main() -> None:
     print(f"representation {rep}, random actions (1/6 reports), one process")
     for rows in (3, 5, 10):
         single_env_rate(rows, rows, 50, rep)  # compile outside the timing
-        rate = single_env_rate(rows, rows, single_steps, rep)
-        print(f"single env   {rows:>2}x{rows:<2}            {rate:>12,.0f} steps/s")
+        wall, cpu = single_env_rate(rows, rows, single_steps, rep)
+        print(f"single env   {rows:>2}x{rows:<2}            {wall:>12,.0f} steps/s ({cpu:,.0f} per CPU-s)")
     for rows in (3, 5, 10):
-        rate = vector_env_rate(rows, rows, 1024, vec_steps, rep)
-        print(f"vector env   {rows:>2}x{rows:<2} batch 1024 {rate:>12,.0f} env-steps/s")
+        wall, cpu = vector_env_rate(rows, rows, 1024, vec_steps, rep)
+        print(f"vector env   {rows:>2}x{rows:<2} batch 1024 {wall:>12,.0f} env-steps/s ({cpu:,.0f} per CPU-s)")
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory of this process: {rss:,.0f} MB")
 
