@@ -98,9 +98,7 @@ def evaluate_many(
     batch = n_pred * n_seeds
     if batch == 0:
         return [[] for _ in predictors]
-    full = core.BatchState.empty(batch, tables.rows, tables.cols)
-    full.root_key[:] = np.tile([core.root_key(s) for s in seeds], n_pred)
-    core.reset(tables, full, np.ones(batch, np.bool_))
+    full = bank_state(tables, seeds, n_pred)
 
     ret = np.zeros(batch)
     length = np.zeros(batch, np.int64)
@@ -143,26 +141,52 @@ def evaluate_many(
         if finished and 4 * finished >= ids.size:
             ids, state = ids[running], state.take(running)
             running = np.ones(ids.size, np.bool_)
+    return bank_rows(tables, seeds, ret, length, outcome, sense, move, declared, leak)
 
-    dist = tables.dist
+
+def bank_state(tables: core.Tables, seeds: Sequence[int], copies: int) -> core.BatchState:
+    """``copies`` copies of the bank, reset: env ``p * len(seeds) + j`` plays episode ``j``."""
+    state = core.BatchState.empty(copies * len(seeds), tables.rows, tables.cols)
+    state.root_key[:] = np.tile([core.root_key(int(s)) for s in seeds], copies)
+    core.reset(tables, state, np.ones(state.t.shape[0], np.bool_))
+    return state
+
+
+def bank_rows(
+    tables: core.Tables, seeds: Sequence[int], ret: np.ndarray, length: np.ndarray,
+    outcome: np.ndarray, sense: np.ndarray, move: np.ndarray, declared: np.ndarray, leak: np.ndarray,
+) -> list[list[dict[str, Any]]]:
+    """The `ROW_KEYS` rows of a `bank_state` batch's finished episodes, one list per copy.
+
+    Args:
+        tables: the env's tables (for the distances).
+        seeds: the bank.
+        ret: (copies * len(seeds),) undiscounted return per episode.
+        length: actions per episode.
+        outcome: outcome code per episode (`leak_env.core.OUTCOMES`).
+        sense: sense actions per episode.
+        move: move actions per episode.
+        declared: declared cell per episode (-1: none).
+        leak: leak cell per episode.
+    """
+    n_seeds = len(seeds)
     out: list[list[dict[str, Any]]] = []
-    for p in range(n_pred):
+    for p in range(len(ret) // n_seeds if n_seeds else 0):
         rows = []
         for j, seed in enumerate(seeds):
             i = p * n_seeds + j
             rows.append({
                 "test_episode": j,
-                "episode_seed": seed,
+                "episode_seed": int(seed),
                 "return": float(ret[i]),
                 "length": int(length[i]),
                 "outcome": core.OUTCOMES[int(outcome[i])],
                 "sense": int(sense[i]),
                 "move": int(move[i]),
-                "distance": None if declared[i] < 0 else int(dist[declared[i], leak[i]]),
+                "distance": None if declared[i] < 0 else int(tables.dist[declared[i], leak[i]]),
             })
         out.append(rows)
     return out
-
 
 def bootstrap_ci(
     values: Sequence[float], rng: np.random.Generator, draws: int = 10_000, level: float = 0.95

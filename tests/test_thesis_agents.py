@@ -344,6 +344,24 @@ def test_a_step_budget_needs_a_block_size():
         Protocol(learning_steps=-1, test_every_steps=10)
 
 
+@pytest.mark.parametrize("representation", ["ego_1", "prob"])
+def test_compiled_test_block_equals_evaluate_many(representation):
+    kw = {"rows": 3, "cols": 3, "representation": representation, "max_steps": 40}
+    env = LeakDetectionEnv(**kw)
+    values = LinearQ(env.representation.size, 3, AgentConfig(), representation)
+    values.weights[:] = np.random.default_rng(7).normal(size=values.weights.shape)
+    values.weights[1] = 0.0  # lane 1 ties everywhere: every decision uses its tie-break draw
+    seeds = list(range(1_000_000, 1_000_012))
+    ours_rngs = [np.random.default_rng(s) for s in (1, 2, 3)]
+    their_rngs = [np.random.default_rng(s) for s in (1, 2, 3)]
+    feats = feature_tables(env.representation, 3, 3)
+    ours = runner_module.linear_test_block(env, values, feats, ours_rngs, seeds)
+    theirs = evaluate_many([values.agent(i, r) for i, r in enumerate(their_rngs)], kw, seeds)
+    assert ours == theirs
+    assert {r["outcome"] for rows in ours for r in rows} >= {"abort", "wrong"}
+    assert [r.random() for r in ours_rngs] == [r.random() for r in their_rngs]
+
+
 def test_same_seed_same_rows_and_seeds_differ():
     kw = {"rows": 2, "cols": 2, "representation": "ego_0", "max_steps": 60}
     config = AgentConfig(gamma=0.99)

@@ -148,6 +148,28 @@ def _entropy(p: float) -> float:
     return -(p * np.log2(p) + (1.0 - p) * np.log2(1.0 - p))
 
 
+@nb.njit(cache=True, inline="always")
+def _features_row(
+    belief: np.ndarray, pos: np.ndarray, cols: int, onehot: np.ndarray, n_onehot: int,
+    gather: np.ndarray, suburbs: np.ndarray, use_entropy: bool, g: np.ndarray, out: np.ndarray,
+) -> None:
+    """`features` of one lane: (cells,) belief, (2,) position -> (F,) ``out``; ``g`` (cells+1,) scratch."""
+    cells = belief.shape[0]
+    n_gather, n_sub = gather.shape[1], suburbs.shape[1]
+    h = pos[0] * cols + pos[1]
+    for c in range(cells):
+        g[c] = _entropy(belief[c]) if use_entropy else belief[c]
+    out[:] = 0.0
+    out[onehot[h]] = 1.0
+    for k in range(n_gather):
+        out[n_onehot + k] = np.float32(g[gather[h, k]])
+    for s in range(n_sub):
+        acc = 0.0
+        for c in range(cells):
+            acc += suburbs[h, s, c] * g[c]
+        out[n_onehot + n_gather + s] = np.float32(acc)
+
+
 @nb.njit(cache=True)
 def features(
     belief: np.ndarray, pos: np.ndarray, cols: int, onehot: np.ndarray, n_onehot: int,
@@ -160,22 +182,9 @@ def features(
     cells ``gather[h]`` (index ``cells`` reads 0), then the averages ``suburbs[h] @ g``; every
     value rounded to float32 as the env's observations are.
     """
-    lanes, cells = belief.shape
-    n_gather, n_sub = gather.shape[1], suburbs.shape[1]
-    g = np.zeros(cells + 1)
-    for i in range(lanes):
-        h = pos[i, 0] * cols + pos[i, 1]
-        for c in range(cells):
-            g[c] = _entropy(belief[i, c]) if use_entropy else belief[i, c]
-        out[i, :] = 0.0
-        out[i, onehot[h]] = 1.0
-        for k in range(n_gather):
-            out[i, n_onehot + k] = np.float32(g[gather[h, k]])
-        for s in range(n_sub):
-            acc = 0.0
-            for c in range(cells):
-                acc += suburbs[h, s, c] * g[c]
-            out[i, n_onehot + n_gather + s] = np.float32(acc)
+    g = np.zeros(belief.shape[1] + 1)
+    for i in range(belief.shape[0]):
+        _features_row(belief[i], pos[i], cols, onehot, n_onehot, gather, suburbs, use_entropy, g, out[i])
 
 
 @nb.njit(cache=True)
@@ -423,3 +432,61 @@ def tabular_block_loop(
         flags = (0 if n_next else DONE) | (SPENT if spent else 0)
         if flags:
             return flags
+
+
+@nb.njit(cache=True)
+def linear_test_loop(
+    tables: tuple, ep_key: np.ndarray, pos: np.ndarray, t: np.ndarray, leak: np.ndarray,
+    latent: np.ndarray, counts: np.ndarray, llr: np.ndarray, belief: np.ndarray,
+    outcome: np.ndarray, declared: np.ndarray, weights: np.ndarray, n_seeds: int, cols: int,
+    onehot: np.ndarray, n_onehot: int, gather: np.ndarray, suburbs: np.ndarray, use_entropy: bool,
+    uniforms: np.ndarray, used: np.ndarray, ret: np.ndarray, length: np.ndarray,
+    sense: np.ndarray, move: np.ndarray,
+) -> None:
+    """Greedy test episodes of every lane's linear learner on a `leak_env.evaluation.bank_state` batch.
+
+    What `leak_env.evaluation.evaluate_many` does with the lanes' `LinearQAgent`s, compiled:
+    per time step each lane's running episodes, in bank order, take a greedy action (ties
+    broken by the third of three uniforms per decision, ``uniforms[lane, used[lane]]``, as
+    `thesis_agents.policy.epsilon_greedy` draws them) and step; finished episodes stop.
+
+    Args:
+        weights: (lanes, 6, F); env ``b`` of the batch belongs to lane ``b // n_seeds``.
+        uniforms: (lanes, K, 3) each lane's next uniforms; ``used`` (lanes,) counts the
+            decisions taken (K must cover them: ``n_seeds * max_steps``).
+        ret, length, sense, move: (batch,) per-episode totals, accumulated in place.
+    """
+    batch, cells = belief.shape
+    n_feat = weights.shape[2]
+    g = np.zeros(cells + 1)
+    x = np.empty(n_feat)
+    q = np.empty(N_ACTIONS)
+    lam = np.empty(cells)
+    factor = np.empty(cells * tables.q.shape[0])
+    running = np.ones(batch, np.bool_)
+    n_running = batch
+    while n_running:
+        for b in range(batch):
+            if not running[b]:
+                continue
+            lane = b // n_seeds
+            _features_row(belief[b], pos[b], cols, onehot, n_onehot, gather, suburbs, use_entropy, g, x)
+            for a in range(N_ACTIONS):
+                acc = 0.0
+                for f in range(n_feat):
+                    acc += weights[lane, a, f] * x[f]
+                q[a] = acc
+            action = _greedy(q, uniforms[lane, used[lane], 2])
+            used[lane] += 1
+            ret[b] += kernels.step_one(
+                b, action, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared,
+                tables.rows, tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
+                tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq,
+                tables.index, lam, factor,
+            )
+            length[b] += 1
+            sense[b] += action == 4
+            move[b] += action < 4
+            if outcome[b] != 0:
+                running[b] = False
+                n_running -= 1

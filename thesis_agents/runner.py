@@ -37,7 +37,7 @@ from gymnasium import spaces
 
 from leak_env import core
 from leak_env.env import LeakDetectionEnv
-from leak_env.evaluation import evaluate_many
+from leak_env.evaluation import bank_rows, bank_state, evaluate_many
 from thesis_agents import _kernels
 from thesis_agents.config import SET_A, UNLIMITED, AgentConfig, Protocol
 from thesis_agents.features import FeatureTables, feature_tables
@@ -193,6 +193,34 @@ def tabular_block(
             return books
 
 
+def linear_test_block(
+    env: LeakDetectionEnv, values: LinearQ, feats: FeatureTables, rngs: Sequence[np.random.Generator],
+    seeds: Sequence[int],
+) -> list[list[dict[str, Any]]]:
+    """`evaluate_many` of the lanes' greedy `LinearQAgent`s, in `_kernels.linear_test_loop`.
+
+    The same rows, and the same draws from each lane's tie-break generator ``rngs[i]`` (it is
+    left exactly where `evaluate_many` would leave it), as the Python path (tested).
+    """
+    tables, lanes, n = env.tables, len(rngs), len(seeds)
+    state = bank_state(tables, seeds, lanes)
+    leak = state.leak.copy()
+    saved = [rng.bit_generator.state for rng in rngs]
+    uniforms = np.stack([rng.random((n * tables.max_steps, 3)) for rng in rngs])
+    used = np.zeros(lanes, np.int64)
+    ret, length = np.zeros(lanes * n), np.zeros(lanes * n, np.int64)
+    sense, move = np.zeros(lanes * n, np.int64), np.zeros(lanes * n, np.int64)
+    _kernels.linear_test_loop(
+        tables, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts, state.llr,
+        state.belief, state.outcome, state.declared, values.weights, n, *feats[:-1], uniforms, used,
+        ret, length, sense, move,
+    )
+    for rng, before, decisions in zip(rngs, saved, used.tolist(), strict=True):
+        rng.bit_generator.state = before
+        rng.random((decisions, 3))  # advance by exactly the draws used
+    return bank_rows(tables, seeds, ret, length, state.outcome, sense, move, state.declared, leak)
+
+
 class Books:
     """Per-lane episode book-keeping of a learning block (see `_kernels.episode_ends`)."""
 
@@ -272,11 +300,16 @@ def run_lanes(
             "learning_episodes": int(total_eps[i]), "learning_steps": int(total_steps[i]),
         }
 
+    feats = feature_tables(env.representation, env.rows, env.cols) if isinstance(values, LinearQ) else None
+
     def test_rows(block: int) -> Iterator[dict[str, Any]]:
         if not test_seeds:
             return
         with _numba_threads(threads):
-            results = evaluate_many(agents, env_kwargs, test_seeds)
+            if feats is None:
+                results = evaluate_many(agents, env_kwargs, test_seeds)
+            else:
+                results = linear_test_block(env, values, feats, [a.rng for a in agents], test_seeds)
         for i, rows in enumerate(results):
             info = lane_info(i, block)
             for row in rows:
