@@ -196,7 +196,7 @@ def belief_batch(
     lam = np.ascontiguousarray(lam, dtype=np.float64)
     big = lam.shape[0] >= kernels.PARALLEL_MIN_BATCH
     kernel = kernels.leak_belief_parallel if big else kernels.leak_belief_serial
-    return kernel(lam, q, log_q, log_1mq, dist)
+    return kernel(lam, q, log_q, log_1mq, kernels.factor_index(dist, q.shape[0]))
 
 
 def logit_z(tables: Tables, state: BatchState) -> np.ndarray:

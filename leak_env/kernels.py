@@ -264,15 +264,14 @@ def leak_belief_batch(
     q: np.ndarray,
     log_q: np.ndarray,
     log_1mq: np.ndarray,
-    dist: np.ndarray,
+    index: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """`_belief_one` over a batch: (batch, cells) log-odds -> (belief, ok) with ok (batch,) bool."""
+    """`_belief_one` over a batch: (batch, cells) log-odds -> (belief, ok) with ok (batch,) bool.
+
+    ``index`` is `factor_index` of the distances.
+    """
     batch, cells = lam.shape
     n_dist = q.shape[0]
-    index = np.empty((cells, cells), dtype=np.int32)
-    for loc in range(cells):
-        for c in range(cells):
-            index[loc, c] = c * n_dist + dist[loc, c]
     out = np.empty((batch, cells))
     ok = np.empty(batch, dtype=np.bool_)
     for b in nb.prange(batch):
