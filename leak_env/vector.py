@@ -123,14 +123,17 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
         core.reset(self.tables, self.state, mask)
         return self._obs(), self._info(np.zeros(self.num_envs, np.bool_))
 
-    def _info(self, done: np.ndarray) -> dict[str, Any]:
+    def _info(self, done: np.ndarray, values: dict[str, Any] | None = None) -> dict[str, Any]:
         """Batched info of every env.
 
+        ``values`` is `batch_info` of the current state (computed when not given).
         ``outcome`` (str), ``declared`` and ``leak`` ((y, x), -1 when none) are filled, and
         unmasked, only for the envs in ``done``.
         """
         out: dict[str, Any] = {}
-        for key, value in batch_info(self.tables, self.state).items():
+        if values is None:
+            values = batch_info(self.tables, self.state)
+        for key, value in values.items():
             if key == "reading_counts":
                 value = {**value, **{f"_{s}": np.ones(self.num_envs, np.bool_) for s in value}}
             out[key], out[f"_{key}"] = value, np.ones(self.num_envs, np.bool_)
@@ -166,10 +169,17 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
         terminated = (self.state.outcome != 0) & live
         truncated = np.zeros(self.num_envs, np.bool_)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and terminated.any():
+            # Only the envs that reset change: their new observations and infos are computed
+            # on their own and spliced into fresh copies of the final ones.
             final_obs = self._obs()
-            final_info = self._info(terminated)
+            final_values = batch_info(self.tables, self.state)
+            final_info = self._info(terminated, final_values)
             core.reset(self.tables, self.state, terminated)
-            info = self._info(np.zeros(self.num_envs, np.bool_))
+            started = self.state.take(terminated)
+            obs = final_obs.copy()
+            obs[terminated] = self.representation.observe(started)
+            values = _splice(final_values, batch_info(self.tables, started), terminated)
+            info = self._info(np.zeros(self.num_envs, np.bool_), values)
             info["final_obs"] = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(terminated):
                 info["final_obs"][i] = final_obs[i]
@@ -177,13 +187,25 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
             info["final_info"] = _mask_info(final_info, terminated)
             info["_final_info"] = terminated.copy()
         else:
-            info = self._info(terminated)
+            obs, info = self._obs(), self._info(terminated)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._pending = terminated
-        return self._obs(), rewards, terminated, truncated, info
+        return obs, rewards, terminated, truncated, info
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the batch lives in NumPy arrays."""
+
+
+def _splice(values: dict[str, Any], sub: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
+    """Fresh copies of the batched ``values`` with the envs in ``mask`` replaced by ``sub``."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            out[key] = _splice(value, sub[key], mask)
+        else:
+            out[key] = value.copy()
+            out[key][mask] = sub[key]
+    return out
 
 
 def _mask_info(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:

@@ -177,11 +177,15 @@ def test_make_vec_is_the_native_vector_env():
     assert vec.observation_space.shape == (3, 26)
 
 
-@pytest.mark.parametrize("num_envs", [1, 4])
-def test_vector_env_equals_single_envs(num_envs):
+@pytest.mark.parametrize(("num_envs", "representation"),
+                         [(1, "ego_1"), (4, "ego_1"), (4, "belief_state"), (4, "bins_4")])
+def test_vector_env_equals_single_envs(num_envs, representation):
+    """Also checks the observations and infos of the envs that the vector env auto-resets: it
+    computes those for the reset envs alone and splices them into the batch."""
     seed = 1000
-    vec = gym.make_vec(ENV_ID, num_envs=num_envs, **VECTOR_KW)
-    singles = [gym.make(ENV_ID, **VECTOR_KW) for _ in range(num_envs)]
+    kwargs = {**VECTOR_KW, "representation": representation}
+    vec = gym.make_vec(ENV_ID, num_envs=num_envs, **kwargs)
+    singles = [gym.make(ENV_ID, **kwargs) for _ in range(num_envs)]
     vobs, vinfo = vec.reset(seed=seed)
     sobs, sinfo = zip(*(e.reset(seed=seed + i) for i, e in enumerate(singles)), strict=True)
     sobs, sinfo = list(sobs), list(sinfo)
@@ -194,7 +198,7 @@ def test_vector_env_equals_single_envs(num_envs):
     for _ in range(80):
         actions = _random_actions(rng, num_envs)
         vobs, vrew, vterm, vtrunc, vinfo = vec.step(actions)
-        assert vobs.dtype == np.float32 and vrew.dtype == np.float64
+        assert vobs.dtype == vec.single_observation_space.dtype and vrew.dtype == np.float64
         for i, env in enumerate(singles):
             obs, rew, term, trunc, info = env.step(int(actions[i]))
             assert vrew[i] == rew and vterm[i] == term
