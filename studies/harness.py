@@ -84,9 +84,12 @@ def execute_job(spec: RunSpec, folder: str) -> float:
     from studies.agents import AGENTS
 
     start = time.perf_counter()
-    rows, walls = [], []
+    rows: list[dict[str, Any]] = []
+    walls: dict[str, dict[str, float]] = {}  # block -> its wall keys (rows of a block repeat them)
     for row in AGENTS[spec.agent].run(spec):
-        walls.extend(float(row.pop(k)) for k in WALL_KEYS if k in row)
+        block_walls = {k: float(row.pop(k)) for k in WALL_KEYS if k in row}
+        if block_walls:
+            walls.setdefault(str(row.get("block")), block_walls)
         rows.append({**row, **spec.factors()})  # the study's names win over an agent's own
     wall = time.perf_counter() - start
     runs = Path(folder) / "runs"

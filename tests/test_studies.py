@@ -155,6 +155,11 @@ def test_smoke_twice_gives_identical_csvs(tmp_path):
     assert len(list((a / "figures").glob("*.png"))) >= 4
     tests = pd.read_csv(a / "tests.csv")
     assert set(tests["agent"]) == {"linear_q", "tabular_q", "report_at_once", "seek"}
+    for meta_file in (a / "runs").glob("linear_q-*.meta.json"):  # one wall entry per block, not per row
+        meta = json.loads(meta_file.read_text())
+        learning = pd.read_csv(meta_file.with_name(meta["run_id"] + ".csv")).query("kind == 'learning'")
+        assert sorted(meta["blocks_wall_s"]) == sorted(str(b) for b in learning["block"].unique())
+        assert len(learning) > len(meta["blocks_wall_s"])  # the lanes' rows repeat each block's wall
 
 
 def test_local_and_ray_backends_agree(tmp_path):
