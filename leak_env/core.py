@@ -143,6 +143,10 @@ class BatchState:
             declared=np.full(batch, -1, np.int64),
         )
 
+    def arrays(self) -> StateArrays:
+        """The same arrays (not copies) as one named tuple: how compiled callers take the state."""
+        return StateArrays(**vars(self))
+
     def take(self, index: np.ndarray) -> BatchState:
         """A copy of the envs selected by ``index`` (a bool mask or integer indices)."""
         return BatchState(**{k: v[index] for k, v in vars(self).items()})
@@ -151,6 +155,10 @@ class BatchState:
         """Write ``sub`` back into the envs selected by ``index``, in place."""
         for key, value in vars(sub).items():
             getattr(self, key)[index] = value
+
+
+StateArrays = NamedTuple("StateArrays", [(name, np.ndarray) for name in BatchState.__dataclass_fields__])
+"""`BatchState`'s fields as a named tuple type (numba takes named tuples, not dataclasses)."""
 
 
 def root_key(seed: int) -> np.uint64:

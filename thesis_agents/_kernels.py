@@ -149,18 +149,16 @@ def _entropy(p: float) -> float:
 
 
 @nb.njit(cache=True, inline="always")
-def _features_row(
-    belief: np.ndarray, pos: np.ndarray, cols: int, onehot: np.ndarray, n_onehot: int,
-    gather: np.ndarray, suburbs: np.ndarray, use_entropy: bool, g: np.ndarray, out: np.ndarray,
-) -> None:
+def _features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray) -> None:
     """`features` of one lane: (cells,) belief, (2,) position -> (F,) ``out``; ``g`` (cells+1,) scratch."""
     cells = belief.shape[0]
+    gather, suburbs, n_onehot = feats.gather, feats.suburbs, feats.n_onehot
     n_gather, n_sub = gather.shape[1], suburbs.shape[1]
-    h = pos[0] * cols + pos[1]
+    h = pos[0] * feats.cols + pos[1]
     for c in range(cells):
-        g[c] = _entropy(belief[c]) if use_entropy else belief[c]
+        g[c] = _entropy(belief[c]) if feats.use_entropy else belief[c]
     out[:] = 0.0
-    out[onehot[h]] = 1.0
+    out[feats.onehot[h]] = 1.0
     for k in range(n_gather):
         out[n_onehot + k] = np.float32(g[gather[h, k]])
     for s in range(n_sub):
@@ -171,30 +169,27 @@ def _features_row(
 
 
 @nb.njit(cache=True)
-def features(
-    belief: np.ndarray, pos: np.ndarray, cols: int, onehot: np.ndarray, n_onehot: int,
-    gather: np.ndarray, suburbs: np.ndarray, use_entropy: bool, out: np.ndarray,
-) -> None:
-    """A continuous representation from its tables (see `thesis_agents.features`), into ``out``.
+def features(belief: np.ndarray, pos: np.ndarray, feats: tuple, out: np.ndarray) -> None:
+    """A continuous representation from its tables ``feats`` (a `thesis_agents.features.FeatureTables`).
 
     Feature vector of a lane with the helicopter in flat cell ``h``: a one-hot of
     ``onehot[h]`` (``n_onehot`` wide), then the per-cell values ``g`` (entropy or belief) of the
     cells ``gather[h]`` (index ``cells`` reads 0), then the averages ``suburbs[h] @ g``; every
-    value rounded to float32 as the env's observations are.
+    value rounded to float32 as the env's observations are. Written into ``out``.
     """
     g = np.zeros(belief.shape[1] + 1)
     for i in range(belief.shape[0]):
-        _features_row(belief[i], pos[i], cols, onehot, n_onehot, gather, suburbs, use_entropy, g, out[i])
+        _features_row(belief[i], pos[i], feats, g, out[i])
 
 
 @nb.njit(cache=True)
 def episode_ends(
     rewards: np.ndarray, outcome: np.ndarray, act: np.ndarray, episodes: int, step_quota: int,
-    ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
-    steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
-    next_act: np.ndarray,
+    books: tuple,
 ) -> tuple[int, int]:
     """Book-keeping after a step of the lanes in ``act``; returns (lanes to reset, lanes acting next).
+
+    ``books`` is a `thesis_agents.runner.Books` (per-lane arrays, updated in place).
 
     A lane whose episode ended is restarted while it has learning episodes and steps left in
     the block (``played < episodes`` and ``steps < step_quota``), else it stops acting (waits
@@ -203,6 +198,10 @@ def episode_ends(
     last step was not terminal (its TD target bootstraps). ``outcomes`` (lanes, 4) counts the
     ended episodes by outcome code.
     """
+    ep_return, ep_length, played, ret_sum = books.ep_return, books.ep_length, books.played, books.ret_sum
+    steps, outcomes, terminal, restart, next_act = (
+        books.steps, books.outcomes, books.terminal, books.restart, books.next_act
+    )
     n_restart, n_next = 0, 0
     for i in range(act.shape[0]):
         terminal[i] = outcome[i] != 0
@@ -236,13 +235,11 @@ def episode_ends(
 def linear_lockstep(
     weights: np.ndarray, x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
     terminal: np.ndarray, act: np.ndarray, next_act: np.ndarray, belief: np.ndarray, pos: np.ndarray,
-    cols: int, onehot: np.ndarray, n_onehot: int, gather: np.ndarray, suburbs: np.ndarray,
-    use_entropy: bool, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float,
-    alpha: float,
+    feats: tuple, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
 ) -> bool:
     """After a step: next features, the TD update of ``act`` lanes, next actions of ``next_act``
     lanes; returns `select_actions`'s flag."""
-    features(belief, pos, cols, onehot, n_onehot, gather, suburbs, use_entropy, x_next)
+    features(belief, pos, feats, x_next)
     linear_td(weights, x, actions, rewards, terminal, x_next, act, gamma, alpha)
     return select_actions(linear_q(weights, x_next), uniforms, cursor, epsilon, next_act, actions)
 
@@ -253,43 +250,37 @@ DONE, SPENT = 1, 2
 
 @nb.njit(cache=True)
 def lanes_step(
-    tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
-    t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
-    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int, step_quota: int,
-    ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
-    steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
-    next_act: np.ndarray, actions: np.ndarray, act: np.ndarray, rewards: np.ndarray,
+    tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, actions: np.ndarray,
+    act: np.ndarray, rewards: np.ndarray,
 ) -> int:
     """The env side of one lock-step: every lane's env step (`leak_env.kernels.step_serial`),
-    `episode_ends` and the resets it asks for; returns the number of lanes acting next."""
+    `episode_ends` and the resets it asks for; returns the number of lanes acting next.
+
+    ``tables`` is the env's `leak_env.core.Tables`, ``state`` its `leak_env.core.StateArrays`,
+    ``books`` a `thesis_agents.runner.Books`: named tuples of arrays, updated in place.
+    """
+    s = state
     kernels.step_serial(
-        actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
-        tables.rows, tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-        tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.index,
+        actions, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts, s.llr, s.belief, s.outcome,
+        s.declared, rewards, tables.rows, tables.cols, tables.max_steps, tables.reward_table,
+        tables.nature_cdf, tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q,
+        tables.log_1mq, tables.index,
     )
-    n_restart, n_next = episode_ends(
-        rewards, outcome, act, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps,
-        outcomes, terminal, restart, next_act,
-    )
+    n_restart, n_next = episode_ends(rewards, s.outcome, act, episodes, step_quota, books)
     if n_restart:
         kernels.reset_serial(
-            restart, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
-            declared, tables.rows, tables.cols, tables.p, tables.rho, tables.nature_latent,
+            books.restart, s.root_key, s.episode, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts,
+            s.llr, s.belief, s.outcome, s.declared, tables.rows, tables.cols, tables.p, tables.rho,
+            tables.nature_latent,
         )
     return n_next
 
 
 @nb.njit(cache=True)
 def linear_block_loop(
-    tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
-    t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
-    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int, step_quota: int,
-    ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
-    steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
-    next_act: np.ndarray, weights: np.ndarray, x: np.ndarray, x_next: np.ndarray,
-    actions: np.ndarray, act: np.ndarray, cols: int, onehot: np.ndarray, n_onehot: int,
-    gather: np.ndarray, suburbs: np.ndarray, use_entropy: bool, uniforms: np.ndarray,
-    cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
+    tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, weights: np.ndarray,
+    x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, act: np.ndarray, feats: tuple,
+    uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
 ) -> int:
     """The time steps of a linear learning block, until it is over or a lane needs uniforms.
 
@@ -299,9 +290,9 @@ def linear_block_loop(
     take it in ``act``, so a call after a refill carries on where this one stopped.
 
     Args:
-        tables: the `leak_env.core.Tables` of the env (a named tuple).
-        The state (`leak_env.core.BatchState`), book-keeping (`episode_ends`) and learner
-        (`linear_lockstep`) arrays, updated in place.
+        tables, state, books: see `lanes_step`.
+        feats: the representation's `thesis_agents.features.FeatureTables`.
+        The learner's arrays (`linear_lockstep`) are updated in place.
 
     Returns:
         `DONE` and/or `SPENT` flags (refill the uniforms on `SPENT`, stop on `DONE`).
@@ -309,17 +300,13 @@ def linear_block_loop(
     lanes = actions.shape[0]
     rewards = np.empty(lanes)
     while True:
-        n_next = lanes_step(
-            tables, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
-            declared, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps, outcomes,
-            terminal, restart, next_act, actions, act, rewards,
-        )
+        n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards)
         spent = linear_lockstep(
-            weights, x, x_next, actions, rewards, terminal, act, next_act, belief, pos, cols, onehot,
-            n_onehot, gather, suburbs, use_entropy, uniforms, cursor, epsilon, gamma, alpha,
+            weights, x, x_next, actions, rewards, books.terminal, act, books.next_act, state.belief,
+            state.pos, feats, uniforms, cursor, epsilon, gamma, alpha,
         )
         x[:] = x_next
-        act[:] = next_act
+        act[:] = books.next_act
         flags = (0 if n_next else DONE) | (SPENT if spent else 0)
         if flags:
             return flags
@@ -385,14 +372,10 @@ def table_rows(
 
 @nb.njit(cache=True)
 def tabular_block_loop(
-    tables: tuple, root_key: np.ndarray, episode: np.ndarray, ep_key: np.ndarray, pos: np.ndarray,
-    t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray, llr: np.ndarray,
-    belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray, episodes: int, step_quota: int,
-    ep_return: np.ndarray, ep_length: np.ndarray, played: np.ndarray, ret_sum: np.ndarray,
-    steps: np.ndarray, outcomes: np.ndarray, terminal: np.ndarray, restart: np.ndarray,
-    next_act: np.ndarray, values: np.ndarray, index: dict, used: np.ndarray,
-    entries: np.ndarray, rows: np.ndarray, k: int, actions: np.ndarray, act: np.ndarray,
-    uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
+    tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, values: np.ndarray,
+    index: dict, used: np.ndarray, entries: np.ndarray, rows: np.ndarray, k: int,
+    actions: np.ndarray, act: np.ndarray, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float,
+    gamma: float, alpha: float,
 ) -> int:
     """`linear_block_loop` for the tabular learner on ``bins_k``.
 
@@ -406,23 +389,20 @@ def tabular_block_loop(
     """
     lanes = actions.shape[0]
     cols, cells = tables.cols, tables.rows * tables.cols
+    pos, belief, next_act = state.pos, state.belief, books.next_act
     rewards = np.empty(lanes)
     rows_next = np.empty(lanes, np.int64)
     q = np.empty((lanes, N_ACTIONS))
     while True:
         if used[0] + lanes > values.shape[0]:
             return GROW
-        n_next = lanes_step(
-            tables, root_key, episode, ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
-            declared, episodes, step_quota, ep_return, ep_length, played, ret_sum, steps, outcomes,
-            terminal, restart, next_act, actions, act, rewards,
-        )
+        n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards)
         for i in range(lanes):
             code = pos[i, 0] * cols + pos[i, 1]
             for c in range(cells):
                 code = code * k + min(int(math.floor(belief[i, c] * k)), k - 1)
             rows_next[i] = _table_row(index, i, code, next_act[i], used, entries)
-        tabular_td(values, rows, actions, rewards, terminal, rows_next, act, gamma, alpha)
+        tabular_td(values, rows, actions, rewards, books.terminal, rows_next, act, gamma, alpha)
         for i in range(lanes):
             for a in range(N_ACTIONS):
                 q[i, a] = values[rows_next[i], a]
@@ -436,10 +416,7 @@ def tabular_block_loop(
 
 @nb.njit(cache=True)
 def linear_test_loop(
-    tables: tuple, ep_key: np.ndarray, pos: np.ndarray, t: np.ndarray, leak: np.ndarray,
-    latent: np.ndarray, counts: np.ndarray, llr: np.ndarray, belief: np.ndarray,
-    outcome: np.ndarray, declared: np.ndarray, weights: np.ndarray, n_seeds: int, cols: int,
-    onehot: np.ndarray, n_onehot: int, gather: np.ndarray, suburbs: np.ndarray, use_entropy: bool,
+    tables: tuple, state: tuple, weights: np.ndarray, n_seeds: int, feats: tuple,
     uniforms: np.ndarray, used: np.ndarray, ret: np.ndarray, length: np.ndarray,
     sense: np.ndarray, move: np.ndarray,
 ) -> None:
@@ -451,12 +428,15 @@ def linear_test_loop(
     `thesis_agents.policy.epsilon_greedy` draws them) and step; finished episodes stop.
 
     Args:
+        tables, state: the env's `leak_env.core.Tables` and the bank's `leak_env.core.StateArrays`.
         weights: (lanes, 6, F); env ``b`` of the batch belongs to lane ``b // n_seeds``.
+        feats: the representation's `thesis_agents.features.FeatureTables`.
         uniforms: (lanes, K, 3) each lane's next uniforms; ``used`` (lanes,) counts the
             decisions taken (K must cover them: ``n_seeds * max_steps``).
         ret, length, sense, move: (batch,) per-episode totals, accumulated in place.
     """
-    batch, cells = belief.shape
+    s = state
+    batch, cells = s.belief.shape
     n_feat = weights.shape[2]
     g = np.zeros(cells + 1)
     x = np.empty(n_feat)
@@ -470,7 +450,7 @@ def linear_test_loop(
             if not running[b]:
                 continue
             lane = b // n_seeds
-            _features_row(belief[b], pos[b], cols, onehot, n_onehot, gather, suburbs, use_entropy, g, x)
+            _features_row(s.belief[b], s.pos[b], feats, g, x)
             for a in range(N_ACTIONS):
                 acc = 0.0
                 for f in range(n_feat):
@@ -479,14 +459,14 @@ def linear_test_loop(
             action = _greedy(q, uniforms[lane, used[lane], 2])
             used[lane] += 1
             ret[b] += kernels.step_one(
-                b, action, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared,
-                tables.rows, tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-                tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq,
-                tables.index, lam, factor,
+                b, action, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts, s.llr, s.belief,
+                s.outcome, s.declared, tables.rows, tables.cols, tables.max_steps,
+                tables.reward_table, tables.nature_cdf, tables.sensor_params, tables.llr_lookup,
+                tables.q, tables.log_q, tables.log_1mq, tables.index, lam, factor,
             )
             length[b] += 1
             sense[b] += action == 4
             move[b] += action < 4
-            if outcome[b] != 0:
+            if s.outcome[b] != 0:
                 running[b] = False
                 n_running -= 1

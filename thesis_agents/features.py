@@ -54,7 +54,6 @@ def compute(tables: FeatureTables, belief: np.ndarray, pos: np.ndarray) -> np.nd
     out = np.empty((belief.shape[0], tables.size))
     _kernels.features(
         np.ascontiguousarray(belief, dtype=np.float64), np.ascontiguousarray(pos, dtype=np.int64),
-        tables.cols, tables.onehot, tables.n_onehot, tables.gather, tables.suburbs,
-        tables.use_entropy, out,
+        tables, out,
     )
     return out

@@ -29,7 +29,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -89,7 +89,7 @@ def learn_block(
     """
     lanes = state.t.shape[0]
     if episodes == 0 or step_quota == 0:
-        return Books(lanes)
+        return Books.zeros(lanes)
     if isinstance(values, LinearQ):
         tables = feature_tables(env.representation, env.rows, env.cols)
         if tables is not None:
@@ -106,7 +106,7 @@ def generic_block(
     """`learn_block` through the env's representation and the learner's own methods."""
     tables, rep, epsilon = env.tables, env.representation, values.config.epsilon
     lanes = state.t.shape[0]
-    books = Books(lanes)
+    books = Books.zeros(lanes)
     act = np.ones(lanes, np.bool_)
     core.reset(tables, state, act)
     x = values.encode(rep.observe(state), act)
@@ -138,22 +138,17 @@ def linear_block(
     """
     tables, cfg = env.tables, values.config
     lanes = state.t.shape[0]
-    books = Books(lanes)
+    books = Books.zeros(lanes)
     act = np.ones(lanes, np.bool_)
     core.reset(tables, state, act)
     x, x_next = np.empty((lanes, feats.size)), np.empty((lanes, feats.size))
-    _kernels.features(state.belief, state.pos, *feats[:-1], x)
+    _kernels.features(state.belief, state.pos, feats, x)
     actions = np.empty(lanes, np.int64)
     explore.select(values.q_values(x), cfg.epsilon, act, actions)
     while True:
         flags = _kernels.linear_block_loop(
-            tables, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
-            state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
-            episodes, step_quota, books.ep_return, books.ep_length, books.played, books.ret_sum,
-            books.steps,
-            books.outcomes, books.terminal, books.restart, books.next_act, values.weights, x,
-            x_next, actions, act, *feats[:-1], explore.uniforms, explore.cursor, cfg.epsilon,
-            cfg.gamma, cfg.alpha,
+            tables, state.arrays(), books, episodes, step_quota, values.weights, x, x_next, actions,
+            act, feats, explore.uniforms, explore.cursor, cfg.epsilon, cfg.gamma, cfg.alpha,
         )
         if flags & _kernels.SPENT:
             explore.refill()
@@ -168,7 +163,7 @@ def tabular_block(
     """`learn_block` for the tabular learner: the time steps run in `_kernels.tabular_block_loop`."""
     tables, cfg = env.tables, values.config
     lanes = state.t.shape[0]
-    books = Books(lanes)
+    books = Books.zeros(lanes)
     act = np.ones(lanes, np.bool_)
     core.reset(tables, state, act)
     rows = values.encode(env.representation.observe(state), act)
@@ -176,13 +171,9 @@ def tabular_block(
     explore.select(values.q_values(rows), cfg.epsilon, act, actions)
     while True:
         flags = _kernels.tabular_block_loop(
-            tables, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
-            state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
-            episodes, step_quota, books.ep_return, books.ep_length, books.played, books.ret_sum,
-            books.steps,
-            books.outcomes, books.terminal, books.restart, books.next_act, values.values,
-            values.index, values.used, values.entries_per_lane, rows, env.representation.k,
-            actions, act, explore.uniforms, explore.cursor, cfg.epsilon, cfg.gamma, cfg.alpha,
+            tables, state.arrays(), books, episodes, step_quota, values.values, values.index,
+            values.used, values.entries_per_lane, rows, env.representation.k, actions, act,
+            explore.uniforms, explore.cursor, cfg.epsilon, cfg.gamma, cfg.alpha,
         )
         if flags & _kernels.GROW:
             values.reserve(lanes)
@@ -211,9 +202,7 @@ def linear_test_block(
     ret, length = np.zeros(lanes * n), np.zeros(lanes * n, np.int64)
     sense, move = np.zeros(lanes * n, np.int64), np.zeros(lanes * n, np.int64)
     _kernels.linear_test_loop(
-        tables, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts, state.llr,
-        state.belief, state.outcome, state.declared, values.weights, n, *feats[:-1], uniforms, used,
-        ret, length, sense, move,
+        tables, state.arrays(), values.weights, n, feats, uniforms, used, ret, length, sense, move,
     )
     for rng, before, decisions in zip(rngs, saved, used.tolist(), strict=True):
         rng.bit_generator.state = before
@@ -221,27 +210,39 @@ def linear_test_block(
     return bank_rows(tables, seeds, ret, length, state.outcome, sense, move, state.declared, leak)
 
 
-class Books:
-    """Per-lane episode book-keeping of a learning block (see `_kernels.episode_ends`)."""
+class Books(NamedTuple):
+    """Per-lane episode book-keeping of a learning block (see `_kernels.episode_ends`).
 
-    def __init__(self, lanes: int) -> None:
-        self.ep_return, self.ret_sum = np.zeros(lanes), np.zeros(lanes)  # (lanes,)
-        self.ep_length, self.steps = np.zeros(lanes, np.int64), np.zeros(lanes, np.int64)
-        self.played = np.zeros(lanes, np.int64)  # (lanes,) episodes finished in this block
-        self.outcomes = np.zeros((lanes, 4), np.int64)  # (lanes, 4) of them by core.OUTCOMES code
-        self.terminal = np.zeros(lanes, np.bool_)  # (lanes,) the last step ended the episode
-        self.restart = np.zeros(lanes, np.bool_)  # (lanes,) reset before the next step
-        self.next_act = np.zeros(lanes, np.bool_)  # (lanes,) lanes that take the next step
+    A named tuple of arrays, updated in place, so compiled code takes it as one argument.
+    """
+
+    ep_return: np.ndarray  # (lanes,) float64 return of the running episode
+    ep_length: np.ndarray  # (lanes,) int64 its steps so far
+    played: np.ndarray  # (lanes,) int64 episodes finished in this block
+    ret_sum: np.ndarray  # (lanes,) float64 summed returns of those episodes
+    steps: np.ndarray  # (lanes,) int64 env-steps of this block (cut episodes included)
+    outcomes: np.ndarray  # (lanes, 4) int64 finished episodes by core.OUTCOMES code
+    terminal: np.ndarray  # (lanes,) bool the last step ended the episode
+    restart: np.ndarray  # (lanes,) bool reset before the next step
+    next_act: np.ndarray  # (lanes,) bool lanes that take the next step
+
+    @classmethod
+    def zeros(cls, lanes: int) -> Books:
+        """Fresh book-keeping for ``lanes`` lanes."""
+        return cls(
+            ep_return=np.zeros(lanes), ep_length=np.zeros(lanes, np.int64),
+            played=np.zeros(lanes, np.int64), ret_sum=np.zeros(lanes),
+            steps=np.zeros(lanes, np.int64), outcomes=np.zeros((lanes, 4), np.int64),
+            terminal=np.zeros(lanes, np.bool_), restart=np.zeros(lanes, np.bool_),
+            next_act=np.zeros(lanes, np.bool_),
+        )
 
     def after_step(
         self, rewards: np.ndarray, state: core.BatchState, act: np.ndarray, episodes: int,
         step_quota: int,
     ) -> tuple[int, int]:
         """Account for one step; returns (lanes to reset, lanes acting next)."""
-        return _kernels.episode_ends(
-            rewards, state.outcome, act, episodes, step_quota, self.ep_return, self.ep_length, self.played,
-            self.ret_sum, self.steps, self.outcomes, self.terminal, self.restart, self.next_act,
-        )
+        return _kernels.episode_ends(rewards, state.outcome, act, episodes, step_quota, self)
 
 
 def run_lanes(
