@@ -37,18 +37,37 @@ def learning_curves(curves: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axe
                  hue="curve", errorbar=("ci", 95), n_boot=1000, seed=0, marker="o", ax=ax)
     ax.set_xlabel("learning episodes")
     ax.set_ylabel("mean test return")
+    _legend_outside(ax)
     return ax
 
 
-def normalised_scores(summary: pd.DataFrame, by: str = "rows", ax: plt.Axes | None = None) -> plt.Axes:
-    """Normalised score (0 = report at once, 1 = information ceiling) per agent, by ``by``."""
+def _legend_outside(ax: plt.Axes) -> None:
+    """The legend right of the axes, where it hides no data."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
+def normalised_scores(
+    summary: pd.DataFrame, by: str = "rows", ax: plt.Axes | None = None, floor: float = -2.0,
+) -> plt.Axes:
+    """Normalised score (0 = report at once, 1 = information ceiling) per agent, by ``by``.
+
+    Grids are ordered by size. Scores reach -15 (a learner that aborts every test episode), which
+    would flatten every other bar, so the axis stops at ``floor``: a bar below it is cut there and
+    its mean is printed at its foot (the numbers are in ``summary.csv``).
+    """
     ax = ax or plt.gca()
     frame = summary.assign(curve=_label(summary))
     frame = frame.assign(grid=frame["rows"].astype(str) + "x" + frame["cols"].astype(str))
     x = "grid" if by == "rows" else by
-    order = sorted(frame[x].unique(), key=str)
+    if x == "grid":
+        order = list(frame.sort_values(["rows", "cols"])["grid"].drop_duplicates())
+    else:
+        order = sorted(frame[x].unique(), key=str)
     hues = sorted(frame["curve"].unique())
+    colours = sns.color_palette("tab20" if len(hues) > 10 else "tab10", len(hues))
     width = 0.8 / max(1, len(hues))
+    low, high = 0.0, 1.0  # the axis spans at least report-at-once to the ceiling
     for i, hue in enumerate(hues):
         part = frame[frame["curve"] == hue].groupby(x)[
             ["normalised_score_mean", "normalised_score_ci_low", "normalised_score_ci_high"]].mean()
@@ -57,13 +76,19 @@ def normalised_scores(summary: pd.DataFrame, by: str = "rows", ax: plt.Axes | No
         mean = part["normalised_score_mean"].to_numpy()
         err = np.vstack([mean - part["normalised_score_ci_low"].to_numpy(),
                          part["normalised_score_ci_high"].to_numpy() - mean])
-        ax.bar(pos, mean, width, yerr=err, label=hue, capsize=2)
+        ax.bar(pos, mean, width, yerr=err, label=hue, capsize=2, color=colours[i])
+        if np.isfinite(mean).any():
+            low, high = min(low, np.nanmin(mean - err[0])), max(high, np.nanmax(mean + err[1]))
+        for p, m in zip(pos, mean, strict=True):
+            if m < floor:
+                ax.text(p, floor, f"{m:.1f}", rotation=90, ha="center", va="bottom", fontsize="x-small")
     ax.set_xticks(np.arange(len(order)), order)
     ax.axhline(0.0, color="grey", lw=0.8)
     ax.axhline(1.0, color="grey", lw=0.8, ls="--")
+    ax.set_ylim(bottom=max(low, floor) - 0.05, top=high + 0.1)
     ax.set_ylabel("normalised score")
     ax.set_xlabel(x)
-    ax.legend(fontsize="small")
+    _legend_outside(ax)
     return ax
 
 
@@ -105,12 +130,12 @@ def draw_study(folder: Path) -> list[Path]:
     for (rows, cols, scenario), group in curves.groupby(["rows", "cols", "scenario"]):
         if group["learning_episodes"].fillna(0).max() <= 0:
             continue
-        fig, ax = plt.subplots(figsize=(7, 4.5))
+        fig, ax = plt.subplots(figsize=(9, 4.5))
         learning_curves(group, ax)
         ax.set_title(f"{rows}x{cols}, {scenario}")
         paths.append(_save(fig, out_dir / f"curves_{rows}x{cols}_{scenario}.png"))
     for by in ("rows", "scenario"):
-        fig, ax = plt.subplots(figsize=(7, 4.5))
+        fig, ax = plt.subplots(figsize=(9, 4.5))
         normalised_scores(summary, by, ax)
         paths.append(_save(fig, out_dir / f"normalised_by_{'grid' if by == 'rows' else by}.png"))
     rows, cols = int(summary["rows"].iloc[0]), int(summary["cols"].iloc[0])
@@ -126,11 +151,11 @@ def draw_combined(folder: Path) -> list[Path]:
     folder = Path(folder)
     out_dir = folder / "figures"
     out_dir.mkdir(exist_ok=True)
-    summary = pd.read_csv(folder / "summary.csv").assign(representation="per part")
+    summary = pd.read_csv(folder / "summary.csv").assign(representation="")  # one per part
     sns.set_theme(style="whitegrid")
     paths = []
     for by in ("rows", "scenario"):
-        fig, ax = plt.subplots(figsize=(9, 5))
+        fig, ax = plt.subplots(figsize=(10, 5))
         normalised_scores(summary, by, ax)
         paths.append(_save(fig, out_dir / f"normalised_by_{'grid' if by == 'rows' else by}.png"))
     return paths

@@ -50,7 +50,8 @@ def load_all_tests(folder: Path) -> pd.DataFrame:
     ``gamma`` is "na" for reference policies, and ``_sampled`` is appended to the agent of
     test episodes played with sampled (not greedy) actions.
     """
-    frame = pd.read_csv(folder / "tests.csv", keep_default_na=False, na_values=[""])
+    # low_memory=False: one dtype per column (PPO-family columns are empty for other agents).
+    frame = pd.read_csv(folder / "tests.csv", keep_default_na=False, na_values=[""], low_memory=False)
     frame["gamma"] = frame["gamma"].map(lambda g: "na" if pd.isna(g) else f"{float(g):g}")
     if "deterministic" in frame:  # PPO-family rows are tested greedy and sampled: two agents
         sampled = frame["deterministic"].astype(str).str.lower() == "false"

@@ -218,6 +218,16 @@ def test_figure_functions_draw_on_a_tiny_frame():
     fig2, ax2 = plt.subplots()
     assert normalised_scores(summary, "rows", ax2) is ax2
     assert len(ax2.patches) == 2
+    assert ax2.get_ylim()[0] == pytest.approx(-0.05)  # the axis starts at report-at-once
+    # Grids by size, not as strings; a bar below the floor is cut there and its mean printed.
+    wide = pd.concat([summary, summary.assign(rows=10, cols=10, normalised_score_mean=[-9.0, 0.5],
+                                              normalised_score_ci_low=[-9.5, 0.4],
+                                              normalised_score_ci_high=[-8.5, 0.6])])
+    fig3, ax3 = plt.subplots()
+    normalised_scores(wide, "rows", ax3, floor=-2.0)
+    assert [t.get_text() for t in ax3.get_xticklabels()] == ["3x3", "10x10"]
+    assert ax3.get_ylim()[0] == pytest.approx(-2.05)
+    assert [t.get_text() for t in ax3.texts] == ["-9.0"]
     plt.close("all")
 
 
