@@ -39,13 +39,14 @@ from torch.nn import functional as F
 
 from baselines.sb3_configs import SB3Config
 from leak_env.env import LeakDetectionEnv
-from leak_env.evaluation import REPORT, TEST_BANK_START, evaluate
+from leak_env.evaluation import REPORT, TEST_BANK_START, episode_trace, evaluate
 from leak_env.sb3 import LeakDetectionVecEnv
 
 ALGORITHM_NAMES = ("dqn", "qrdqn", "ppo", "recurrent_ppo")
 __all__ = [
     "ALGORITHM_NAMES", "TEST_BANK_START", "DoubleDQN", "EpisodeAdapter", "ScaleReward", "VecTimeFeature",
-    "evaluate_model", "make_learning_env", "make_model", "single_thread", "time_feature", "train_and_evaluate",
+    "evaluate_model", "make_learning_env", "make_model", "single_thread", "test_predictor", "time_feature",
+    "train_and_evaluate",
 ]
 
 
@@ -258,13 +259,17 @@ def evaluate_model(
     passed to `evaluate` as they are. Sampling (``deterministic=False``) draws from a torch
     generator forked from the global one and seeded with ``torch_seed``.
     """
-    predictor: Any = model
-    if config.algo == "recurrent_ppo" or config.time_feature:
-        max_steps = int(env_kwargs.get("max_steps", 1000))
-        predictor = EpisodeAdapter(model, max_steps, config.train_max_steps if config.time_feature else None)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(torch_seed)
-        return evaluate(predictor, env_kwargs, seeds, deterministic)
+        return evaluate(test_predictor(model, config, env_kwargs), env_kwargs, seeds, deterministic)
+
+
+def test_predictor(model: BaseAlgorithm, config: SB3Config, env_kwargs: Mapping[str, Any]) -> Any:
+    """``model`` as a predictor of test episodes: in an `EpisodeAdapter` where it needs one."""
+    if config.algo == "recurrent_ppo" or config.time_feature:
+        max_steps = int(env_kwargs.get("max_steps", 1000))
+        return EpisodeAdapter(model, max_steps, config.train_max_steps if config.time_feature else None)
+    return model
 
 
 class _Blocks(BaseCallback):
@@ -311,6 +316,7 @@ def train_and_evaluate(
     stochastic_eval: bool | None = None,
     log_dir: str | Path | None = None,
     vec_env: str = "auto",
+    trace_seed: int | None = None,
 ) -> Iterator[dict[str, Any]]:
     """Train one SB3 learner for ``total_timesteps`` env steps, testing it in blocks.
 
@@ -328,6 +334,9 @@ def train_and_evaluate(
         stochastic_eval: also test with sampled actions (default: for PPO and RecurrentPPO).
         log_dir: where SB3 writes its CSV and TensorBoard logs (default: nowhere).
         vec_env: ``"auto"``, ``"batched"`` or ``"dummy"``, see `make_learning_env`.
+        trace_seed: also yield, last, one ``kind="episode"`` row: the trained model's greedy
+            episode on this seed, its evaluation row and its ``actions`` (space separated,
+            `leak_env.evaluation.episode_trace`), enough to replay and draw it.
 
     Yields:
         Per block, one ``kind="learning"`` row (``episodes``, ``steps``, ``mean_return``
@@ -386,4 +395,11 @@ def train_and_evaluate(
     model.learn(total_timesteps=total_timesteps, callback=blocks)
     if blocks.block:
         blocks.flush()
+    if trace_seed is not None:
+        row, actions = episode_trace(test_predictor(model, config, env_kwargs), env_kwargs, trace_seed)
+        rows.append({
+            "kind": "episode", **common, "block": totals["block"],
+            "learning_episodes": totals["learning_episodes"], "learning_steps": totals["learning_steps"],
+            **row, "actions": " ".join(map(str, actions)),
+        })
     yield from rows

@@ -77,6 +77,35 @@ def evaluate(
     return evaluate_many([predictor], env_kwargs, seeds, deterministic)[0]
 
 
+class _ActionLog:
+    """A predictor that records the actions of the single episode it is evaluated on."""
+
+    def __init__(self, predictor: Predictor) -> None:
+        self.predictor, self.actions = predictor, []
+
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        actions, state = self.predictor.predict(observation, state, episode_start, deterministic)
+        self.actions.append(int(np.asarray(actions).reshape(-1)[0]))
+        return actions, state
+
+
+def episode_trace(
+    predictor: Predictor, env_kwargs: Mapping[str, Any], seed: int, deterministic: bool = True,
+) -> tuple[dict[str, Any], list[int]]:
+    """The `evaluate` row of the episode of ``seed`` and the actions ``predictor`` took in it.
+
+    With the seed the actions are the whole episode: replaying them on an env reset with
+    ``seed`` reproduces its beliefs, path and return (the env's random streams do not depend on
+    the actions), which is how a study keeps an episode of a trained agent without the agent.
+    """
+    log = _ActionLog(predictor)
+    (row,) = evaluate(log, env_kwargs, [seed], deterministic)
+    return row, log.actions
+
+
 def evaluate_many(
     predictors: Sequence[Predictor],
     env_kwargs: Mapping[str, Any],

@@ -2,8 +2,10 @@
 
 Each adapter turns a `RunSpec` into the agent's own config and training loop and yields its
 rows unchanged (``kind`` ``"test"`` per test episode, ``"learning"`` per learning block);
-the harness adds the study's factors. Agents are imported only when a job runs, so a study of
-reference policies needs no torch.
+the harness adds the study's factors. A learner's job also yields one ``"episode"`` row: the
+actions of its trained greedy agent (first run seed) on the first test episode, which
+`studies.figures` replays to draw a trained agent's episode (no model is kept). Agents are
+imported only when a job runs, so a study of reference policies needs no torch.
 """
 
 from __future__ import annotations
@@ -50,9 +52,28 @@ def _thesis(learner: str) -> Callable[[RunSpec], Rows]:
         else:
             budget = {"learning_episodes": spec.learning_episodes, "test_every": spec.block_episodes}
         protocol = Protocol(**budget, test_episodes=spec.test_episodes, test_bank_start=spec.test_bank_start)
-        yield from run_lanes(config, spec.env_kwargs, spec.seeds, protocol)
+        trained: list[Any] = []  # the lanes' agents (they read the live values)
+
+        def keep(_block: int, agents: list[Any]) -> None:
+            trained[:] = agents
+
+        last: dict[str, Any] = {}
+        for row in run_lanes(config, spec.env_kwargs, spec.seeds, protocol, after_block=keep):
+            if row["kind"] == "learning" and row["run_seed"] == spec.seeds[0]:
+                last = row
+            yield row
+        if trained and spec.test_seeds:
+            yield _episode_row(last, trained[0], spec)
 
     return run
+
+
+def _episode_row(learning: dict[str, Any], agent: Any, spec: RunSpec) -> dict[str, Any]:
+    from leak_env.evaluation import episode_trace
+
+    row, actions = episode_trace(agent, spec.env_kwargs, spec.test_seeds[0])
+    keep = ("run_seed", "block", "learning_episodes", "learning_steps")
+    return {"kind": "episode", **{k: learning[k] for k in keep}, **row, "actions": " ".join(map(str, actions))}
 
 
 def _reference(name: str) -> Callable[[RunSpec], Rows]:
@@ -81,8 +102,10 @@ def _sb3(algo: str) -> Callable[[RunSpec], Rows]:
 
         config = CONFIGS[algo](gamma=spec.gamma, **dict(spec.options))
         for seed in spec.seeds:
+            trace = spec.test_seeds[0] if seed == spec.seeds[0] and spec.test_seeds else None
             yield from train_and_evaluate(
-                config, spec.env_kwargs, spec.test_seeds, seed, spec.timesteps, spec.block_episodes
+                config, spec.env_kwargs, spec.test_seeds, seed, spec.timesteps, spec.block_episodes,
+                trace_seed=trace,
             )
 
     return run

@@ -6,6 +6,7 @@ the axes; only `draw_study` writes PNG files, under ``<study>/figures/``.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import matplotlib
@@ -101,8 +102,49 @@ def episode_picture(image: np.ndarray, title: str, ax: plt.Axes | None = None) -
     return ax
 
 
+def _replayed_frame(trace: pd.Series, max_steps: int) -> tuple[np.ndarray, str]:
+    """The last frame of a trained agent's episode, replayed from an ``episode.csv`` row.
+
+    The seed and the actions are the whole episode (`leak_env.evaluation.episode_trace`).
+    """
+    from leak_env import LeakDetectionEnv
+
+    env = LeakDetectionEnv(rows=int(trace["rows"]), cols=int(trace["cols"]), scenario=str(trace["scenario"]),
+                           max_steps=max_steps, render_mode="rgb_array")
+    seed = int(trace["episode_seed"])
+    env.reset(seed=seed)
+    info: dict = {}
+    for action in str(trace["actions"]).split():
+        _, _, terminated, _, info = env.step(int(action))
+        if terminated:
+            break
+    label = trace["agent"] + (f" {trace['representation']}" if trace["representation"] != "belief_state" else "")
+    return env.render(), (f"{label} after {int(trace['learning_steps']):,} learning steps, "
+                          f"{trace['rows']}x{trace['cols']} {trace['scenario']}, test seed {seed}: "
+                          f"{info.get('outcome')}")
+
+
+def _best_trace(folder: Path, summary: pd.DataFrame) -> pd.Series | None:
+    """The ``episode.csv`` row of the learner with the best mean test return, if any."""
+    path = folder / "episode.csv"
+    if not path.exists():
+        return None
+    traces = pd.read_csv(path, keep_default_na=False)
+    scores = summary
+    best = None
+    for _, trace in traces.iterrows():
+        match = scores[(scores["agent"] == trace["agent"]) & (scores["representation"] == trace["representation"])
+                       & (scores["rows"] == trace["rows"]) & (scores["scenario"] == trace["scenario"])]
+        if match.empty:
+            continue
+        score = float(match["mean_return_mean"].max())
+        if best is None or score > best[0]:
+            best = (score, trace)
+    return None if best is None else best[1]
+
+
 def _episode_frame(rows: int, cols: int, scenario: str, seed: int = 0) -> tuple[np.ndarray, str]:
-    from baselines import make_policy  # a reference policy: no checkpoint is kept in results/
+    from baselines import make_policy  # a reference policy, where a study has no trained agent's episode
     from leak_env import LeakDetectionEnv
 
     env = LeakDetectionEnv(rows=rows, cols=cols, scenario=scenario, representation="belief_state",
@@ -138,8 +180,13 @@ def draw_study(folder: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(9, 4.5))
         normalised_scores(summary, by, ax)
         paths.append(_save(fig, out_dir / f"normalised_by_{'grid' if by == 'rows' else by}.png"))
-    rows, cols = int(summary["rows"].iloc[0]), int(summary["cols"].iloc[0])
-    image, title = _episode_frame(rows, cols, str(summary["scenario"].iloc[0]))
+    trace = _best_trace(folder, summary)
+    if trace is not None:
+        max_steps = int(json.loads((folder / "config.json").read_text())["max_steps"])
+        image, title = _replayed_frame(trace, max_steps)
+    else:
+        rows, cols = int(summary["rows"].iloc[0]), int(summary["cols"].iloc[0])
+        image, title = _episode_frame(rows, cols, str(summary["scenario"].iloc[0]))
     fig, ax = plt.subplots(figsize=(4, 4))
     episode_picture(image, title, ax)
     paths.append(_save(fig, out_dir / "episode.png"))

@@ -183,10 +183,15 @@ def _git_commit() -> str | None:
 
 def collect(config: StudyConfig, folder: Path) -> dict[str, list[dict[str, str]]]:
     """Read every job's rows, in the study's job order, split by ``kind``."""
-    out: dict[str, list[dict[str, str]]] = {"test": [], "learning": []}
+    out: dict[str, list[dict[str, str]]] = {"test": [], "learning": [], "episode": []}
     for spec in config.runs():
         for row in read_csv(folder / "runs" / f"{spec.run_id}.csv"):
-            out.setdefault(row.get("kind", "test"), []).append(row)
+            kind = row.get("kind", "test")
+            if kind == "episode":  # its own file: only the columns it fills
+                row = {k: v for k, v in row.items() if v != ""}
+            else:
+                row.pop("actions", None)  # a column of the job's episode row only
+            out.setdefault(kind, []).append(row)
     return out
 
 
@@ -204,6 +209,8 @@ def run_study(
     rows = collect(config, folder)
     atomic_write(folder / "tests.csv", _csv_of(rows["test"]))
     atomic_write(folder / "learning.csv", _csv_of(rows["learning"]))
+    if rows.get("episode"):
+        atomic_write(folder / "episode.csv", _csv_of(rows["episode"]))
     if summarise is not None:
         summarise(folder)
     walls = {}

@@ -77,6 +77,27 @@ def test_evaluate_alone_equals_the_shared_batch(bank_rows):
     assert alone == bank_rows["seek"][:100]
 
 
+@pytest.mark.parametrize("name", ["seek", "random"])
+def test_an_episode_trace_replays_to_its_row(bank_rows, name):
+    """`episode_trace`'s actions, replayed on a plain env reset with the seed, give the episode
+    `evaluate` played: same return, length and outcome (what the studies' episode figure relies on)."""
+    from leak_env import LeakDetectionEnv
+    from leak_env.evaluation import episode_trace
+
+    for seed in BANK[:12]:
+        row, actions = episode_trace(make_policy(name, ROWS, COLS), ENV, seed)
+        if name == "seek":  # the same episode as in the bank batch (test_episode: its index there)
+            assert row == {**bank_rows["seek"][seed], "test_episode": 0}
+        env = LeakDetectionEnv(**ENV)
+        env.reset(seed=seed)
+        total, info = 0.0, {}
+        for action in actions:
+            _, reward, terminated, _, info = env.step(action)
+            total += reward
+        assert terminated and len(actions) == row["length"]
+        assert total == row["return"] and info["outcome"] == row["outcome"]
+
+
 # --- the information ceiling ---------------------------------------------------------------
 
 

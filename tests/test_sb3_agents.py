@@ -70,6 +70,26 @@ def test_learner_trains_and_reproduces_its_rows(algo):
     assert [r["mean_return"] for r in other] != [r["mean_return"] for r in learning]
 
 
+@pytest.mark.parametrize("algo", ["dqn", "recurrent_ppo"])
+def test_trace_seed_adds_a_replayable_episode_of_the_trained_model(algo):
+    from leak_env import LeakDetectionEnv
+
+    rows = _run(TINY[algo], seed=3, trace_seed=SEEDS[0])
+    assert [r["kind"] for r in rows].count("episode") == 1 and rows[-1]["kind"] == "episode"
+    trace = rows[-1]
+    assert trace["episode_seed"] == SEEDS[0] and trace["learning_steps"] == rows[-2]["learning_steps"]
+    actions = [int(a) for a in trace["actions"].split()]
+    env = LeakDetectionEnv(**ENV)
+    env.reset(seed=SEEDS[0])
+    total, terminated = 0.0, False
+    for action in actions:
+        _, reward, terminated, _, info = env.step(action)
+        total += reward
+    assert terminated and len(actions) == trace["length"] and total == trace["return"]
+    assert info["outcome"] == trace["outcome"]
+    assert [r for r in rows if r["kind"] != "episode"] == _run(TINY[algo], seed=3)  # nothing else changes
+
+
 def test_rows_keep_scale_and_test_budget_apart():
     # learning rewards are scaled, test returns are not: an abort at the test budget is -2000 - max_steps
     config = replace(TINY["dqn"], exploration_initial_eps=0.0, exploration_final_eps=0.0)

@@ -149,12 +149,25 @@ def test_smoke_twice_gives_identical_csvs(tmp_path):
         assert done.returncode == 0, done.stderr
     a, b = tmp_path / "a" / "smoke", tmp_path / "b" / "smoke"
     names = sorted(p.name for p in a.glob("*.csv"))
-    assert names == ["aggregate.csv", "curves.csv", "learning.csv", "paired.csv", "summary.csv", "tests.csv"]
+    assert names == ["aggregate.csv", "curves.csv", "episode.csv", "learning.csv", "paired.csv", "summary.csv",
+                     "tests.csv"]
     for name in names:
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     assert len(list((a / "figures").glob("*.png"))) >= 4
     tests = pd.read_csv(a / "tests.csv")
     assert set(tests["agent"]) == {"linear_q", "tabular_q", "report_at_once", "seek"}
+    assert "actions" not in tests.columns and "actions" not in pd.read_csv(a / "learning.csv").columns
+    # One trained-agent episode per learner job, which replays to its recorded return.
+    from leak_env import LeakDetectionEnv
+
+    traces = pd.read_csv(a / "episode.csv")
+    assert sorted(traces["agent"]) == ["linear_q", "linear_q", "tabular_q", "tabular_q"]
+    for _, trace in traces.iterrows():
+        env = LeakDetectionEnv(rows=trace["rows"], cols=trace["cols"], scenario=trace["scenario"],
+                               max_steps=json.loads((a / "config.json").read_text())["max_steps"])
+        env.reset(seed=int(trace["episode_seed"]))
+        returns = [env.step(int(action))[1] for action in str(trace["actions"]).split()]
+        assert len(returns) == trace["length"] and sum(returns) == trace["return"]
     for meta_file in (a / "runs").glob("linear_q-*.meta.json"):  # one wall entry per block, not per row
         meta = json.loads(meta_file.read_text())
         learning = pd.read_csv(meta_file.with_name(meta["run_id"] + ".csv")).query("kind == 'learning'")
