@@ -119,7 +119,7 @@ def _replayed_frame(trace: pd.Series, max_steps: int) -> tuple[np.ndarray, str]:
         if terminated:
             break
     label = trace["agent"] + (f" {trace['representation']}" if trace["representation"] != "belief_state" else "")
-    return env.render(), (f"{label} after {int(trace['learning_steps']):,} learning steps, "
+    return env.render(), (f"{label}, trained {int(trace['learning_steps']):,} env steps\n"
                           f"{trace['rows']}x{trace['cols']} {trace['scenario']}, test seed {seed}: "
                           f"{info.get('outcome')}")
 
