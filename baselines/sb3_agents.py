@@ -397,10 +397,9 @@ def train_and_evaluate(
         blocks.flush()
     if trace_seed is not None:
         with torch.random.fork_rng(devices=[]):  # greedy, but leave torch's generator untouched anyway
-            row, actions = episode_trace(test_predictor(model, config, env_kwargs), env_kwargs, trace_seed)
+            trace = episode_trace(test_predictor(model, config, env_kwargs), env_kwargs, trace_seed)
         rows.append({
             "kind": "episode", **common, "block": totals["block"],
-            "learning_episodes": totals["learning_episodes"], "learning_steps": totals["learning_steps"],
-            **row, "actions": " ".join(map(str, actions)),
+            "learning_episodes": totals["learning_episodes"], "learning_steps": totals["learning_steps"], **trace,
         })
     yield from rows

@@ -94,8 +94,8 @@ class _ActionLog:
 
 def episode_trace(
     predictor: Predictor, env_kwargs: Mapping[str, Any], seed: int, deterministic: bool = True,
-) -> tuple[dict[str, Any], list[int]]:
-    """The `evaluate` row of the episode of ``seed`` and the actions ``predictor`` took in it.
+) -> dict[str, Any]:
+    """The `evaluate` row of the episode of ``seed``, with ``actions`` (space separated) added.
 
     With the seed the actions are the whole episode: replaying them on an env reset with
     ``seed`` reproduces its beliefs, path and return (the env's random streams do not depend on
@@ -103,7 +103,7 @@ def episode_trace(
     """
     log = _ActionLog(predictor)
     (row,) = evaluate(log, env_kwargs, [seed], deterministic)
-    return row, log.actions
+    return {**row, "actions": " ".join(map(str, log.actions))}
 
 
 def evaluate_many(

@@ -71,9 +71,9 @@ def _thesis(learner: str) -> Callable[[RunSpec], Rows]:
 def _episode_row(learning: dict[str, Any], agent: Any, spec: RunSpec) -> dict[str, Any]:
     from leak_env.evaluation import episode_trace
 
-    row, actions = episode_trace(agent, spec.env_kwargs, spec.test_seeds[0])
     keep = ("run_seed", "block", "learning_episodes", "learning_steps")
-    return {"kind": "episode", **{k: learning[k] for k in keep}, **row, "actions": " ".join(map(str, actions))}
+    trace = episode_trace(agent, spec.env_kwargs, spec.test_seeds[0])
+    return {"kind": "episode", **{k: learning[k] for k in keep}, **trace}
 
 
 def _reference(name: str) -> Callable[[RunSpec], Rows]:

@@ -102,26 +102,32 @@ def episode_picture(image: np.ndarray, title: str, ax: plt.Axes | None = None) -
     return ax
 
 
-def _replayed_frame(trace: pd.Series, max_steps: int) -> tuple[np.ndarray, str]:
-    """The last frame of a trained agent's episode, replayed from an ``episode.csv`` row.
+def _replay(env_kwargs: dict, seed: int, actions: str) -> tuple[np.ndarray, str | None]:
+    """The last frame and the outcome of the episode of ``seed`` played by ``actions``.
 
     The seed and the actions are the whole episode (`leak_env.evaluation.episode_trace`).
     """
     from leak_env import LeakDetectionEnv
 
-    env = LeakDetectionEnv(rows=int(trace["rows"]), cols=int(trace["cols"]), scenario=str(trace["scenario"]),
-                           max_steps=max_steps, render_mode="rgb_array")
-    seed = int(trace["episode_seed"])
+    env = LeakDetectionEnv(**env_kwargs, render_mode="rgb_array")
     env.reset(seed=seed)
     info: dict = {}
-    for action in str(trace["actions"]).split():
+    for action in actions.split():
         _, _, terminated, _, info = env.step(int(action))
         if terminated:
             break
+    return env.render(), info.get("outcome")
+
+
+def _replayed_frame(trace: pd.Series, max_steps: int) -> tuple[np.ndarray, str]:
+    """The last frame of a trained agent's episode, replayed from an ``episode.csv`` row."""
+    seed = int(trace["episode_seed"])
+    env_kwargs = {"rows": int(trace["rows"]), "cols": int(trace["cols"]), "scenario": str(trace["scenario"]),
+                  "max_steps": max_steps}
+    image, outcome = _replay(env_kwargs, seed, str(trace["actions"]))
     label = trace["agent"] + (f" {trace['representation']}" if trace["representation"] != "belief_state" else "")
-    return env.render(), (f"{label}, trained {int(trace['learning_steps']):,} env steps\n"
-                          f"{trace['rows']}x{trace['cols']} {trace['scenario']}, test seed {seed}: "
-                          f"{info.get('outcome')}")
+    return image, (f"{label}, trained {int(trace['learning_steps']):,} env steps\n"
+                   f"{trace['rows']}x{trace['cols']} {trace['scenario']}, test seed {seed}: {outcome}")
 
 
 def _best_trace(folder: Path, summary: pd.DataFrame) -> pd.Series | None:
@@ -130,11 +136,10 @@ def _best_trace(folder: Path, summary: pd.DataFrame) -> pd.Series | None:
     if not path.exists():
         return None
     traces = pd.read_csv(path, keep_default_na=False)
-    scores = summary
     best = None
     for _, trace in traces.iterrows():
-        match = scores[(scores["agent"] == trace["agent"]) & (scores["representation"] == trace["representation"])
-                       & (scores["rows"] == trace["rows"]) & (scores["scenario"] == trace["scenario"])]
+        match = summary[(summary["agent"] == trace["agent"]) & (summary["representation"] == trace["representation"])
+                        & (summary["rows"] == trace["rows"]) & (summary["scenario"] == trace["scenario"])]
         if match.empty:
             continue
         score = float(match["mean_return_mean"].max())
@@ -145,19 +150,13 @@ def _best_trace(folder: Path, summary: pd.DataFrame) -> pd.Series | None:
 
 def _episode_frame(rows: int, cols: int, scenario: str, seed: int = 0) -> tuple[np.ndarray, str]:
     from baselines import make_policy  # a reference policy, where a study has no trained agent's episode
-    from leak_env import LeakDetectionEnv
+    from baselines.reference_stats import env_params
+    from leak_env.evaluation import episode_trace
 
-    env = LeakDetectionEnv(rows=rows, cols=cols, scenario=scenario, representation="belief_state",
-                           render_mode="rgb_array")
-    policy = make_policy("seek", rows, cols, env.params)
-    obs, _ = env.reset(seed=seed)
-    info: dict = {}
-    for _ in range(env.params.max_steps):
-        action, _ = policy.predict(obs[None])
-        obs, _, terminated, _, info = env.step(int(np.asarray(action).reshape(-1)[0]))
-        if terminated:
-            break
-    return env.render(), f"seek-and-sense, {rows}x{cols} {scenario}, seed {seed}: {info.get('outcome')}"
+    env_kwargs = {"rows": rows, "cols": cols, "scenario": scenario, "representation": "belief_state"}
+    policy = make_policy("seek", rows, cols, env_params(env_kwargs))
+    image, outcome = _replay(env_kwargs, seed, episode_trace(policy, env_kwargs, seed)["actions"])
+    return image, f"seek-and-sense, {rows}x{cols} {scenario}, seed {seed}: {outcome}"
 
 
 def draw_study(folder: Path) -> list[Path]:

@@ -85,7 +85,8 @@ def test_an_episode_trace_replays_to_its_row(bank_rows, name):
     from leak_env.evaluation import episode_trace
 
     for seed in BANK[:12]:
-        row, actions = episode_trace(make_policy(name, ROWS, COLS), ENV, seed)
+        row = episode_trace(make_policy(name, ROWS, COLS), ENV, seed)
+        actions = [int(a) for a in row.pop("actions").split()]
         if name == "seek":  # the same episode as in the bank batch (test_episode: its index there)
             assert row == {**bank_rows["seek"][seed], "test_episode": 0}
         env = LeakDetectionEnv(**ENV)
