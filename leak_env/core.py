@@ -81,7 +81,7 @@ class Tables(NamedTuple):
     log_q: np.ndarray  # (distances,)
     log_1mq: np.ndarray  # (distances,)
     dist: np.ndarray  # (cells, cells) int64 Manhattan distances
-    index: np.ndarray  # (cells, cells) int32 kernels.factor_index of dist
+    index: np.ndarray  # (cells, cells) uint32 kernels.factor_index of dist
 
 
 def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:

@@ -157,10 +157,18 @@ def _softplus(x: float) -> float:
 def factor_index(dist: np.ndarray, n_dist: int) -> np.ndarray:
     """``index[l, c] = c * n_dist + d_M(l, c)``: where `_belief_one` finds cell ``c``'s factor for leak ``l``.
 
-    int32 (cells, cells), half the cache footprint of the int64 distances it is read off.
+    uint32 (cells, cells): half the cache footprint of the int64 distances it is read off, and
+    unsigned, so numba indexes with it without the negative-index wraparound it adds for
+    signed integers (a quarter of the 10x10 belief's time).
     """
     cells = dist.shape[0]
-    return (np.arange(cells, dtype=np.int64)[None, :] * n_dist + dist).astype(np.int32)
+    return (np.arange(cells, dtype=np.int64)[None, :] * n_dist + dist).astype(np.uint32)
+
+
+@nb.njit(cache=True, inline="always")
+def belief_scratch(cells: int, n_dist: int) -> np.ndarray:
+    """The scratch `_belief_one` needs: the factor table, then one product per location."""
+    return np.empty(cells * (n_dist + 1))
 
 
 @nb.njit(cache=True, inline="always")
@@ -188,7 +196,7 @@ def _belief_one(
     kept in log space throughout.
 
     Args:
-        factor: (cells * n_dist,) scratch.
+        factor: (cells * (n_dist + 1),) scratch, `belief_scratch`.
     """
     cells = lam.shape[0]
     n_dist = q.shape[0]
@@ -230,24 +238,33 @@ def _belief_one(
         for loc in range(cells):
             out[loc] /= total
         return True
+    # Log space. Which cells stay in log space and where a product is flushed into the log-sum
+    # depend on lam alone, so every location takes the same sequence of operations: run it
+    # cell by cell over all locations at once (independent products, not one chain per
+    # location), each location's arithmetic in the order of a location-by-location loop.
+    prod = factor[cells * n_dist:]
+    for loc in range(cells):
+        out[loc], prod[loc] = 0.0, 1.0
+    run = 0.0
+    for c in range(cells):
+        lc = abs(lam[c])
+        if lc > _PRODUCT_LIMIT:
+            for loc in range(cells):
+                out[loc] += factor[index[loc, c]]
+            continue
+        if run + lc > _PRODUCT_LIMIT:
+            for loc in range(cells):
+                out[loc] += math.log(prod[loc])
+                prod[loc] = 1.0
+            run = 0.0
+        for loc in range(cells):
+            prod[loc] *= factor[index[loc, c]]
+        run += lc
     top = -math.inf
     for loc in range(cells):
-        row = index[loc]
-        acc, prod, run = 0.0, 1.0, 0.0
-        for c in range(cells):
-            lc = abs(lam[c])
-            if lc > _PRODUCT_LIMIT:
-                acc += factor[row[c]]
-                continue
-            if run + lc > _PRODUCT_LIMIT:
-                acc += math.log(prod)
-                prod, run = 1.0, 0.0
-            prod *= factor[row[c]]
-            run += lc
-        acc += math.log(prod)
-        out[loc] = acc
-        if acc > top:
-            top = acc
+        out[loc] += math.log(prod[loc])
+        if out[loc] > top:
+            top = out[loc]
     if top == -math.inf or math.isnan(top):
         return False
     total = 0.0
@@ -275,7 +292,7 @@ def leak_belief_batch(
     out = np.empty((batch, cells))
     ok = np.empty(batch, dtype=np.bool_)
     for b in nb.prange(batch):
-        h = np.empty(cells * n_dist)
+        h = belief_scratch(cells, n_dist)
         ok[b] = _belief_one(lam[b], q, log_q, log_1mq, index, h, out[b])
     return out, ok
 
@@ -377,7 +394,7 @@ def step_one(
 ) -> float:
     """Action ``a`` in env ``b`` of the batch (see `step_batch`); returns its reward.
 
-    ``lam`` (cells,) and ``factor`` (cells * n_dist,) are scratch. Compiled callers that own
+    ``lam`` (cells,) and ``factor`` (`belief_scratch`) are scratch. Compiled callers that own
     a `leak_env.core.BatchState` (the thesis learners' block loop) call this directly.
     """
     cells = rows * cols
@@ -489,7 +506,7 @@ def step_batch(
     chunks = 1 if batch < PARALLEL_MIN_BATCH else PARALLEL_MIN_BATCH
     for chunk in nb.prange(chunks):
         lam = np.empty(cells)
-        factor = np.empty(cells * q.shape[0])
+        factor = belief_scratch(cells, q.shape[0])
         for b in range(chunk, batch, chunks):
             rewards[b] = step_one(
                 b, actions[b], ep_key, pos, t, leak, latent, counts, llr, belief, outcome,

@@ -442,7 +442,7 @@ def linear_test_loop(
     x = np.empty(n_feat)
     q = np.empty(N_ACTIONS)
     lam = np.empty(cells)
-    factor = np.empty(cells * tables.q.shape[0])
+    factor = kernels.belief_scratch(cells, tables.q.shape[0])
     running = np.ones(batch, np.bool_)
     n_running = batch
     while n_running:
