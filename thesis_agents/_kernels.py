@@ -152,8 +152,8 @@ def _entropy(p: float) -> float:
 def _features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray) -> None:
     """`features` of one lane: (cells,) belief, (2,) position -> (F,) ``out``; ``g`` (cells+1,) scratch."""
     cells = belief.shape[0]
-    gather, suburbs, n_onehot = feats.gather, feats.suburbs, feats.n_onehot
-    n_gather, n_sub = gather.shape[1], suburbs.shape[1]
+    gather, n_onehot, start = feats.gather, feats.n_onehot, feats.sub_start
+    n_gather, n_sub = gather.shape[1], start.shape[1] - 1
     h = pos[0] * feats.cols + pos[1]
     for c in range(cells):
         g[c] = _entropy(belief[c]) if feats.use_entropy else belief[c]
@@ -163,8 +163,8 @@ def _features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarr
         out[n_onehot + k] = np.float32(g[gather[h, k]])
     for s in range(n_sub):
         acc = 0.0
-        for c in range(cells):
-            acc += suburbs[h, s, c] * g[c]
+        for k in range(start[h, s], start[h, s + 1]):
+            acc += feats.sub_weight[k] * g[feats.sub_cell[k]]
         out[n_onehot + n_gather + s] = np.float32(acc)
 
 
@@ -174,7 +174,7 @@ def features(belief: np.ndarray, pos: np.ndarray, feats: tuple, out: np.ndarray)
 
     Feature vector of a lane with the helicopter in flat cell ``h``: a one-hot of
     ``onehot[h]`` (``n_onehot`` wide), then the per-cell values ``g`` (entropy or belief) of the
-    cells ``gather[h]`` (index ``cells`` reads 0), then the averages ``suburbs[h] @ g``; every
+    cells ``gather[h]`` (index ``cells`` reads 0), then the suburbs' averages of ``g``; every
     value rounded to float32 as the env's observations are. Written into ``out``.
     """
     g = np.zeros(belief.shape[1] + 1)
