@@ -433,12 +433,12 @@ def step_one(
     half = (llr_lookup.shape[1] - 1) // 2
     for s in range(2):
         size = 5 if s == 0 else 3
-        cdf_t, cdf_f = nature_cdf[s, 0], nature_cdf[s, 1]
+        cdf = nature_cdf[s]
         table = llr_lookup[s]
         symmetric = sensor_params[s, 0] == -sensor_params[s, 1]  # see llr_table
         for c in range(cells):
             u = uniform(fixed, (step * cells + c) * 2 + s)
-            k = _binomial(u, cdf_t) if latent[b, s, c] else _binomial(u, cdf_f)
+            k = _binomial(u, cdf[1 - np.int64(latent[b, s, c])])  # row 0 if X=T: no branch
             k_true = counts[b, s, 0, c] + k
             k_false = counts[b, s, 1, c] + size - k
             counts[b, s, 0, c] = k_true
