@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from studies.harness import BACKENDS, run_study
+from studies.harness import BACKENDS, run_studies
 from studies.presets import COMBINED, PRESETS, preset
 
 
@@ -69,16 +69,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(err))
     from studies.summary import summarise
 
-    folders = []
-    for part in parts:
-        start = time.perf_counter()
-        folder = run_study(part, args.root, args.backend, args.workers, args.address, args.quiet, summarise)
-        folders.append(folder)
+    start = time.perf_counter()
+    folders = run_studies(parts, args.root, args.backend, args.workers, args.address, args.quiet, summarise)
+    for part, folder in zip(parts, folders, strict=True):
         if not args.no_figures:
             from studies.figures import draw_study
 
             draw_study(folder)
-        print(f"{part.name}: done in {time.perf_counter() - start:.1f} s -> {folder}", file=sys.stderr)
+        print(f"{part.name}: done -> {folder}", file=sys.stderr)
+    print(f"{args.preset}: {len(parts)} part(s) in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     if args.preset in COMBINED:
         from studies.summary import combine
 

@@ -184,6 +184,19 @@ class RunSpec:
                 f"-g{gamma}-{seeds}-{digest}")
 
     @property
+    def work(self) -> int:
+        """A rough size of the job, for starting the largest first (`studies.harness.largest_first`).
+
+        Runs x cells x env steps, counting a learning or test episode as 100 steps: a guess,
+        which only orders the jobs and never changes their rows.
+        """
+        if self.budget == "steps":
+            learning, blocks = self.timesteps, self.timesteps // max(self.block_steps, 1)
+        else:
+            learning, blocks = 100 * self.learning_episodes, self.learning_episodes // max(self.block_episodes, 1)
+        return len(self.seeds) * self.rows * self.cols * (learning + 100 * (blocks + 1) * self.test_episodes)
+
+    @property
     def env_kwargs(self) -> dict[str, Any]:
         """The env of this run's episodes."""
         return dict(rows=self.rows, cols=self.cols, scenario=self.scenario,

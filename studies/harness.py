@@ -130,23 +130,26 @@ def _progress(total: int, quiet: bool) -> Callable[[], None]:
 
 
 def run_jobs(
-    jobs: Sequence[RunSpec], folder: Path, backend: str = "local", workers: int | None = None,
+    jobs: Sequence[tuple[RunSpec, Path]], backend: str = "local", workers: int | None = None,
     address: str | None = None, quiet: bool = False,
 ) -> None:
-    """Execute ``jobs`` on a backend; each finished job is on disk as soon as it ends."""
+    """Execute ``(job, study folder)`` pairs on a backend, taken in the order given.
+
+    Each finished job is on disk as soon as it ends.
+    """
     if backend not in BACKENDS:
         raise ValueError(f"backend {backend!r} is unknown; choose one of {', '.join(BACKENDS)}")
     tick = _progress(len(jobs), quiet)
     if not jobs:
         return
     if backend == "serial":
-        for spec in jobs:
+        for spec, folder in jobs:
             execute_job(spec, str(folder))
             tick()
     elif backend == "local":
         workers = workers or min(len(jobs), os.cpu_count() or 1)
         with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            for future in as_completed([pool.submit(execute_job, s, str(folder)) for s in jobs]):
+            for future in as_completed([pool.submit(execute_job, s, str(f)) for s, f in jobs]):
                 future.result()
                 tick()
     else:
@@ -154,11 +157,21 @@ def run_jobs(
 
         ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
         remote = ray.remote(num_cpus=1)(execute_job)
-        waiting = [remote.remote(s, str(folder)) for s in jobs]
+        waiting = [remote.remote(s, str(f)) for s, f in jobs]
         while waiting:
             done, waiting = ray.wait(waiting, num_returns=1)
             ray.get(done)
             tick()
+
+
+def largest_first(jobs: Sequence[tuple[RunSpec, Path]]) -> list[tuple[RunSpec, Path]]:
+    """``jobs`` by `RunSpec.work`, largest first (ties keep their order).
+
+    A pool that starts the long jobs first ends with the short ones, instead of one worker
+    running a long job while the others wait. The order changes no row of any CSV:
+    `collect` reads the jobs in the study's own order.
+    """
+    return sorted(jobs, key=lambda job: -job[0].work)
 
 
 def _versions() -> dict[str, str]:
@@ -200,33 +213,52 @@ def run_study(
     address: str | None = None, quiet: bool = False, summarise: Callable[[Path], None] | None = None,
 ) -> Path:
     """Run (or resume) a study and write its combined CSVs; return the study folder."""
+    return run_studies([config], root, backend, workers, address, quiet, summarise)[0]
+
+
+def run_studies(
+    configs: Sequence[StudyConfig], root: str | Path = "results", backend: str = "local",
+    workers: int | None = None, address: str | None = None, quiet: bool = False,
+    summarise: Callable[[Path], None] | None = None,
+) -> list[Path]:
+    """Run (or resume) several studies (a preset's parts) with one pool; return their folders.
+
+    Every folder is prepared first (a changed config is refused before any job runs), then
+    the pending jobs of all the studies go to the backend together, `largest_first`, so no
+    worker idles at the end of one study while another study's jobs wait. Then each study
+    gets its combined CSVs, summary and ``meta.json``, as if it had run alone: its CSVs do
+    not depend on what ran beside it.
+    """
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     commit = _git_commit()  # the code that runs now, not whatever is checked out at the end
-    folder = prepare(config, Path(root))
-    jobs = pending_jobs(config, folder)
+    folders = [prepare(config, Path(root)) for config in configs]
+    pending = [pending_jobs(config, folder) for config, folder in zip(configs, folders, strict=True)]
     t0 = time.perf_counter()
-    run_jobs(jobs, folder, backend, workers, address, quiet)
-    rows = collect(config, folder)
-    atomic_write(folder / "tests.csv", _csv_of(rows["test"]))
-    atomic_write(folder / "learning.csv", _csv_of(rows["learning"]))
-    if rows.get("episode"):
-        atomic_write(folder / "episode.csv", _csv_of(rows["episode"]))
-    if summarise is not None:
-        summarise(folder)
-    walls = {}
-    for spec in config.runs():
-        meta = json.loads((folder / "runs" / f"{spec.run_id}.meta.json").read_text())
-        walls[spec.run_id] = meta["wall_s"]
-    meta = {
-        "study": config.name, "git_commit": commit, "packages": _versions(),
-        "python": sys.version.split()[0], "machine": platform.platform(), "cpus": os.cpu_count(),
-        "backend": backend, "started": started,
-        "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "wall_s_this_invocation": time.perf_counter() - t0, "jobs_run_now": len(jobs),
-        "wall_s_per_run": walls,
-    }
-    atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")
-    return folder
+    run_jobs(largest_first([(spec, folder) for jobs, folder in zip(pending, folders, strict=True) for spec in jobs]),
+             backend, workers, address, quiet)
+    wall = time.perf_counter() - t0
+    for config, folder, jobs in zip(configs, folders, pending, strict=True):
+        rows = collect(config, folder)
+        atomic_write(folder / "tests.csv", _csv_of(rows["test"]))
+        atomic_write(folder / "learning.csv", _csv_of(rows["learning"]))
+        if rows.get("episode"):
+            atomic_write(folder / "episode.csv", _csv_of(rows["episode"]))
+        if summarise is not None:
+            summarise(folder)
+        walls = {}
+        for spec in config.runs():
+            meta = json.loads((folder / "runs" / f"{spec.run_id}.meta.json").read_text())
+            walls[spec.run_id] = meta["wall_s"]
+        meta = {
+            "study": config.name, "git_commit": commit, "packages": _versions(),
+            "python": sys.version.split()[0], "machine": platform.platform(), "cpus": os.cpu_count(),
+            "backend": backend, "started": started,
+            "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "wall_s_this_invocation": wall, "jobs_run_now": len(jobs),
+            "studies_run_together": [c.name for c in configs], "wall_s_per_run": walls,
+        }
+        atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")
+    return folders
 
 
 def _csv_of(rows: Iterable[dict[str, str]]) -> str:

@@ -248,9 +248,42 @@ def test_study_folder_has_config_before_jobs(tmp_path, monkeypatch):
     import studies.harness as harness
 
     seen = []
-    monkeypatch.setattr(harness, "run_jobs", lambda jobs, folder, *a: seen.append((folder / "config.json").exists()))
+    monkeypatch.setattr(harness, "run_jobs",
+                        lambda jobs, *a: seen.extend((f / "config.json").exists() for _, f in jobs))
     monkeypatch.setattr(harness, "collect", lambda c, f: {"test": [], "learning": []})
     with pytest.raises(FileNotFoundError):
         run_study(StudyConfig(**TINY), tmp_path, backend="serial", quiet=True)
-    assert seen == [True]
+    assert seen == [True] * len(StudyConfig(**TINY).runs())
     assert StudyConfig.from_json(Path(tmp_path / "tiny" / "config.json").read_text()) == StudyConfig(**TINY)
+
+
+def test_job_work_by_hand():
+    """Runs x cells x env steps, a learning or test episode counted as 100 steps."""
+    spec = StudyConfig(name="w", agents=("linear_q",), representations=("ego_0",), grids=((3, 3),),
+                       seeds=(0, 1), learning_episodes=1000, block_episodes=500, test_episodes=10).runs()[0]
+    # 2 runs x 9 cells x (1000 * 100 learning + 100 * (2 blocks + the block at 0) * 10 test)
+    assert spec.work == 2 * 9 * (100_000 + 3_000)
+    steps = spec.__class__(**{**spec.__dict__, "budget": "steps", "timesteps": 5000, "block_steps": 2500,
+                              "learning_episodes": 0})
+    assert steps.work == 2 * 9 * (5000 + 100 * 3 * 10)
+
+
+def test_parts_run_in_one_pool_largest_first_write_what_they_write_alone(tmp_path, monkeypatch):
+    import studies.harness as harness
+
+    parts = [StudyConfig(**{**TINY, "name": "small"}),
+             StudyConfig(**{**TINY, "name": "big", "grids": ((3, 3),), "seeds": (0, 1, 2, 3)})]
+    alone = [run_study(p, tmp_path / "alone", backend="serial", quiet=True) for p in parts]
+    calls = []
+    real = harness.execute_job
+    monkeypatch.setattr(harness, "execute_job", lambda spec, f: calls.append(spec) or real(spec, f))
+    together = harness.run_studies(parts, tmp_path / "together", backend="serial", quiet=True)
+    # Every job of the bigger study (more cells) was taken before any of the smaller one.
+    assert [c.study for c in calls] == ["big"] * 8 + ["small"] * 6
+    assert [c.work for c in calls] == sorted((c.work for c in calls), reverse=True)
+    for a, b in zip(alone, together, strict=True):
+        for name in ("tests.csv", "learning.csv"):
+            assert (a / name).read_bytes() == (b / name).read_bytes()
+        meta = json.loads((b / "meta.json").read_text())
+        assert meta["studies_run_together"] == ["small", "big"] and meta["jobs_run_now"] == len(calls) - (
+            8 if b.name == "small" else 6)
