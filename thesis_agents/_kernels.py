@@ -71,17 +71,31 @@ def select_actions(
     return spent
 
 
+@nb.njit(cache=True, inline="always")
+def _q_row(w: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out[a] = w[a] . x`` of one lane's six actions, each sum in increasing feature order.
+
+    Six running sums side by side (six independent additions per feature, not one dependent
+    chain after another); every sum adds the same terms in the same order as a loop per action.
+    """
+    q0 = q1 = q2 = q3 = q4 = q5 = 0.0
+    for f in range(x.shape[0]):
+        xf = x[f]
+        q0 += w[0, f] * xf
+        q1 += w[1, f] * xf
+        q2 += w[2, f] * xf
+        q3 += w[3, f] * xf
+        q4 += w[4, f] * xf
+        q5 += w[5, f] * xf
+    out[0], out[1], out[2], out[3], out[4], out[5] = q0, q1, q2, q3, q4, q5
+
+
 @nb.njit(cache=True)
 def linear_q(weights: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``Q(B, a) = theta_a . phi(B)`` (eq. 59's linear form): (lanes, 6, F), (lanes, F) -> (lanes, 6)."""
-    lanes, n_act, n_feat = weights.shape
-    out = np.zeros((lanes, n_act))
-    for i in range(lanes):
-        for a in range(n_act):
-            acc = 0.0
-            for f in range(n_feat):
-                acc += weights[i, a, f] * x[i, f]
-            out[i, a] = acc
+    out = np.zeros((weights.shape[0], N_ACTIONS))
+    for i in range(weights.shape[0]):
+        _q_row(weights[i], x[i], out[i])
     return out
 
 
@@ -96,6 +110,7 @@ def linear_td(
     ``v = r`` on a terminal step (report or abort) and ``r + gamma * max_a' Q(B', a')`` otherwise.
     """
     lanes, n_act, n_feat = weights.shape
+    q_next = np.empty(N_ACTIONS)
     for i in range(lanes):
         if not learn[i]:
             continue
@@ -105,12 +120,10 @@ def linear_td(
             q_sa += weights[i, a, f] * x[i, f]
         target = rewards[i]
         if not terminal[i]:
+            _q_row(weights[i], x_next[i], q_next)
             best = -np.inf
             for b in range(n_act):
-                acc = 0.0
-                for f in range(n_feat):
-                    acc += weights[i, b, f] * x_next[i, f]
-                best = max(best, acc)
+                best = max(best, q_next[b])
             target += gamma * best
         step = alpha * (target - q_sa)
         for f in range(n_feat):
@@ -451,11 +464,7 @@ def linear_test_loop(
                 continue
             lane = b // n_seeds
             _features_row(s.belief[b], s.pos[b], feats, g, x)
-            for a in range(N_ACTIONS):
-                acc = 0.0
-                for f in range(n_feat):
-                    acc += weights[lane, a, f] * x[f]
-                q[a] = acc
+            _q_row(weights[lane], x, q)
             action = _greedy(q, uniforms[lane, used[lane], 2])
             used[lane] += 1
             ret[b] += kernels.step_one(
