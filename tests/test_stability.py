@@ -125,6 +125,32 @@ def test_2500_steps_10x10_match_brute_force(scenario):
     assert terminated and info["outcome"] == "abort"
 
 
+@pytest.mark.parametrize(("rows", "cols"), [(5, 5), (10, 10), (3, 7)])
+def test_log_space_belief_with_flushes_matches_brute_force(rows, cols):
+    """Evidence whose |log-odds| add up to many times the product limit (600): products flushed
+    into the log-sum many times, cells beyond the limit and +-inf in log space throughout."""
+    from leak_env.core import belief_batch, contamination_tables, distance_matrix
+
+    rng = np.random.default_rng(rows * cols)
+    cells = rows * cols
+    lam = rng.normal(0.0, 1.0, (40, cells)) * rng.choice([3.0, 30.0, 300.0], (40, 1))
+    lam[rng.random((40, cells)) < 0.05] = 700.0
+    lam[rng.random((40, cells)) < 0.02] = -np.inf
+    lam[rng.random((40, cells)) < 0.02] = np.inf
+    small = np.where(np.abs(lam) <= 600, np.abs(lam), 0.0)
+    assert (small.sum(axis=1) > 2 * 600).sum() >= 10  # at least two flushes in a quarter of them
+    q, log_q, log_1mq = contamination_tables(1.0, 0.2, rows + cols - 1)
+    belief, ok = belief_batch(lam, q, log_q, log_1mq, distance_matrix(rows, cols))
+    for b in range(40):
+        z = expit(lam[b]).reshape(rows, cols)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            expected = brute_leak_belief(z, 1.0, 0.2)
+        if expected is None or not np.isfinite(expected).all():
+            continue  # impossible evidence (+inf and -inf at a zero-q distance): covered elsewhere
+        assert ok[b]
+        np.testing.assert_allclose(belief[b].reshape(rows, cols), expected, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("scenario", list(leak_env.SCENARIOS))
 def test_soft_evidence_huge_counts(scenario):
     model = leak_env.SCENARIOS[scenario]

@@ -210,6 +210,21 @@ def test_compiled_features_equal_the_representation(name, rows, cols):
     np.testing.assert_allclose(ours, rep(belief, pos), rtol=1e-6, atol=1e-7)
 
 
+@pytest.mark.parametrize(("rows", "cols", "v"), [(3, 3, 0), (5, 5, 1), (10, 10, 2), (2, 5, 0), (1, 4, 1)])
+def test_sparse_suburbs_hold_exactly_the_dense_weights(rows, cols, v):
+    """Rebuilding the (cells, 8, cells) weights from the sparse tables gives the representation's own."""
+    rep = make_representation(f"ego_{v}", rows, cols)
+    t = feature_tables(rep, rows, cols)
+    cells = rows * cols
+    dense = np.zeros((cells, 8, cells))
+    for h in range(cells):
+        for s in range(8):
+            cells_hs = t.sub_cell[t.sub_start[h, s]:t.sub_start[h, s + 1]]
+            assert np.all(np.diff(cells_hs.astype(np.int64)) > 0)  # increasing: the dense sum's order
+            dense[h, s, cells_hs] = t.sub_weight[t.sub_start[h, s]:t.sub_start[h, s + 1]]
+    np.testing.assert_array_equal(dense, rep.suburbs)
+
+
 def test_bins_have_no_table_form():
     assert feature_tables(make_representation("bins_3", 2, 2), 2, 2) is None
 
