@@ -4,8 +4,8 @@ Prints, per thesis configuration (grid, representation, learner), the learning t
 10 lanes in one process (microseconds of CPU per learning env-step, test blocks excluded), and
 with ``--full`` the issue's two figures: one full thesis run on 5x5 ``ego_2`` (50,000 learning
 + 1,000 test episodes) and 10 such runs batched, wall and CPU seconds. The cost of all of
-Sets A-C is what ``python -m studies run thesis`` records in each part's ``meta.json``; this
-script shows where it goes.
+Sets A-C is what ``python -m studies run thesis`` records in its parts' ``meta.json`` (the
+wall time of all the parts' jobs in one pool, and each job's); this script shows where it goes.
 """
 
 from __future__ import annotations
