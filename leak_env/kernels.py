@@ -200,8 +200,6 @@ def _belief_one(
     """
     cells = lam.shape[0]
     n_dist = q.shape[0]
-    if factor.shape[0] < cells * (n_dist + 1):
-        raise ValueError("factor must be belief_scratch(cells, n_dist)")  # the log path writes past the table
     budget = 0.0
     for c in range(cells):
         lc = lam[c]

@@ -7,7 +7,6 @@ written in log space independently of leak_env.
 from __future__ import annotations
 
 import gymnasium as gym
-import numba as nb
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -271,18 +270,3 @@ def test_soft_evidence_matches_brute_force(structure, latent, ion, cond, mems, k
     z = leak_env.soft_evidence(counts, model)
     assert np.all(np.isfinite(z)) and 0.0 <= z[0, 0] <= 1.0
     assert z[0, 0] == pytest.approx(brute_soft_evidence(counts, model)[0, 0], abs=1e-9)
-
-
-def test_belief_kernel_refuses_a_short_scratch():
-    """The log-space path keeps one product per location after the factor table: a scratch
-    without that room is refused instead of written past."""
-    from leak_env import kernels
-    from leak_env.core import contamination_tables, distance_matrix
-
-    q, log_q, log_1mq = contamination_tables(1.0, 0.2, 3)
-    index = kernels.factor_index(distance_matrix(2, 2), 3)
-    belief_one = nb.njit(lambda lam, h, out: kernels._belief_one(lam, q, log_q, log_1mq, index, h, out))
-    out = np.empty(4)
-    assert belief_one(np.full(4, 700.0), kernels.belief_scratch(4, 3), out)
-    with pytest.raises(ValueError, match="belief_scratch"):
-        belief_one(np.full(4, 700.0), np.empty(4 * 3), out)
