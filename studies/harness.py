@@ -229,6 +229,9 @@ def run_studies(
     gets its combined CSVs, summary and ``meta.json``, as if it had run alone: its CSVs do
     not depend on what ran beside it.
     """
+    names = [config.name for config in configs]
+    if len(set(names)) < len(names):
+        raise ValueError(f"studies run together need distinct names (one folder each); got {names}")
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     commit = _git_commit()  # the code that runs now, not whatever is checked out at the end
     folders = [prepare(config, Path(root)) for config in configs]

@@ -287,3 +287,18 @@ def test_parts_run_in_one_pool_largest_first_write_what_they_write_alone(tmp_pat
         meta = json.loads((b / "meta.json").read_text())
         assert meta["studies_run_together"] == ["small", "big"] and meta["jobs_run_now"] == len(calls) - (
             8 if b.name == "small" else 6)
+
+
+def test_parts_run_together_refuse_a_shared_name_and_a_changed_later_part_first(tmp_path, monkeypatch):
+    import studies.harness as harness
+
+    a = StudyConfig(**{**TINY, "name": "a"})
+    with pytest.raises(ValueError, match="distinct names"):
+        harness.run_studies([a, a], tmp_path, backend="serial", quiet=True)
+    b = StudyConfig(**{**TINY, "name": "b"})
+    harness.run_studies([b], tmp_path, backend="serial", quiet=True)
+    calls = []
+    monkeypatch.setattr(harness, "execute_job", lambda spec, f: calls.append(spec))
+    with pytest.raises(ValueError, match="different config"):
+        harness.run_studies([a, b.replace(seeds=(0,))], tmp_path, backend="serial", quiet=True)
+    assert calls == []  # the earlier part ran no job before the later one was refused
