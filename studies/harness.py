@@ -258,7 +258,7 @@ def run_studies(
             "backend": backend, "started": started,
             "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
             "wall_s_this_invocation": wall, "jobs_run_now": len(jobs),
-            "studies_run_together": [c.name for c in configs], "wall_s_per_run": walls,
+            "studies_run_together": names, "wall_s_per_run": walls,
         }
         atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")
     return folders
