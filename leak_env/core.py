@@ -189,6 +189,7 @@ def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
         state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
         tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
         tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.index,
+        kernels.step_queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0]),
     )
     return rewards
 

@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import math
 import types
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+
+from leak_env import simd
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -169,6 +172,96 @@ def factor_index(dist: np.ndarray, n_dist: int) -> np.ndarray:
 def belief_scratch(cells: int, n_dist: int) -> np.ndarray:
     """The scratch `_belief_one` needs: the factor table, then one product per location."""
     return np.empty(cells * (n_dist + 1))
+
+
+@nb.njit(cache=True, inline="always")
+def in_product_range(lam: np.ndarray) -> bool:
+    """Whether `_belief_one` takes its product path for ``lam``.
+
+    Every ``|lambda|``, and their sum in cell order, at most `_PRODUCT_LIMIT` (NaN is not):
+    the same test as the budget `_belief_one` adds up (`test_belief_group` checks they agree).
+    """
+    budget = 0.0
+    for c in range(lam.shape[0]):
+        if not abs(lam[c]) <= _PRODUCT_LIMIT:
+            return False
+        budget += abs(lam[c])
+    return budget <= _PRODUCT_LIMIT
+
+
+GROUP = simd.WIDTH
+"""Envs whose beliefs `belief_group` computes side by side."""
+
+
+@nb.njit(cache=True, inline="always")
+def group_scratch_size(cells: int, n_dist: int) -> int:
+    """Entries of the scratch `belief_group` needs.
+
+    The lanes' factor tables interleaved, then one product per location and lane, then the
+    lanes' exponentials.
+    """
+    return GROUP * (cells * (n_dist + 1) + 1)
+
+
+@nb.njit(cache=True, inline="always")
+def belief_group(
+    lam: np.ndarray, members: np.ndarray, count: int, q: np.ndarray, index: np.ndarray,
+    scratch: np.ndarray, belief: np.ndarray,
+) -> None:
+    """`_belief_one`'s product path for ``count <= GROUP`` envs at once.
+
+    ``belief[members[r]]`` from ``lam[r]``, every one `in_product_range`.
+
+    Lane ``r`` does the arithmetic of `_belief_one` in its order (the same factors, eight
+    partial products over the same cells, the same normalisation), so its belief is
+    bit-identical; what the lanes share is each table read, one vector load
+    (``scratch[GROUP * index[l, c] + r]``) instead of ``GROUP`` scattered ones. Unused lanes
+    multiply factors of 1.
+
+    Args:
+        lam: (GROUP, cells) log-odds, rows ``count`` onwards unused.
+        scratch: `group_scratch_size` entries, 64-byte aligned (`leak_env.simd.aligned`).
+    """
+    cells, n_dist = lam.shape[1], q.shape[0]
+    products = cells * n_dist * GROUP
+    exps = products + cells * GROUP
+    for r in range(count, GROUP):
+        scratch[exps + r] = 1.0
+    for c in range(cells):
+        for r in range(count):
+            scratch[exps + r] = math.exp(lam[r, c])
+        e = simd.load(scratch, exps)
+        for d in range(n_dist):
+            factor = simd.add(simd.splat(1.0 - q[d]), simd.mul(simd.splat(q[d]), e))
+            simd.store(scratch, (c * n_dist + d) * GROUP, factor)
+    one = simd.splat(1.0)
+    for loc in range(cells):
+        p0, p1, p2, p3, p4, p5, p6, p7 = one, one, one, one, one, one, one, one
+        row = index[loc]
+        c = 0
+        while c + 8 <= cells:
+            p0 = simd.mul(p0, simd.load(scratch, np.uint64(row[c]) * GROUP))
+            p1 = simd.mul(p1, simd.load(scratch, np.uint64(row[c + 1]) * GROUP))
+            p2 = simd.mul(p2, simd.load(scratch, np.uint64(row[c + 2]) * GROUP))
+            p3 = simd.mul(p3, simd.load(scratch, np.uint64(row[c + 3]) * GROUP))
+            p4 = simd.mul(p4, simd.load(scratch, np.uint64(row[c + 4]) * GROUP))
+            p5 = simd.mul(p5, simd.load(scratch, np.uint64(row[c + 5]) * GROUP))
+            p6 = simd.mul(p6, simd.load(scratch, np.uint64(row[c + 6]) * GROUP))
+            p7 = simd.mul(p7, simd.load(scratch, np.uint64(row[c + 7]) * GROUP))
+            c += 8
+        while c < cells:
+            p0 = simd.mul(p0, simd.load(scratch, np.uint64(row[c]) * GROUP))
+            c += 1
+        product = simd.mul(simd.mul(simd.mul(p0, p1), simd.mul(p2, p3)), simd.mul(simd.mul(p4, p5), simd.mul(p6, p7)))
+        simd.store(scratch, products + loc * GROUP, product)
+    for r in range(count):
+        out = belief[members[r]]
+        total = 0.0
+        for loc in range(cells):
+            out[loc] = scratch[products + loc * GROUP + r]
+            total += out[loc]
+        for loc in range(cells):
+            out[loc] /= total
 
 
 @nb.njit(cache=True, inline="always")
@@ -365,7 +458,7 @@ def reset_batch(
 
 
 @nb.njit(cache=True, inline="always")
-def step_one(
+def step_env(
     b: int,
     a: int,
     ep_key: np.ndarray,
@@ -385,17 +478,13 @@ def step_one(
     nature_cdf: np.ndarray,
     sensor_params: np.ndarray,
     llr_lookup: np.ndarray,
-    q: np.ndarray,
-    log_q: np.ndarray,
-    log_1mq: np.ndarray,
-    index: np.ndarray,
     lam: np.ndarray,
-    factor: np.ndarray,
 ) -> float:
-    """Action ``a`` in env ``b`` of the batch (see `step_batch`); returns its reward.
+    """Action ``a`` in env ``b`` of the batch (see `step_batch`) but the belief; returns its reward.
 
-    ``lam`` (cells,) and ``factor`` (`belief_scratch`) are scratch. Compiled callers that own
-    a `leak_env.core.BatchState` (the thesis learners' block loop) call this directly.
+    Unless ``a`` is a report (which ends the episode), the env's belief is left to the caller:
+    ``lam`` (cells,) holds the log-odds it is computed from (`step_one`, `queue_belief`), and
+    it must be before the env's next step or observation.
     """
     cells = rows * cols
     step = t[b]
@@ -457,11 +546,143 @@ def step_one(
         llr[b, 2, here] = _cell_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], 2, sensor_params, llr_lookup)
     for c in range(cells):
         lam[c] = llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c]
-    _belief_one(lam, q, log_q, log_1mq, index, factor, belief[b])
     if step + 1 >= max_steps:
         outcome[b] = ABORT
         return reward_table[0] + reward_table[3]
     return reward_table[0]
+
+
+@nb.njit(cache=True, inline="always")
+def step_one(
+    b: int,
+    a: int,
+    ep_key: np.ndarray,
+    pos: np.ndarray,
+    t: np.ndarray,
+    leak: np.ndarray,
+    latent: np.ndarray,
+    counts: np.ndarray,
+    llr: np.ndarray,
+    belief: np.ndarray,
+    outcome: np.ndarray,
+    declared: np.ndarray,
+    rows: int,
+    cols: int,
+    max_steps: int,
+    reward_table: np.ndarray,
+    nature_cdf: np.ndarray,
+    sensor_params: np.ndarray,
+    llr_lookup: np.ndarray,
+    q: np.ndarray,
+    log_q: np.ndarray,
+    log_1mq: np.ndarray,
+    index: np.ndarray,
+    lam: np.ndarray,
+    factor: np.ndarray,
+) -> float:
+    """`step_env` with the env's belief (`_belief_one`); returns the reward.
+
+    ``lam`` (cells,) and ``factor`` (`belief_scratch`) are scratch.
+    """
+    reward = step_env(
+        b, a, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rows, cols,
+        max_steps, reward_table, nature_cdf, sensor_params, llr_lookup, lam,
+    )
+    if a != 5:
+        _belief_one(lam, q, log_q, log_1mq, index, factor, belief[b])
+    return reward
+
+
+class BeliefQueue(NamedTuple):
+    """Scratch of the envs whose belief waits for `belief_group` (`queue_belief`).
+
+    `belief_queues` stacks ``n`` of them on a leading axis, `queue_at` takes one: each
+    parallel chunk of `step_batch` has its own. The caller allocates them once and keeps
+    them between steps.
+    """
+
+    lam: np.ndarray  # (GROUP, cells) float64 log-odds of the queued envs
+    members: np.ndarray  # (GROUP + 1,) int64 the queued envs, then their number
+    factor: np.ndarray  # (cells * (n_dist + 1),) belief_scratch, for an env outside product range
+    group: np.ndarray  # (group_scratch_size + GROUP - 1,) holding belief_group's aligned scratch
+
+
+@nb.njit(cache=True, inline="always")
+def belief_queues(n: int, cells: int, n_dist: int) -> BeliefQueue:
+    """``n`` empty `BeliefQueue` s for a grid of ``cells`` cells, on a leading axis."""
+    return BeliefQueue(
+        np.empty((n, GROUP, cells)), np.zeros((n, GROUP + 1), np.int64),
+        np.empty((n, cells * (n_dist + 1))), np.empty((n, group_scratch_size(cells, n_dist) + GROUP - 1)),
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def queue_at(queues: BeliefQueue, i: int) -> BeliefQueue:
+    """Queue ``i`` of `belief_queues`."""
+    return BeliefQueue(queues.lam[i], queues.members[i], queues.factor[i], queues.group[i])
+
+
+@nb.njit(cache=True, inline="always")
+def step_queues(batch: int, cells: int, n_dist: int) -> BeliefQueue:
+    """The `belief_queues` `step_batch` takes for ``batch`` envs.
+
+    One per chunk of envs: one chunk below `PARALLEL_MIN_BATCH`, else `PARALLEL_MIN_BATCH`.
+    """
+    return belief_queues(1 if batch < PARALLEL_MIN_BATCH else PARALLEL_MIN_BATCH, cells, n_dist)
+
+
+GROUP_MIN_CELLS = 36
+"""Grids smaller than this compute every belief alone. Measured in the thesis learners' block
+loops (10 lanes, 2-core machine): groups make 10x10 steps ~17% faster, while 3x3 and 5x5 steps
+were no faster (within the machine's noise, or a few per cent slower), so they keep the
+one-env kernel."""
+
+QUEUE_MIN = 3
+"""A queue this short is flushed env by env (`_belief_one`): a group costs about as much as
+three scalar beliefs, whatever its number of envs."""
+
+
+@nb.njit(cache=True, inline="always")
+def flush_beliefs(
+    queue: BeliefQueue, q: np.ndarray, log_q: np.ndarray, log_1mq: np.ndarray, index: np.ndarray,
+    belief: np.ndarray,
+) -> None:
+    """The beliefs of the queued envs, computed now; the queue is left empty."""
+    count = queue.members[GROUP]
+    if count >= QUEUE_MIN:
+        scratch = simd.aligned(queue.group, group_scratch_size(queue.lam.shape[1], q.shape[0]))
+        belief_group(queue.lam, queue.members, count, q, index, scratch, belief)
+    else:
+        for r in range(count):
+            _belief_one(queue.lam[r], q, log_q, log_1mq, index, queue.factor, belief[queue.members[r]])
+    queue.members[GROUP] = 0
+
+
+@nb.njit(cache=True, inline="always")
+def queue_belief(
+    b: int, queue: BeliefQueue, q: np.ndarray, log_q: np.ndarray, log_1mq: np.ndarray,
+    index: np.ndarray, belief: np.ndarray,
+) -> None:
+    """Env ``b``'s belief from the log-odds `step_env` left in the queue's next ``lam`` row.
+
+    Queued while in product range (a full queue is flushed) on a grid of `GROUP_MIN_CELLS`
+    cells or more, else computed now.
+    """
+    count = queue.members[GROUP]
+    lam = queue.lam[count]
+    if lam.shape[0] < GROUP_MIN_CELLS or not in_product_range(lam):
+        _belief_one(lam, q, log_q, log_1mq, index, queue.factor, belief[b])
+        return
+    queue.members[count] = b
+    queue.members[GROUP] = count + 1
+    if count + 1 == GROUP:
+        flush_beliefs(queue, q, log_q, log_1mq, index, belief)
+
+
+@nb.njit(cache=True, inline="always")
+def next_lam(queue: BeliefQueue) -> np.ndarray:
+    """The ``lam`` row the next `step_env` writes into (then `queue_belief`)."""
+    return queue.lam[queue.members[GROUP]]
 
 
 def step_batch(
@@ -488,6 +709,7 @@ def step_batch(
     log_q: np.ndarray,
     log_1mq: np.ndarray,
     index: np.ndarray,
+    queues: BeliefQueue,
 ) -> None:
     """One action in every env (SPEC.md sections 1-5); state arrays are updated in place.
 
@@ -498,21 +720,40 @@ def step_batch(
             readings in one step (Binomial(5), Binomial(3), Binomial(1)), padded with 1.
         llr_lookup: (3, 2L+1) `llr_table` of the DPN model: no exp or log per reading.
         index: (cells, cells) `factor_index`.
+        queues: `step_queues` of the batch (scratch, kept by the caller between steps).
         Other arrays: see `leak_env.core.BatchState` and `leak_env.core.Tables`.
     """
-    batch = actions.shape[0]
-    cells = rows * cols
-    # Scratch per chunk of envs (one chunk in the serial kernel's small batches).
-    chunks = 1 if batch < PARALLEL_MIN_BATCH else PARALLEL_MIN_BATCH
+    # One queue per chunk of envs (one chunk in the serial kernel's small batches). A chunk's
+    # steps are a call, not inlined into the parallel loop: numba's parfor passes then hoist
+    # nothing of them (hoisting parts of the inlined queue made beliefs depend on the threads).
+    chunks = queues.lam.shape[0]
     for chunk in nb.prange(chunks):
-        lam = np.empty(cells)
-        factor = belief_scratch(cells, q.shape[0])
-        for b in range(chunk, batch, chunks):
-            rewards[b] = step_one(
-                b, actions[b], ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
-                declared, rows, cols, max_steps, reward_table, nature_cdf, sensor_params,
-                llr_lookup, q, log_q, log_1mq, index, lam, factor,
-            )
+        _step_chunk(
+            chunk, chunks, queue_at(queues, chunk), actions, ep_key, pos, t, leak, latent, counts,
+            llr, belief, outcome, declared, rewards, rows, cols, max_steps, reward_table,
+            nature_cdf, sensor_params, llr_lookup, q, log_q, log_1mq, index,
+        )
+
+
+@nb.njit(cache=True)
+def _step_chunk(
+    chunk: int, chunks: int, queue: BeliefQueue, actions: np.ndarray, ep_key: np.ndarray,
+    pos: np.ndarray, t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray,
+    llr: np.ndarray, belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray,
+    rewards: np.ndarray, rows: int, cols: int, max_steps: int, reward_table: np.ndarray,
+    nature_cdf: np.ndarray, sensor_params: np.ndarray, llr_lookup: np.ndarray, q: np.ndarray,
+    log_q: np.ndarray, log_1mq: np.ndarray, index: np.ndarray,
+) -> None:
+    """`step_batch` for envs ``chunk, chunk + chunks, ...``, their beliefs through ``queue``."""
+    for b in range(chunk, actions.shape[0], chunks):
+        rewards[b] = step_env(
+            b, actions[b], ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
+            declared, rows, cols, max_steps, reward_table, nature_cdf, sensor_params,
+            llr_lookup, next_lam(queue),
+        )
+        if actions[b] != 5:
+            queue_belief(b, queue, q, log_q, log_1mq, index, belief)
+    flush_beliefs(queue, q, log_q, log_1mq, index, belief)
 
 
 def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202

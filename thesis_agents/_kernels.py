@@ -264,20 +264,21 @@ DONE, SPENT = 1, 2
 @nb.njit(cache=True)
 def lanes_step(
     tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, actions: np.ndarray,
-    act: np.ndarray, rewards: np.ndarray,
+    act: np.ndarray, rewards: np.ndarray, queues: tuple,
 ) -> int:
     """The env side of one lock-step: every lane's env step (`leak_env.kernels.step_serial`),
     `episode_ends` and the resets it asks for; returns the number of lanes acting next.
 
     ``tables`` is the env's `leak_env.core.Tables`, ``state`` its `leak_env.core.StateArrays`,
-    ``books`` a `thesis_agents.runner.Books`: named tuples of arrays, updated in place.
+    ``books`` a `thesis_agents.runner.Books`: named tuples of arrays, updated in place;
+    ``queues`` the step's scratch (`leak_env.kernels.step_queues`).
     """
     s = state
     kernels.step_serial(
         actions, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts, s.llr, s.belief, s.outcome,
         s.declared, rewards, tables.rows, tables.cols, tables.max_steps, tables.reward_table,
         tables.nature_cdf, tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q,
-        tables.log_1mq, tables.index,
+        tables.log_1mq, tables.index, queues,
     )
     n_restart, n_next = episode_ends(rewards, s.outcome, act, episodes, step_quota, books)
     if n_restart:
@@ -312,8 +313,9 @@ def linear_block_loop(
     """
     lanes = actions.shape[0]
     rewards = np.empty(lanes)
+    queues = kernels.step_queues(lanes, tables.rows * tables.cols, tables.q.shape[0])
     while True:
-        n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards)
+        n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards, queues)
         spent = linear_lockstep(
             weights, x, x_next, actions, rewards, books.terminal, act, books.next_act, state.belief,
             state.pos, feats, uniforms, cursor, epsilon, gamma, alpha,
@@ -406,10 +408,11 @@ def tabular_block_loop(
     rewards = np.empty(lanes)
     rows_next = np.empty(lanes, np.int64)
     q = np.empty((lanes, N_ACTIONS))
+    queues = kernels.step_queues(lanes, cells, tables.q.shape[0])
     while True:
         if used[0] + lanes > values.shape[0]:
             return GROW
-        n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards)
+        n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards, queues)
         for i in range(lanes):
             code = pos[i, 0] * cols + pos[i, 1]
             for c in range(cells):
@@ -454,8 +457,7 @@ def linear_test_loop(
     g = np.zeros(cells + 1)
     x = np.empty(n_feat)
     q = np.empty(N_ACTIONS)
-    lam = np.empty(cells)
-    factor = kernels.belief_scratch(cells, tables.q.shape[0])
+    queue = kernels.queue_at(kernels.belief_queues(1, cells, tables.q.shape[0]), 0)
     running = np.ones(batch, np.bool_)
     n_running = batch
     while n_running:
@@ -467,15 +469,19 @@ def linear_test_loop(
             _q_row(weights[lane], x, q)
             action = _greedy(q, uniforms[lane, used[lane], 2])
             used[lane] += 1
-            ret[b] += kernels.step_one(
+            ret[b] += kernels.step_env(
                 b, action, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts, s.llr, s.belief,
                 s.outcome, s.declared, tables.rows, tables.cols, tables.max_steps,
                 tables.reward_table, tables.nature_cdf, tables.sensor_params, tables.llr_lookup,
-                tables.q, tables.log_q, tables.log_1mq, tables.index, lam, factor,
+                kernels.next_lam(queue),
             )
+            if action != 5:
+                kernels.queue_belief(b, queue, tables.q, tables.log_q, tables.log_1mq, tables.index, s.belief)
             length[b] += 1
             sense[b] += action == 4
             move[b] += action < 4
             if s.outcome[b] != 0:
                 running[b] = False
                 n_running -= 1
+        # Every belief of this time step before the next one's features read them.
+        kernels.flush_beliefs(queue, tables.q, tables.log_q, tables.log_1mq, tables.index, s.belief)
