@@ -169,9 +169,15 @@ def factor_index(dist: np.ndarray, n_dist: int) -> np.ndarray:
 
 
 @nb.njit(cache=True, inline="always")
+def belief_scratch_size(cells: int, n_dist: int) -> int:
+    """Entries of the scratch `_belief_one` needs: the factor table, then one product per location."""
+    return cells * (n_dist + 1)
+
+
+@nb.njit(cache=True, inline="always")
 def belief_scratch(cells: int, n_dist: int) -> np.ndarray:
-    """The scratch `_belief_one` needs: the factor table, then one product per location."""
-    return np.empty(cells * (n_dist + 1))
+    """The scratch `_belief_one` needs (`belief_scratch_size`)."""
+    return np.empty(belief_scratch_size(cells, n_dist))
 
 
 @nb.njit(cache=True, inline="always")
@@ -483,8 +489,9 @@ def step_env(
     """Action ``a`` in env ``b`` of the batch (see `step_batch`) but the belief; returns its reward.
 
     Unless ``a`` is a report (which ends the episode), the env's belief is left to the caller:
-    ``lam`` (cells,) holds the log-odds it is computed from (`step_one`, `queue_belief`), and
-    it must be before the env's next step or observation.
+    ``lam`` (cells,) holds the log-odds it is computed from (`queue_belief`, then
+    `flush_beliefs`), which must happen before the env's next step or observation. Compiled
+    callers that own a `leak_env.core.BatchState` (the thesis learners' test loop) call this.
     """
     cells = rows * cols
     step = t[b]
@@ -552,47 +559,6 @@ def step_env(
     return reward_table[0]
 
 
-@nb.njit(cache=True, inline="always")
-def step_one(
-    b: int,
-    a: int,
-    ep_key: np.ndarray,
-    pos: np.ndarray,
-    t: np.ndarray,
-    leak: np.ndarray,
-    latent: np.ndarray,
-    counts: np.ndarray,
-    llr: np.ndarray,
-    belief: np.ndarray,
-    outcome: np.ndarray,
-    declared: np.ndarray,
-    rows: int,
-    cols: int,
-    max_steps: int,
-    reward_table: np.ndarray,
-    nature_cdf: np.ndarray,
-    sensor_params: np.ndarray,
-    llr_lookup: np.ndarray,
-    q: np.ndarray,
-    log_q: np.ndarray,
-    log_1mq: np.ndarray,
-    index: np.ndarray,
-    lam: np.ndarray,
-    factor: np.ndarray,
-) -> float:
-    """`step_env` with the env's belief (`_belief_one`); returns the reward.
-
-    ``lam`` (cells,) and ``factor`` (`belief_scratch`) are scratch.
-    """
-    reward = step_env(
-        b, a, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rows, cols,
-        max_steps, reward_table, nature_cdf, sensor_params, llr_lookup, lam,
-    )
-    if a != 5:
-        _belief_one(lam, q, log_q, log_1mq, index, factor, belief[b])
-    return reward
-
-
 class BeliefQueue(NamedTuple):
     """Scratch of the envs whose belief waits for `belief_group` (`queue_belief`).
 
@@ -612,7 +578,7 @@ def belief_queues(n: int, cells: int, n_dist: int) -> BeliefQueue:
     """``n`` empty `BeliefQueue` s for a grid of ``cells`` cells, on a leading axis."""
     return BeliefQueue(
         np.empty((n, GROUP, cells)), np.zeros((n, GROUP + 1), np.int64),
-        np.empty((n, cells * (n_dist + 1))), np.empty((n, group_scratch_size(cells, n_dist) + GROUP - 1)),
+        np.empty((n, belief_scratch_size(cells, n_dist))), np.empty((n, group_scratch_size(cells, n_dist) + GROUP - 1)),
     )
 
 
