@@ -10,6 +10,7 @@ files only, so the CSVs of two runs of the same config are byte-identical.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import os
@@ -174,6 +175,50 @@ def largest_first(jobs: Sequence[tuple[RunSpec, Path]]) -> list[tuple[RunSpec, P
     return sorted(jobs, key=lambda job: -job[0].work)
 
 
+def _setting(spec: RunSpec) -> RunSpec:
+    """What a job computes: everything but the study it is filed under (no agent reads it)."""
+    return dataclasses.replace(spec, study="")
+
+
+def shared_jobs(
+    pending: Sequence[tuple[RunSpec, Path]], finished: Sequence[tuple[RunSpec, Path]],
+) -> tuple[list[tuple[RunSpec, Path]], list[tuple[RunSpec, Path, RunSpec, Path]]]:
+    """Split ``pending`` jobs into those to run and those to copy from a twin.
+
+    Studies run together can hold the same setting (the thesis's Sets A and B share
+    configurations between their tables): it runs once, under the first study that has it
+    (or not at all where a study already holds it, ``finished``), and the others get a copy
+    of its rows (`copy_job`). Returns (to run, [(job, folder, twin, twin's folder)]).
+    """
+    source = {_setting(spec): (spec, folder) for spec, folder in reversed(finished)}
+    to_run, copies = [], []
+    for spec, folder in pending:
+        twin = source.get(_setting(spec))
+        if twin is None:
+            source[_setting(spec)] = (spec, folder)
+            to_run.append((spec, folder))
+        else:
+            copies.append((spec, folder, *twin))
+    return to_run, copies
+
+
+def copy_job(spec: RunSpec, folder: Path, twin: RunSpec, twin_folder: Path) -> None:
+    """Write ``spec``'s CSV and meta from its finished twin's (same setting, another study).
+
+    The rows are the twin's with this study's name: byte for byte what running the job
+    would write (a job's rows depend on its setting and seeds only). The meta keeps the
+    twin's wall seconds and names it (``shared_with``); the CSV is written last, so an
+    interrupted copy is redone on resume.
+    """
+    runs = Path(folder) / "runs"
+    twin_runs = Path(twin_folder) / "runs"
+    meta = json.loads((twin_runs / f"{twin.run_id}.meta.json").read_text())
+    meta = {**meta, "run_id": spec.run_id, "shared_with": f"{twin.study}/{twin.run_id}"}
+    rows = [{**row, "study": spec.study} for row in read_csv(twin_runs / f"{twin.run_id}.csv")]
+    atomic_write(runs / f"{spec.run_id}.meta.json", json.dumps(meta, indent=2) + "\n")
+    atomic_write(runs / f"{spec.run_id}.csv", to_csv(rows))
+
+
 def _versions() -> dict[str, str]:
     out = {}
     for name in PACKAGES:
@@ -225,7 +270,8 @@ def run_studies(
 
     Every folder is prepared first (a changed config is refused before any job runs), then
     the pending jobs of all the studies go to the backend together, `largest_first`, so no
-    worker idles at the end of one study while another study's jobs wait. Then each study
+    worker idles at the end of one study while another study's jobs wait; a setting that two
+    studies share runs once (`shared_jobs`, `copy_job`). Then each study
     gets its combined CSVs, summary and ``meta.json``, as if it had run alone: its CSVs do
     not depend on what ran beside it.
     """
@@ -236,11 +282,17 @@ def run_studies(
     commit = _git_commit()  # the code that runs now, not whatever is checked out at the end
     folders = [prepare(config, Path(root)) for config in configs]
     pending = [pending_jobs(config, folder) for config, folder in zip(configs, folders, strict=True)]
+    finished = [(spec, folder) for config, folder, jobs in zip(configs, folders, pending, strict=True)
+                for spec in config.runs() if spec not in jobs]
+    to_run, copies = shared_jobs(
+        [(spec, folder) for jobs, folder in zip(pending, folders, strict=True) for spec in jobs], finished)
     t0 = time.perf_counter()
-    run_jobs(largest_first([(spec, folder) for jobs, folder in zip(pending, folders, strict=True) for spec in jobs]),
-             backend, workers, address, quiet)
+    run_jobs(largest_first(to_run), backend, workers, address, quiet)
+    for job in copies:
+        copy_job(*job)
     wall = time.perf_counter() - t0
     for config, folder, jobs in zip(configs, folders, pending, strict=True):
+        shared = sum(copy[1] == folder for copy in copies)
         rows = collect(config, folder)
         atomic_write(folder / "tests.csv", _csv_of(rows["test"]))
         atomic_write(folder / "learning.csv", _csv_of(rows["learning"]))
@@ -257,7 +309,7 @@ def run_studies(
             "python": sys.version.split()[0], "machine": platform.platform(), "cpus": os.cpu_count(),
             "backend": backend, "started": started,
             "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "wall_s_this_invocation": wall, "jobs_run_now": len(jobs),
+            "wall_s_this_invocation": wall, "jobs_run_now": len(jobs) - shared, "jobs_copied_now": shared,
             "studies_run_together": names, "wall_s_per_run": walls,
         }
         atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")

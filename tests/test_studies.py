@@ -302,3 +302,32 @@ def test_parts_run_together_refuse_a_shared_name_and_a_changed_later_part_first(
     with pytest.raises(ValueError, match="different config"):
         harness.run_studies([a, b.replace(seeds=(0,))], tmp_path, backend="serial", quiet=True)
     assert calls == []  # the earlier part ran no job before the later one was refused
+
+
+def test_a_setting_two_studies_share_runs_once_and_both_write_what_they_write_alone(tmp_path, monkeypatch):
+    """The shared jobs run under the first study only; the second gets copies whose CSVs are
+    byte-identical to running it alone; an interrupted copy is redone from the twin on resume."""
+    import studies.harness as harness
+
+    parts = [StudyConfig(**{**TINY, "name": "first", "agents": ("report_at_once",)}),
+             StudyConfig(**{**TINY, "name": "second"})]  # adds seek; shares report_at_once
+    alone = [run_study(p, tmp_path / "alone", backend="serial", quiet=True) for p in parts]
+    calls = []
+    real = harness.execute_job
+    monkeypatch.setattr(harness, "execute_job", lambda spec, f: calls.append(spec) or real(spec, f))
+    together = harness.run_studies(parts, tmp_path / "together", backend="serial", quiet=True)
+    assert sorted((c.study, c.agent) for c in calls) == [("first", "report_at_once")] * 3 + [("second", "seek")] * 3
+    for a, b in zip(alone, together, strict=True):
+        for name in ("tests.csv", "learning.csv"):
+            assert (a / name).read_bytes() == (b / name).read_bytes()
+    second = json.loads((together[1] / "meta.json").read_text())
+    assert (second["jobs_run_now"], second["jobs_copied_now"]) == (3, 3)
+    shared = [s for s in parts[1].runs() if s.agent == "report_at_once"]
+    meta = json.loads((together[1] / "runs" / f"{shared[0].run_id}.meta.json").read_text())
+    assert meta["shared_with"].startswith("first/report_at_once-")
+    # Resume after a copy was lost: copied again from the twin, nothing runs.
+    (together[1] / "runs" / f"{shared[0].run_id}.csv").unlink()
+    calls.clear()
+    harness.run_studies(parts, tmp_path / "together", backend="serial", quiet=True)
+    assert calls == []
+    assert (together[1] / "tests.csv").read_bytes() == (alone[1] / "tests.csv").read_bytes()
