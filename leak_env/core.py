@@ -183,15 +183,33 @@ def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
     is left as it ended until `reset`.
     """
     rewards = np.empty(actions.shape[0])
-    kernel = kernels.step_parallel if actions.shape[0] >= kernels.PARALLEL_MIN_BATCH else kernels.step_serial
-    kernel(
+    args = (
         actions, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts,
         state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
         tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
         tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.index,
-        kernels.step_queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0]),
     )
+    if actions.shape[0] < kernels.PARALLEL_MIN_BATCH:
+        kernels.step_serial(*args)  # makes its own queues: cheaper than handing them in
+    else:
+        kernels.step_queued_parallel(*args, _queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0]))
     return rewards
+
+
+_QUEUES: dict[tuple[int, int], kernels.BeliefQueue] = {}
+
+
+def _queues(batch: int, cells: int, n_dist: int) -> kernels.BeliefQueue:
+    """The parallel kernel's `kernels.step_queues`, made once per grid in this process.
+
+    Made per step, a big batch's queues (one per chunk of envs) doubled the benchmark's peak
+    memory. Sharing them is safe: a step leaves every queue empty, and the kernels hold the
+    GIL, so no two steps of this process use them at once.
+    """
+    key = (cells, n_dist)
+    if key not in _QUEUES:
+        _QUEUES[key] = kernels.step_queues(batch, cells, n_dist)
+    return _QUEUES[key]
 
 
 def belief_batch(

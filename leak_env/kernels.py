@@ -651,7 +651,7 @@ def next_lam(queue: BeliefQueue) -> np.ndarray:
     return queue.lam[queue.members[GROUP]]
 
 
-def step_batch(
+def step_queued(
     actions: np.ndarray,
     ep_key: np.ndarray,
     pos: np.ndarray,
@@ -678,6 +678,10 @@ def step_batch(
     queues: BeliefQueue,
 ) -> None:
     """One action in every env (SPEC.md sections 1-5); state arrays are updated in place.
+
+    Compiled callers that keep their queues between steps (the thesis learners) call this
+    (`step_queued_serial`); Python calls `step_batch` (`step_serial`) or, for a batch of
+    `PARALLEL_MIN_BATCH` or more, `step_queued_parallel` with queues it keeps (`leak_env.core.step`).
 
     Args:
         actions: (batch,) 0=N 1=S 2=E 3=W 4=sense 5=report.
@@ -722,6 +726,44 @@ def _step_chunk(
     flush_beliefs(queue, q, log_q, log_1mq, index, belief)
 
 
+def step_batch(
+    actions: np.ndarray,
+    ep_key: np.ndarray,
+    pos: np.ndarray,
+    t: np.ndarray,
+    leak: np.ndarray,
+    latent: np.ndarray,
+    counts: np.ndarray,
+    llr: np.ndarray,
+    belief: np.ndarray,
+    outcome: np.ndarray,
+    declared: np.ndarray,
+    rewards: np.ndarray,
+    rows: int,
+    cols: int,
+    max_steps: int,
+    reward_table: np.ndarray,
+    nature_cdf: np.ndarray,
+    sensor_params: np.ndarray,
+    llr_lookup: np.ndarray,
+    q: np.ndarray,
+    log_q: np.ndarray,
+    log_1mq: np.ndarray,
+    index: np.ndarray,
+) -> None:
+    """`step_queued` (serial) with queues of its own: how Python steps a small batch.
+
+    Made in compiled code per call (cheap there); handing queues in from Python costs more
+    than a small batch's step.
+    """
+    queues = step_queues(actions.shape[0], rows * cols, q.shape[0])
+    step_queued_kernel(  # noqa: F821 (bound per compiled copy, `_calling`)
+        actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
+        rows, cols, max_steps, reward_table, nature_cdf, sensor_params, llr_lookup, q, log_q,
+        log_1mq, index, queues,
+    )
+
+
 def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202
     """``func`` compiled by numba; the serial copy gets its own name (and cache file).
 
@@ -735,9 +777,18 @@ def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202
     return nb.njit(cache=True, parallel=parallel)(func)
 
 
+def _calling(func, name: str, kernel):  # noqa: ANN001, ANN202
+    """``func`` compiled as ``name``, its ``step_queued_kernel`` being ``kernel``."""
+    func = types.FunctionType(func.__code__, {**func.__globals__, "step_queued_kernel": kernel}, name,
+                              func.__defaults__, func.__closure__)
+    func.__qualname__ = name
+    return nb.njit(cache=True)(func)
+
+
 leak_belief_parallel = _compiled(leak_belief_batch, True)
 leak_belief_serial = _compiled(leak_belief_batch, False)
 reset_parallel = _compiled(reset_batch, True)
 reset_serial = _compiled(reset_batch, False)
-step_parallel = _compiled(step_batch, True)
-step_serial = _compiled(step_batch, False)
+step_queued_parallel = _compiled(step_queued, True)
+step_queued_serial = _compiled(step_queued, False)
+step_serial = _calling(step_batch, "step_serial", step_queued_serial)

@@ -33,7 +33,7 @@ def test_parallel_step_equals_serial_step_and_repeats(side, scenario):
             serial.counts, serial.llr, serial.belief, serial.outcome, serial.declared, want,
             tables.rows, tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
             tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq,
-            tables.index, kernels.step_queues(1, side * side, tables.q.shape[0]),
+            tables.index,
         )
         for _repeat in range(3):
             parallel = copy.deepcopy(state)

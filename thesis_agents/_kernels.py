@@ -266,7 +266,7 @@ def lanes_step(
     tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, actions: np.ndarray,
     act: np.ndarray, rewards: np.ndarray, queues: tuple,
 ) -> int:
-    """The env side of one lock-step: every lane's env step (`leak_env.kernels.step_serial`),
+    """The env side of one lock-step: every lane's env step (`leak_env.kernels.step_queued_serial`),
     `episode_ends` and the resets it asks for; returns the number of lanes acting next.
 
     ``tables`` is the env's `leak_env.core.Tables`, ``state`` its `leak_env.core.StateArrays`,
@@ -274,7 +274,7 @@ def lanes_step(
     ``queues`` the step's scratch (`leak_env.kernels.step_queues`).
     """
     s = state
-    kernels.step_serial(
+    kernels.step_queued_serial(
         actions, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts, s.llr, s.belief, s.outcome,
         s.declared, rewards, tables.rows, tables.cols, tables.max_steps, tables.reward_table,
         tables.nature_cdf, tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q,
