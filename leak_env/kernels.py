@@ -110,7 +110,7 @@ def llr_table(sensor_params: np.ndarray, length: int) -> np.ndarray:
 
     Valid for a sensor whose CPT is symmetric (``P(S=T|j=1) = 1 - P(S=T|j=0)``, so the
     log-ratio of a false reading is minus that of a true one): then the readings enter only
-    through ``n``. Every scenario's sensors are symmetric; `step_batch` checks before use.
+    through ``n``. Every scenario's sensors are symmetric; `step_env` checks before use.
     """
     out = np.empty((3, 2 * length + 1))
     for s in range(3):
@@ -486,7 +486,7 @@ def step_env(
     llr_lookup: np.ndarray,
     lam: np.ndarray,
 ) -> float:
-    """Action ``a`` in env ``b`` of the batch (see `step_batch`) but the belief; returns its reward.
+    """Action ``a`` in env ``b`` of the batch (see `step_queued`) but the belief; returns its reward.
 
     Unless ``a`` is a report (which ends the episode), the env's belief is left to the caller:
     ``lam`` (cells,) holds the log-odds it is computed from (`queue_belief`, then
@@ -563,7 +563,7 @@ class BeliefQueue(NamedTuple):
     """Scratch of the envs whose belief waits for `belief_group` (`queue_belief`).
 
     `belief_queues` stacks ``n`` of them on a leading axis, `queue_at` takes one: each
-    parallel chunk of `step_batch` has its own. The caller allocates them once and keeps
+    parallel chunk of `step_queued` has its own. The caller allocates them once and keeps
     them between steps.
     """
 
@@ -590,7 +590,7 @@ def queue_at(queues: BeliefQueue, i: int) -> BeliefQueue:
 
 @nb.njit(cache=True, inline="always")
 def step_queues(batch: int, cells: int, n_dist: int) -> BeliefQueue:
-    """The `belief_queues` `step_batch` takes for ``batch`` envs.
+    """The `belief_queues` `step_queued` takes for ``batch`` envs.
 
     One per chunk of envs: one chunk below `PARALLEL_MIN_BATCH`, else `PARALLEL_MIN_BATCH`.
     """
@@ -680,7 +680,7 @@ def step_queued(
     """One action in every env (SPEC.md sections 1-5); state arrays are updated in place.
 
     Compiled callers that keep their queues between steps (the thesis learners) call this
-    (`step_queued_serial`); Python calls `step_batch` (`step_serial`) or, for a batch of
+    (`step_queued_serial`); Python calls `step_serial` or, for a batch of
     `PARALLEL_MIN_BATCH` or more, `step_queued_parallel` with queues it keeps (`leak_env.core.step`).
 
     Args:
@@ -714,7 +714,7 @@ def _step_chunk(
     nature_cdf: np.ndarray, sensor_params: np.ndarray, llr_lookup: np.ndarray, q: np.ndarray,
     log_q: np.ndarray, log_1mq: np.ndarray, index: np.ndarray,
 ) -> None:
-    """`step_batch` for envs ``chunk, chunk + chunks, ...``, their beliefs through ``queue``."""
+    """`step_queued` for envs ``chunk, chunk + chunks, ...``, their beliefs through ``queue``."""
     for b in range(chunk, actions.shape[0], chunks):
         rewards[b] = step_env(
             b, actions[b], ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
@@ -726,7 +726,29 @@ def _step_chunk(
     flush_beliefs(queue, q, log_q, log_1mq, index, belief)
 
 
-def step_batch(
+def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202
+    """``func`` compiled by numba; the serial copy gets its own name (and cache file).
+
+    Small batches (a single env, an evaluation of a few episodes) run serially: numba's
+    thread pool costs more than it saves there, and far more when the cores are busy.
+    """
+    if not parallel:
+        func = types.FunctionType(func.__code__, func.__globals__, f"{func.__name__}_serial",
+                                  func.__defaults__, func.__closure__)
+        func.__qualname__ = func.__name__
+    return nb.njit(cache=True, parallel=parallel)(func)
+
+
+leak_belief_parallel = _compiled(leak_belief_batch, True)
+leak_belief_serial = _compiled(leak_belief_batch, False)
+reset_parallel = _compiled(reset_batch, True)
+reset_serial = _compiled(reset_batch, False)
+step_queued_parallel = _compiled(step_queued, True)
+step_queued_serial = _compiled(step_queued, False)
+
+
+@nb.njit(cache=True)
+def step_serial(
     actions: np.ndarray,
     ep_key: np.ndarray,
     pos: np.ndarray,
@@ -757,38 +779,8 @@ def step_batch(
     than a small batch's step.
     """
     queues = step_queues(actions.shape[0], rows * cols, q.shape[0])
-    step_queued_kernel(  # noqa: F821 (bound per compiled copy, `_calling`)
+    step_queued_serial(
         actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
         rows, cols, max_steps, reward_table, nature_cdf, sensor_params, llr_lookup, q, log_q,
         log_1mq, index, queues,
     )
-
-
-def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202
-    """``func`` compiled by numba; the serial copy gets its own name (and cache file).
-
-    Small batches (a single env, an evaluation of a few episodes) run serially: numba's
-    thread pool costs more than it saves there, and far more when the cores are busy.
-    """
-    if not parallel:
-        func = types.FunctionType(func.__code__, func.__globals__, f"{func.__name__}_serial",
-                                  func.__defaults__, func.__closure__)
-        func.__qualname__ = func.__name__
-    return nb.njit(cache=True, parallel=parallel)(func)
-
-
-def _calling(func, name: str, kernel):  # noqa: ANN001, ANN202
-    """``func`` compiled as ``name``, its ``step_queued_kernel`` being ``kernel``."""
-    func = types.FunctionType(func.__code__, {**func.__globals__, "step_queued_kernel": kernel}, name,
-                              func.__defaults__, func.__closure__)
-    func.__qualname__ = name
-    return nb.njit(cache=True)(func)
-
-
-leak_belief_parallel = _compiled(leak_belief_batch, True)
-leak_belief_serial = _compiled(leak_belief_batch, False)
-reset_parallel = _compiled(reset_batch, True)
-reset_serial = _compiled(reset_batch, False)
-step_queued_parallel = _compiled(step_queued, True)
-step_queued_serial = _compiled(step_queued, False)
-step_serial = _calling(step_batch, "step_serial", step_queued_serial)
