@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from leak_env import simd
+from leak_env import libm, simd
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -235,7 +235,7 @@ def belief_group(
         scratch[exps + r] = 1.0
     for c in range(cells):
         for r in range(count):
-            scratch[exps + r] = math.exp(lam[r, c])
+            scratch[exps + r] = libm.exp(lam[r, c])
         e = simd.load(scratch, exps)
         for d in range(n_dist):
             factor = simd.add(simd.splat(1.0 - q[d]), simd.mul(simd.splat(q[d]), e))
@@ -303,7 +303,7 @@ def _belief_one(
     for c in range(cells):
         lc = lam[c]
         if abs(lc) <= _PRODUCT_LIMIT:
-            e = math.exp(lc)
+            e = libm.exp(lc)
             budget += abs(lc)
             for d in range(n_dist):
                 factor[c * n_dist + d] = (1.0 - q[d]) + q[d] * e
@@ -368,7 +368,7 @@ def _belief_one(
         return False
     total = 0.0
     for loc in range(cells):
-        out[loc] = math.exp(out[loc] - top)
+        out[loc] = libm.exp(out[loc] - top)
         total += out[loc]
     for loc in range(cells):
         out[loc] /= total

@@ -11,7 +11,7 @@ import math
 import numba as nb
 import numpy as np
 
-from leak_env import kernels
+from leak_env import kernels, libm
 
 N_ACTIONS = 6
 REPORT = 5
@@ -158,7 +158,7 @@ def _entropy(p: float) -> float:
     # Same expression as leak_env.representations.binary_entropy (bits, H(0) = H(1) = 0).
     if p <= 0.0 or p >= 1.0:
         return 0.0
-    return -(p * np.log2(p) + (1.0 - p) * np.log2(1.0 - p))
+    return -(p * libm.log2(p) + (1.0 - p) * libm.log2(1.0 - p))
 
 
 @nb.njit(cache=True, inline="always")
