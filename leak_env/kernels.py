@@ -532,18 +532,26 @@ def step_env(
         cdf = nature_cdf[s]
         table = llr_lookup[s]
         symmetric = sensor_params[s, 0] == -sensor_params[s, 1]  # see llr_table
+        lat, k_true, k_false, out = latent[b, s], counts[b, s, 0], counts[b, s, 1], llr[b, s]
+        # Two passes. The draws first, `_binomial` written out for the 5 entries that count
+        # (the latent selects each threshold; no row read), which the compiler vectorises
+        # over cells (10x10 readings 1.2 -> 0.84 us per env-step, same numbers); then the
+        # log-likelihood ratios, a table read in all but rare cases.
+        t0, t1, t2, t3, t4 = cdf[0, 0], cdf[0, 1], cdf[0, 2], cdf[0, 3], cdf[0, 4]
+        f0, f1, f2, f3, f4 = cdf[1, 0], cdf[1, 1], cdf[1, 2], cdf[1, 3], cdf[1, 4]
         for c in range(cells):
             u = uniform(fixed, (step * cells + c) * 2 + s)
-            k = _binomial(u, cdf[1 - np.int64(latent[b, s, c])])  # row 0 if X=T: no branch
-            k_true = counts[b, s, 0, c] + k
-            k_false = counts[b, s, 1, c] + size - k
-            counts[b, s, 0, c] = k_true
-            counts[b, s, 1, c] = k_false
-            n = k_true - k_false
+            x = lat[c]
+            k = ((u >= (t0 if x else f0)) + (u >= (t1 if x else f1)) + (u >= (t2 if x else f2))
+                 + (u >= (t3 if x else f3)) + (u >= (t4 if x else f4)))
+            k_true[c] += k
+            k_false[c] += size - k
+        for c in range(cells):
+            n = k_true[c] - k_false[c]
             if symmetric and -half <= n <= half:
-                llr[b, s, c] = table[n + half]
+                out[c] = table[n + half]
             else:
-                llr[b, s, c] = sensor_llr(k_true, k_false, sensor_params[s])
+                out[c] = sensor_llr(k_true[c], k_false[c], sensor_params[s])
     if a == 4:
         here = pos[b, 0] * cols + pos[b, 1]
         lat = 0 if latent[b, 2, here] else 1
