@@ -209,62 +209,65 @@ def group_scratch_size(cells: int, n_dist: int) -> int:
     return GROUP * (cells * (n_dist + 1) + 1)
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def belief_group(
     lam: np.ndarray, members: np.ndarray, count: int, q: np.ndarray, index: np.ndarray,
-    scratch: np.ndarray, belief: np.ndarray,
+    scratch: np.ndarray, belief: np.ndarray, like: simd.LanesType,
 ) -> None:
-    """`_belief_one`'s product path for ``count <= GROUP`` envs at once.
+    """`_belief_one`'s product path for ``count`` envs at once, as many as ``like`` has lanes at most.
 
     ``belief[members[r]]`` from ``lam[r]``, every one `in_product_range`.
 
     Lane ``r`` does the arithmetic of `_belief_one` in its order (the same factors, eight
     partial products over the same cells, the same normalisation), so its belief is
     bit-identical; what the lanes share is each table read, one vector load
-    (``scratch[GROUP * index[l, c] + r]``) instead of ``GROUP`` scattered ones. Unused lanes
+    (``scratch[width * index[l, c] + r]``) instead of ``width`` scattered ones. Unused lanes
     multiply factors of 1.
 
     Args:
         lam: (GROUP, cells) log-odds, rows ``count`` onwards unused.
         scratch: `group_scratch_size` entries, 64-byte aligned (`leak_env.simd.aligned`).
+        like: a `leak_env.simd` lanes value of the width to use (compiled once per width).
     """
     cells, n_dist = lam.shape[1], q.shape[0]
-    products = cells * n_dist * GROUP
-    exps = products + cells * GROUP
-    for r in range(count, GROUP):
+    width = simd.width(like)
+    stride = np.uint64(width)
+    products = cells * n_dist * width
+    exps = products + cells * width
+    for r in range(count, width):
         scratch[exps + r] = 1.0
     for c in range(cells):
         for r in range(count):
             scratch[exps + r] = libm.exp(lam[r, c])
-        e = simd.load(scratch, exps)
+        e = simd.load(scratch, exps, like)
         for d in range(n_dist):
-            factor = simd.add(simd.splat(1.0 - q[d]), simd.mul(simd.splat(q[d]), e))
-            simd.store(scratch, (c * n_dist + d) * GROUP, factor)
-    one = simd.splat(1.0)
+            factor = simd.add(simd.splat(1.0 - q[d], like), simd.mul(simd.splat(q[d], like), e))
+            simd.store(scratch, (c * n_dist + d) * width, factor)
+    one = simd.splat(1.0, like)
     for loc in range(cells):
         p0, p1, p2, p3, p4, p5, p6, p7 = one, one, one, one, one, one, one, one
         row = index[loc]
         c = 0
         while c + 8 <= cells:
-            p0 = simd.mul(p0, simd.load(scratch, np.uint64(row[c]) * GROUP))
-            p1 = simd.mul(p1, simd.load(scratch, np.uint64(row[c + 1]) * GROUP))
-            p2 = simd.mul(p2, simd.load(scratch, np.uint64(row[c + 2]) * GROUP))
-            p3 = simd.mul(p3, simd.load(scratch, np.uint64(row[c + 3]) * GROUP))
-            p4 = simd.mul(p4, simd.load(scratch, np.uint64(row[c + 4]) * GROUP))
-            p5 = simd.mul(p5, simd.load(scratch, np.uint64(row[c + 5]) * GROUP))
-            p6 = simd.mul(p6, simd.load(scratch, np.uint64(row[c + 6]) * GROUP))
-            p7 = simd.mul(p7, simd.load(scratch, np.uint64(row[c + 7]) * GROUP))
+            p0 = simd.mul(p0, simd.load(scratch, np.uint64(row[c]) * stride, like))
+            p1 = simd.mul(p1, simd.load(scratch, np.uint64(row[c + 1]) * stride, like))
+            p2 = simd.mul(p2, simd.load(scratch, np.uint64(row[c + 2]) * stride, like))
+            p3 = simd.mul(p3, simd.load(scratch, np.uint64(row[c + 3]) * stride, like))
+            p4 = simd.mul(p4, simd.load(scratch, np.uint64(row[c + 4]) * stride, like))
+            p5 = simd.mul(p5, simd.load(scratch, np.uint64(row[c + 5]) * stride, like))
+            p6 = simd.mul(p6, simd.load(scratch, np.uint64(row[c + 6]) * stride, like))
+            p7 = simd.mul(p7, simd.load(scratch, np.uint64(row[c + 7]) * stride, like))
             c += 8
         while c < cells:
-            p0 = simd.mul(p0, simd.load(scratch, np.uint64(row[c]) * GROUP))
+            p0 = simd.mul(p0, simd.load(scratch, np.uint64(row[c]) * stride, like))
             c += 1
         product = simd.mul(simd.mul(simd.mul(p0, p1), simd.mul(p2, p3)), simd.mul(simd.mul(p4, p5), simd.mul(p6, p7)))
-        simd.store(scratch, products + loc * GROUP, product)
+        simd.store(scratch, products + loc * width, product)
     for r in range(count):
         out = belief[members[r]]
         total = 0.0
         for loc in range(cells):
-            out[loc] = scratch[products + loc * GROUP + r]
+            out[loc] = scratch[products + loc * width + r]
             total += out[loc]
         for loc in range(cells):
             out[loc] /= total
@@ -611,9 +614,11 @@ loops (10 lanes, 2-core machine): groups make 10x10 steps ~17% faster, while 3x3
 were no faster (within the machine's noise, or a few per cent slower), so they keep the
 one-env kernel."""
 
-QUEUE_MIN = 3
-"""A queue this short is flushed env by env (`_belief_one`): a group costs about as much as
-three scalar beliefs, whatever its number of envs."""
+QUEUE_MIN = 2
+"""A shorter queue is flushed env by env (`_belief_one`). Longer ones go in lanes of 8, or of 4
+or 2 for four envs or fewer: a group's cost follows its width more than its number of envs
+(10x10, 10 lanes: a group of 8 and the other two in lanes of 2 measured 2.70-2.77 us per
+env-step against 2.85-2.87 with the two alone, and 2.75-2.78 for groups of 4, 4 and 2)."""
 
 
 @nb.njit(cache=True, inline="always")
@@ -625,7 +630,12 @@ def flush_beliefs(
     count = queue.members[GROUP]
     if count >= QUEUE_MIN:
         scratch = simd.aligned(queue.group, group_scratch_size(queue.lam.shape[1], q.shape[0]))
-        belief_group(queue.lam, queue.members, count, q, index, scratch, belief)
+        if count > 4:
+            belief_group(queue.lam, queue.members, count, q, index, scratch, belief, simd.splat(1.0, 8))
+        elif count > 2:
+            belief_group(queue.lam, queue.members, count, q, index, scratch, belief, simd.splat(1.0, 4))
+        else:
+            belief_group(queue.lam, queue.members, count, q, index, scratch, belief, simd.splat(1.0, 2))
     else:
         for r in range(count):
             _belief_one(queue.lam[r], q, log_q, log_1mq, index, queue.factor, belief[queue.members[r]])
