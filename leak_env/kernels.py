@@ -400,15 +400,27 @@ def leak_belief_batch(
 
 
 @nb.njit(cache=True, inline="always")
-def _binomial(u: float, cdf: np.ndarray) -> int:
-    """The number of true readings drawn by the uniform ``u``: entries of ``cdf`` (sorted) <= u.
+def _thresholds(cdf: np.ndarray) -> tuple:
+    """The five entries of a sensor's (2, 6) `leak_env.core.Tables.nature_cdf` a draw compares with.
 
-    Branch-free (the outcome is unpredictable); the last entry is 1 and never counted.
+    For X=T, then for X=F; the last entry is 1 and never counted.
     """
-    k = 0
-    for j in range(cdf.shape[0] - 1):
-        k += u >= cdf[j]
-    return k
+    return (
+        (cdf[0, 0], cdf[0, 1], cdf[0, 2], cdf[0, 3], cdf[0, 4]),
+        (cdf[1, 0], cdf[1, 1], cdf[1, 2], cdf[1, 3], cdf[1, 4]),
+    )
+
+
+@nb.njit(cache=True, inline="always")
+def _binomial(u: float, x: bool, t: tuple, f: tuple) -> int:
+    """The number of true readings the uniform ``u`` draws when the latent is ``x``.
+
+    The `_thresholds` (``t`` if ``x`` else ``f``, sorted) at most ``u``.
+    Branch-free (the outcome is unpredictable): the latent selects each threshold, so a loop
+    of draws over cells reads no table row and the compiler vectorises it.
+    """
+    return ((u >= (t[0] if x else f[0])) + (u >= (t[1] if x else f[1])) + (u >= (t[2] if x else f[2]))
+            + (u >= (t[3] if x else f[3])) + (u >= (t[4] if x else f[4])))
 
 
 def reset_batch(
@@ -536,17 +548,12 @@ def step_env(
         table = llr_lookup[s]
         symmetric = sensor_params[s, 0] == -sensor_params[s, 1]  # see llr_table
         lat, k_true, k_false, out = latent[b, s], counts[b, s, 0], counts[b, s, 1], llr[b, s]
-        # Two passes. The draws first, `_binomial` written out for the 5 entries that count
-        # (the latent selects each threshold; no row read), which the compiler vectorises
-        # over cells (10x10 readings 1.2 -> 0.84 us per env-step, same numbers); then the
-        # log-likelihood ratios, a table read in all but rare cases.
-        t0, t1, t2, t3, t4 = cdf[0, 0], cdf[0, 1], cdf[0, 2], cdf[0, 3], cdf[0, 4]
-        f0, f1, f2, f3, f4 = cdf[1, 0], cdf[1, 1], cdf[1, 2], cdf[1, 3], cdf[1, 4]
+        # Two passes: the draws, which the compiler vectorises over cells (10x10 readings
+        # 1.2 -> 0.84 us per env-step), then the log-likelihood ratios, a table read in all
+        # but rare cases.
+        t, f = _thresholds(cdf)
         for c in range(cells):
-            u = uniform(fixed, (step * cells + c) * 2 + s)
-            x = lat[c]
-            k = ((u >= (t0 if x else f0)) + (u >= (t1 if x else f1)) + (u >= (t2 if x else f2))
-                 + (u >= (t3 if x else f3)) + (u >= (t4 if x else f4)))
+            k = _binomial(uniform(fixed, (step * cells + c) * 2 + s), lat[c], t, f)
             k_true[c] += k
             k_false[c] += size - k
         for c in range(cells):
@@ -557,8 +564,8 @@ def step_env(
                 out[c] = sensor_llr(k_true[c], k_false[c], sensor_params[s])
     if a == 4:
         here = pos[b, 0] * cols + pos[b, 1]
-        lat = 0 if latent[b, 2, here] else 1
-        k = _binomial(uniform(stream_key(ep_key[b], MEMS), step), nature_cdf[2, lat])
+        t, f = _thresholds(nature_cdf[2])
+        k = _binomial(uniform(stream_key(ep_key[b], MEMS), step), latent[b, 2, here], t, f)
         counts[b, 2, 0, here] += k
         counts[b, 2, 1, here] += 1 - k
         llr[b, 2, here] = _cell_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], 2, sensor_params, llr_lookup)
