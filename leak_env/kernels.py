@@ -47,6 +47,20 @@ PARALLEL_MIN_BATCH = 64
 _PRODUCT_LIMIT = 600.0
 
 
+def no_refcount(func):  # noqa: ANN001, ANN201
+    """``func`` compiled by numba without reference counting (numba's ``_nrt=False``).
+
+    Numba counts the references to an array atomically: every view a counted function takes
+    (``belief[b]``, ``index[loc]``) costs a locked increment and a locked decrement, which was
+    40% of a 3x3 learning step on the 2-core machine (2x2 ``bins_3`` 0.65 -> 0.28 us per step
+    with the env's kernels uncounted). An uncounted function may take views of the arrays it
+    is given (its callers keep them alive), but may not allocate (numba refuses to compile
+    it) nor call a counted function that returns a new array (it would never be freed); the
+    hot loops get their scratch from a counted caller instead.
+    """
+    return nb.njit(cache=True, _nrt=False)(func)
+
+
 @nb.njit(cache=True, inline="always")
 def mix64(x: np.uint64) -> np.uint64:
     """SplitMix64's finaliser: a bijective 64-bit hash."""
@@ -209,7 +223,7 @@ def group_scratch_size(cells: int, n_dist: int) -> int:
     return GROUP * (cells * (n_dist + 1) + 1)
 
 
-@nb.njit(cache=True)
+@no_refcount
 def belief_group(
     lam: np.ndarray, members: np.ndarray, count: int, q: np.ndarray, index: np.ndarray,
     scratch: np.ndarray, belief: np.ndarray, like: simd.LanesType,
@@ -730,7 +744,7 @@ def step_queued(
         )
 
 
-@nb.njit(cache=True)
+@no_refcount
 def _step_chunk(
     chunk: int, chunks: int, queue: BeliefQueue, actions: np.ndarray, ep_key: np.ndarray,
     pos: np.ndarray, t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray,
@@ -751,25 +765,27 @@ def _step_chunk(
     flush_beliefs(queue, q, log_q, log_1mq, index, belief)
 
 
-def _compiled(func, parallel: bool):  # noqa: ANN001, ANN202
+def _compiled(func, parallel: bool, refcount: bool = True):  # noqa: ANN001, ANN202
     """``func`` compiled by numba; the serial copy gets its own name (and cache file).
 
     Small batches (a single env, an evaluation of a few episodes) run serially: numba's
     thread pool costs more than it saves there, and far more when the cores are busy.
+    ``refcount=False`` compiles the serial copy as `no_refcount` does (the thesis learners'
+    steps call it).
     """
     if not parallel:
         func = types.FunctionType(func.__code__, func.__globals__, f"{func.__name__}_serial",
                                   func.__defaults__, func.__closure__)
         func.__qualname__ = func.__name__
-    return nb.njit(cache=True, parallel=parallel)(func)
+    return nb.njit(cache=True, parallel=parallel, _nrt=refcount or parallel)(func)
 
 
 leak_belief_parallel = _compiled(leak_belief_batch, True)
 leak_belief_serial = _compiled(leak_belief_batch, False)
 reset_parallel = _compiled(reset_batch, True)
-reset_serial = _compiled(reset_batch, False)
+reset_serial = _compiled(reset_batch, False, refcount=False)
 step_queued_parallel = _compiled(step_queued, True)
-step_queued_serial = _compiled(step_queued, False)
+step_queued_serial = _compiled(step_queued, False, refcount=False)
 
 
 @nb.njit(cache=True)

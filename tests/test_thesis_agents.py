@@ -2,6 +2,7 @@
 parity (batched == sequential, compiled == reference path) and determinism."""
 
 import copy
+import gc
 import json
 import math
 
@@ -467,3 +468,50 @@ def test_bootstrap_interval_covers_the_mean():
     low, high = bootstrap_ci(values, np.random.default_rng(0))
     assert -900.0 <= low < values.mean() < high <= -700.0
     assert bootstrap_ci(np.full(5, -3000.0), np.random.default_rng(0)) == (-3000.0, -3000.0)
+
+
+def _unfreed_nrt_allocations(fn):
+    """(allocations, meminfos) that ``fn``'s compiled code made and did not free (after a warm-up call)."""
+    from numba.core.runtime import _nrt_python, rtsys
+
+    fn()
+    gc.collect()
+    _nrt_python.memsys_enable_stats()
+    try:
+        before = rtsys.get_allocation_stats()
+        fn()
+        gc.collect()
+        after = rtsys.get_allocation_stats()
+    finally:
+        _nrt_python.memsys_disable_stats()
+    return (after.alloc - before.alloc - (after.free - before.free),
+            after.mi_alloc - before.mi_alloc - (after.mi_free - before.mi_free))
+
+
+@pytest.mark.parametrize(("learner", "representation"), [("linear", "ego_1"), ("tabular", "bins_2")])
+def test_uncounted_kernels_free_what_they_allocate(learner, representation):
+    # The learning and test loops run without reference counting (leak_env.kernels.no_refcount):
+    # an array a counted callee returned to them would never be freed. 6x6 also takes the
+    # grouped belief.
+    for side in (3, 6):
+        kw = dict(rows=side, cols=side, representation=representation, max_steps=200)
+        protocol = Protocol(learning_episodes=40, test_every=20, test_episodes=5)
+        assert _unfreed_nrt_allocations(
+            lambda: list(run_lanes(AgentConfig(learner=learner), kw, [0, 1, 2], protocol))  # noqa: B023
+        ) == (0, 0)
+
+
+@pytest.mark.parametrize("num_envs", [3, 64])
+def test_uncounted_env_step_frees_what_it_allocates(num_envs):
+    # The serial step kernel is uncounted; 64 envs take the parallel one, whose chunks are.
+    from leak_env.vector import LeakDetectionVectorEnv
+
+    env = LeakDetectionVectorEnv(num_envs, rows=6, cols=6, max_steps=30)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def steps():
+        for _ in range(40):
+            env.step(rng.choice(6, size=num_envs, p=[0.19] * 5 + [0.05]))
+
+    assert _unfreed_nrt_allocations(steps) == (0, 0)

@@ -12,6 +12,7 @@ import numba as nb
 import numpy as np
 
 from leak_env import kernels, libm
+from leak_env.kernels import no_refcount
 
 N_ACTIONS = 6
 REPORT = 5
@@ -37,7 +38,7 @@ def _greedy(q: np.ndarray, u: float) -> int:
     return N_ACTIONS - 1  # unreachable unless q holds NaN
 
 
-@nb.njit(cache=True)
+@no_refcount
 def select_actions(
     q: np.ndarray, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, act: np.ndarray,
     out: np.ndarray,
@@ -72,8 +73,8 @@ def select_actions(
 
 
 @nb.njit(cache=True, inline="always")
-def _q_row(w: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
-    """``out[a] = w[a] . x`` of one lane's six actions, each sum in increasing feature order.
+def _q_sums(w: np.ndarray, x: np.ndarray) -> tuple:
+    """``w[a] . x`` of one lane's six actions, each sum in increasing feature order.
 
     Six running sums side by side (six independent additions per feature, not one dependent
     chain after another); every sum adds the same terms in the same order as a loop per action.
@@ -87,19 +88,30 @@ def _q_row(w: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
         q3 += w[3, f] * xf
         q4 += w[4, f] * xf
         q5 += w[5, f] * xf
-    out[0], out[1], out[2], out[3], out[4], out[5] = q0, q1, q2, q3, q4, q5
+    return q0, q1, q2, q3, q4, q5
+
+
+@nb.njit(cache=True, inline="always")
+def _q_row(w: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    """``out[a] = w[a] . x`` (`_q_sums`)."""
+    out[0], out[1], out[2], out[3], out[4], out[5] = _q_sums(w, x)
+
+
+@nb.njit(cache=True, inline="always")
+def _q_rows(weights: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+    for i in range(weights.shape[0]):
+        _q_row(weights[i], x[i], out[i])
 
 
 @nb.njit(cache=True)
 def linear_q(weights: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``Q(B, a) = theta_a . phi(B)`` (eq. 59's linear form): (lanes, 6, F), (lanes, F) -> (lanes, 6)."""
     out = np.zeros((weights.shape[0], N_ACTIONS))
-    for i in range(weights.shape[0]):
-        _q_row(weights[i], x[i], out[i])
+    _q_rows(weights, x, out)
     return out
 
 
-@nb.njit(cache=True)
+@no_refcount
 def linear_td(
     weights: np.ndarray, x: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
     terminal: np.ndarray, x_next: np.ndarray, learn: np.ndarray, gamma: float, alpha: float,
@@ -109,8 +121,7 @@ def linear_td(
     ``theta_a += alpha * (v - theta_a . phi(B)) * phi(B)`` for the taken action ``a`` only, with
     ``v = r`` on a terminal step (report or abort) and ``r + gamma * max_a' Q(B', a')`` otherwise.
     """
-    lanes, n_act, n_feat = weights.shape
-    q_next = np.empty(N_ACTIONS)
+    lanes, n_feat = weights.shape[0], weights.shape[2]
     for i in range(lanes):
         if not learn[i]:
             continue
@@ -120,10 +131,9 @@ def linear_td(
             q_sa += weights[i, a, f] * x[i, f]
         target = rewards[i]
         if not terminal[i]:
-            _q_row(weights[i], x_next[i], q_next)
             best = -np.inf
-            for b in range(n_act):
-                best = max(best, q_next[b])
+            for q_next in _q_sums(weights[i], x_next[i]):
+                best = max(best, q_next)
             target += gamma * best
         step = alpha * (target - q_sa)
         for f in range(n_feat):
@@ -181,6 +191,12 @@ def _features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarr
         out[n_onehot + n_gather + s] = np.float32(acc)
 
 
+@nb.njit(cache=True, inline="always")
+def _features_rows(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray) -> None:
+    for i in range(belief.shape[0]):
+        _features_row(belief[i], pos[i], feats, g, out[i])
+
+
 @nb.njit(cache=True)
 def features(belief: np.ndarray, pos: np.ndarray, feats: tuple, out: np.ndarray) -> None:
     """A continuous representation from its tables ``feats`` (a `thesis_agents.features.FeatureTables`).
@@ -190,12 +206,10 @@ def features(belief: np.ndarray, pos: np.ndarray, feats: tuple, out: np.ndarray)
     cells ``gather[h]`` (index ``cells`` reads 0), then the suburbs' averages of ``g``; every
     value rounded to float32 as the env's observations are. Written into ``out``.
     """
-    g = np.zeros(belief.shape[1] + 1)
-    for i in range(belief.shape[0]):
-        _features_row(belief[i], pos[i], feats, g, out[i])
+    _features_rows(belief, pos, feats, np.zeros(belief.shape[1] + 1), out)
 
 
-@nb.njit(cache=True)
+@no_refcount
 def episode_ends(
     rewards: np.ndarray, outcome: np.ndarray, act: np.ndarray, episodes: int, step_quota: int,
     books: tuple,
@@ -244,24 +258,27 @@ def episode_ends(
     return n_restart, n_next
 
 
-@nb.njit(cache=True)
+@no_refcount
 def linear_lockstep(
     weights: np.ndarray, x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
     terminal: np.ndarray, act: np.ndarray, next_act: np.ndarray, belief: np.ndarray, pos: np.ndarray,
     feats: tuple, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
+    g: np.ndarray, q: np.ndarray,
 ) -> bool:
     """After a step: next features, the TD update of ``act`` lanes, next actions of ``next_act``
-    lanes; returns `select_actions`'s flag."""
-    features(belief, pos, feats, x_next)
+    lanes; returns `select_actions`'s flag. ``g`` (cells + 1,) zeros and ``q`` (lanes, 6) are
+    scratch (`features`, `linear_q`)."""
+    _features_rows(belief, pos, feats, g, x_next)
     linear_td(weights, x, actions, rewards, terminal, x_next, act, gamma, alpha)
-    return select_actions(linear_q(weights, x_next), uniforms, cursor, epsilon, next_act, actions)
+    _q_rows(weights, x_next, q)
+    return select_actions(q, uniforms, cursor, epsilon, next_act, actions)
 
 
 DONE, SPENT = 1, 2
 """Flags returned by `linear_block_loop`: the block is over; some lane used up its uniforms."""
 
 
-@nb.njit(cache=True)
+@no_refcount
 def lanes_step(
     tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, actions: np.ndarray,
     act: np.ndarray, rewards: np.ndarray, queues: tuple,
@@ -311,17 +328,32 @@ def linear_block_loop(
     Returns:
         `DONE` and/or `SPENT` flags (refill the uniforms on `SPENT`, stop on `DONE`).
     """
-    lanes = actions.shape[0]
-    rewards = np.empty(lanes)
-    queues = kernels.step_queues(lanes, tables.rows * tables.cols, tables.q.shape[0])
+    lanes, cells = actions.shape[0], tables.rows * tables.cols
+    return _linear_steps(
+        tables, state, books, episodes, step_quota, weights, x, x_next, actions, act, feats, uniforms,
+        cursor, epsilon, gamma, alpha, np.empty(lanes), kernels.step_queues(lanes, cells, tables.q.shape[0]),
+        np.zeros(cells + 1), np.empty((lanes, N_ACTIONS)),
+    )
+
+
+@no_refcount
+def _linear_steps(
+    tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, weights: np.ndarray,
+    x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, act: np.ndarray, feats: tuple,
+    uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
+    rewards: np.ndarray, queues: tuple, g: np.ndarray, q: np.ndarray,
+) -> int:
+    """`linear_block_loop`'s steps, uncounted, with the scratch it allocates."""
     while True:
         n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards, queues)
         spent = linear_lockstep(
             weights, x, x_next, actions, rewards, books.terminal, act, books.next_act, state.belief,
-            state.pos, feats, uniforms, cursor, epsilon, gamma, alpha,
+            state.pos, feats, uniforms, cursor, epsilon, gamma, alpha, g, q,
         )
-        x[:] = x_next
-        act[:] = books.next_act
+        for i in range(x.shape[0]):  # x[:] = x_next; act[:] = next_act (slice copies allocate)
+            act[i] = books.next_act[i]
+            for f in range(x.shape[1]):
+                x[i, f] = x_next[i, f]
         flags = (0 if n_next else DONE) | (SPENT if spent else 0)
         if flags:
             return flags
@@ -451,14 +483,24 @@ def linear_test_loop(
             decisions taken (K must cover them: ``n_seeds * max_steps``).
         ret, length, sense, move: (batch,) per-episode totals, accumulated in place.
     """
+    batch, cells = state.belief.shape
+    _linear_test_steps(
+        tables, state, weights, n_seeds, feats, uniforms, used, ret, length, sense, move,
+        np.zeros(cells + 1), np.empty(weights.shape[2]), np.empty(N_ACTIONS),
+        kernels.queue_at(kernels.belief_queues(1, cells, tables.q.shape[0]), 0), np.ones(batch, np.bool_),
+    )
+
+
+@no_refcount
+def _linear_test_steps(
+    tables: tuple, state: tuple, weights: np.ndarray, n_seeds: int, feats: tuple,
+    uniforms: np.ndarray, used: np.ndarray, ret: np.ndarray, length: np.ndarray,
+    sense: np.ndarray, move: np.ndarray, g: np.ndarray, x: np.ndarray, q: np.ndarray,
+    queue: tuple, running: np.ndarray,
+) -> None:
+    """`linear_test_loop`'s steps, uncounted, with the scratch it allocates (``running`` all True)."""
     s = state
-    batch, cells = s.belief.shape
-    n_feat = weights.shape[2]
-    g = np.zeros(cells + 1)
-    x = np.empty(n_feat)
-    q = np.empty(N_ACTIONS)
-    queue = kernels.queue_at(kernels.belief_queues(1, cells, tables.q.shape[0]), 0)
-    running = np.ones(batch, np.bool_)
+    batch = s.belief.shape[0]
     n_running = batch
     while n_running:
         for b in range(batch):
