@@ -31,6 +31,7 @@ _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 _TWO_M53 = 1.0 / 9007199254740992.0
+_TWO_GAMMA = np.uint64(2 * 0x9E3779B97F4A7C15 % 2**64)
 
 WORLD, FIXED, MEMS, TIES = 0, 1, 2, 3
 """Stream ids: the world (leak, start corner, gas, latents), fixed-sensor readings,
@@ -76,10 +77,15 @@ def stream_key(episode_key: np.uint64, stream: int) -> np.uint64:
 
 
 @nb.njit(cache=True, inline="always")
+def _unit(x: np.uint64) -> float:
+    """The double in [0, 1) of the top 53 bits of ``x``."""
+    return float(x >> _S11) * _TWO_M53
+
+
+@nb.njit(cache=True, inline="always")
 def uniform(key: np.uint64, counter: int) -> float:
     """A uniform double in [0, 1) from ``(key, counter)``, 53 random bits."""
-    x = mix64(key + (np.uint64(counter) + np.uint64(1)) * _GAMMA)
-    return float(x >> _S11) * _TWO_M53
+    return _unit(mix64(key + (np.uint64(counter) + np.uint64(1)) * _GAMMA))
 
 
 @nb.njit(cache=True)
@@ -566,10 +572,14 @@ def step_env(
         # 1.2 -> 0.84 us per env-step), then the log-likelihood ratios, a table read in all
         # but rare cases.
         t, f = _thresholds(cdf)
+        # uniform(fixed, (step * cells + c) * 2 + s), its hash's argument advanced by
+        # 2 * _GAMMA per cell (mod 2**64): an addition where the vectorised loop multiplied.
+        z = fixed + (np.uint64((step * cells) * 2 + s) + np.uint64(1)) * _GAMMA
         for c in range(cells):
-            k = _binomial(uniform(fixed, (step * cells + c) * 2 + s), lat[c], t, f)
+            k = _binomial(_unit(mix64(z)), lat[c], t, f)
             k_true[c] += k
             k_false[c] += size - k
+            z += _TWO_GAMMA
         for c in range(cells):
             n = k_true[c] - k_false[c]
             if symmetric and -half <= n <= half:
