@@ -190,36 +190,70 @@ def exp(x: float) -> float:
 
 
 @nb.njit(cache=True, inline="always")
-def log2(x: float) -> float:
-    """``np.log2(x)`` of a float64, bit for bit (see the module docstring)."""
-    ix = bits(x)
-    if ix - _LOG2_NEAR_ONE_LO < _LOG2_NEAR_ONE_SPAN:
-        if ix == _ONE_BITS:
-            return 0.0
-        r = x - 1.0
-        hi = r * _LOG2_INV_LN2_HI
-        lo = fma(r, _LOG2_INV_LN2_LO, fma(_LOG2_INV_LN2_HI, r, -hi))
-        r2 = r * r
-        r4 = r2 * r2
-        b01 = fma(r, _LOG2_B1, _LOG2_B0)
-        y = fma(b01, r2, hi)
-        lo = fma(b01, r2, hi - y) + lo
-        b25 = fma(fma(r, _LOG2_B5, _LOG2_B4), r2, fma(r, _LOG2_B3, _LOG2_B2))
-        b69 = fma(fma(r, _LOG2_B9, _LOG2_B8), r2, fma(r, _LOG2_B7, _LOG2_B6))
-        return y + fma(fma(b69, r4, b25), r4, lo)
-    if (ix >> np.uint64(48)) - np.uint64(0x10) > np.uint64(0x7FDF):
-        return np.log2(x)
+def _log2_near_one(x: float) -> float:
+    r = x - 1.0
+    hi = r * _LOG2_INV_LN2_HI
+    lo = fma(r, _LOG2_INV_LN2_LO, fma(_LOG2_INV_LN2_HI, r, -hi))
+    r2 = r * r
+    r4 = r2 * r2
+    b01 = fma(r, _LOG2_B1, _LOG2_B0)
+    y = fma(b01, r2, hi)
+    lo = fma(b01, r2, hi - y) + lo
+    b25 = fma(fma(r, _LOG2_B5, _LOG2_B4), r2, fma(r, _LOG2_B3, _LOG2_B2))
+    b69 = fma(fma(r, _LOG2_B9, _LOG2_B8), r2, fma(r, _LOG2_B7, _LOG2_B6))
+    return y + fma(fma(b69, r4, b25), r4, lo)
+
+
+@nb.njit(cache=True, inline="always")
+def _log2_row(ix: np.uint64) -> np.uint64:
+    """Where ``x``'s ``1/c`` is in `_LOG2_TABLE` (``log2(c)`` follows it)."""
+    return (((ix - _LOG2_OFF) >> np.uint64(46)) & np.uint64(63)) * np.uint64(2)
+
+
+@nb.njit(cache=True, inline="always")
+def _log2_main(ix: np.uint64, inv_c: float, log2_c: float) -> float:
     tmp = ix - _LOG2_OFF
-    i = ((tmp >> np.uint64(46)) & np.uint64(63)) * np.uint64(2)
     kd = float(np.int64(tmp) >> 52)
     z = from_bits(ix - (tmp & np.uint64(0xFFF0000000000000)))
-    r = fma(z, _entry(_LOG2_TABLE, i), -1.0)
+    r = fma(z, inv_c, -1.0)
     t1 = r * _LOG2_INV_LN2_HI
     t2 = fma(r, _LOG2_INV_LN2_LO, fma(_LOG2_INV_LN2_HI, r, -t1))
-    t3 = kd + _entry(_LOG2_TABLE, i + np.uint64(1))
+    t3 = kd + log2_c
     hi = t3 + t1
     lo = t3 - hi + t1 + t2
     r2 = r * r
     r4 = r2 * r2
     p = fma(fma(r, _LOG2_A5, _LOG2_A4), r4, fma(fma(r, _LOG2_A3, _LOG2_A2), r2, fma(r, _LOG2_A1, _LOG2_A0)))
     return fma(r2, p, lo) + hi
+
+
+@nb.njit(cache=True, inline="always")
+def log2_irregular(x: float) -> bool:
+    """Whether `log2_regular` does not apply to ``x``: subnormal, ``<= 0``, inf or NaN."""
+    return (bits(x) >> np.uint64(48)) - np.uint64(0x10) > np.uint64(0x7FDF)
+
+
+@nb.njit(cache=True, inline="always")
+def log2(x: float) -> float:
+    """``np.log2(x)`` of a float64, bit for bit (see the module docstring)."""
+    ix = bits(x)
+    if ix - _LOG2_NEAR_ONE_LO < _LOG2_NEAR_ONE_SPAN:
+        return 0.0 if ix == _ONE_BITS else _log2_near_one(x)
+    if log2_irregular(x):
+        return np.log2(x)
+    i = _log2_row(ix)
+    return _log2_main(ix, _entry(_LOG2_TABLE, i), _entry(_LOG2_TABLE, i + np.uint64(1)))
+
+
+@nb.njit(cache=True, inline="always")
+def log2_regular(x: float) -> float:
+    """`log2` without branches, for ``x`` not `log2_irregular` (else any value).
+
+    Both paths are computed and one is selected, and the table is read plainly: a loop of
+    these the compiler vectorises (its table reads become gathers).
+    """
+    ix = bits(x)
+    i = _log2_row(ix)
+    main = _log2_main(ix, _LOG2_TABLE[i], _LOG2_TABLE[i + np.uint64(1)])
+    near = 0.0 if ix == _ONE_BITS else _log2_near_one(x)
+    return near if ix - _LOG2_NEAR_ONE_LO < _LOG2_NEAR_ONE_SPAN else main

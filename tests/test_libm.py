@@ -36,7 +36,7 @@ pytestmark = pytest.mark.skipif(not _fma_glibc(), reason="compares with glibc's 
 
 @nb.njit
 def _apply(x, which):  # noqa: ANN001, ANN202
-    """``which``: 0 `libm.exp`, 1 `libm.log2`, 2 the library's exp, 3 its log2."""
+    """``which``: 0 `libm.exp`, 1 `libm.log2`, 2 the library's exp, 3 its log2, 4 `libm.log2_regular`."""
     out = np.empty_like(x)
     for i in range(x.shape[0]):
         if which == 0:
@@ -45,8 +45,10 @@ def _apply(x, which):  # noqa: ANN001, ANN202
             out[i] = libm.log2(x[i])
         elif which == 2:
             out[i] = math.exp(x[i])
-        else:
+        elif which == 3:
             out[i] = np.log2(x[i])
+        else:
+            out[i] = libm.log2_regular(x[i])
     return out
 
 
@@ -85,10 +87,10 @@ def test_exp_equals_the_library_on_every_path():
     _assert_same_bits(x, 0)
 
 
-def test_log2_equals_the_library_on_every_path():
+def _log2_inputs() -> np.ndarray:
     rng = np.random.default_rng(1)
     u = rng.random(1_000_000)
-    x = np.concatenate([
+    return np.concatenate([
         u, 1.0 - u,  # the entropy features' arguments
         1.0 + rng.uniform(-0.05, 0.05, 1_000_000),  # the near-1 path and its two edges
         np.exp(rng.uniform(-740.0, 709.0, 1_000_000)),  # every binade of normal numbers
@@ -97,4 +99,21 @@ def test_log2_equals_the_library_on_every_path():
         _neighbours([1.0 - float.fromhex("0x1.5b51p-5"), 1.0 + float.fromhex("0x1.6ab2p-5"), 1.0, 0.6875, 1.375]),
         SPECIAL,
     ])
-    _assert_same_bits(x, 1)
+
+
+def test_log2_equals_the_library_on_every_path():
+    _assert_same_bits(_log2_inputs(), 1)
+
+
+@nb.njit
+def _irregular(x):  # noqa: ANN001, ANN202
+    return np.array([libm.log2_irregular(v) for v in x])
+
+
+def test_branch_free_log2_equals_the_library_where_it_applies():
+    x = _log2_inputs()
+    irregular = _irregular(x)
+    assert np.array_equal(irregular, ~(np.isfinite(x) & (x >= 2.2250738585072014e-308)))
+    regular = x[~irregular]
+    ours, library = _apply(regular, 4), _apply(regular, 3)
+    assert np.array_equal(ours.view(np.uint64), library.view(np.uint64))

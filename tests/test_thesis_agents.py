@@ -515,3 +515,22 @@ def test_uncounted_env_step_frees_what_it_allocates(num_envs):
             env.step(rng.choice(6, size=num_envs, p=[0.19] * 5 + [0.05]))
 
     assert _unfreed_nrt_allocations(steps) == (0, 0)
+
+
+@pytest.mark.parametrize("cells", [25, 100])
+def test_entropy_features_equal_the_scalar_binary_entropy(cells):
+    # 100 cells take the vectorised loop, which must fall back where a belief is 0, 1 or subnormal.
+    from thesis_agents import _kernels
+
+    assert 25 < _kernels.VECTOR_ENTROPY_CELLS <= 100
+    rng = np.random.default_rng(cells)
+    beliefs = [rng.dirichlet(np.full(cells, a)) for a in (0.05, 0.3, 3.0) for _ in range(50)]
+    for edge in ([0.0], [1.0], [1e-310], [1.0 - 2.0**-53, 2.0**-53]):
+        b = rng.dirichlet(np.ones(cells))
+        b[: len(edge)] = edge
+        beliefs.append(b)
+    for b in beliefs:
+        g = np.full(cells + 1, np.nan)
+        _kernels._entropies(b, g)
+        want = np.array([_kernels._entropy(p) for p in b])
+        assert np.array_equal(g[:cells].view(np.uint64), want.view(np.uint64))

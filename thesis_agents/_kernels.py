@@ -171,6 +171,28 @@ def _entropy(p: float) -> float:
     return -(p * libm.log2(p) + (1.0 - p) * libm.log2(1.0 - p))
 
 
+VECTOR_ENTROPY_CELLS = 36
+"""Grids of this many cells or more compute the entropy features in a vectorised loop
+(`leak_env.libm.log2_regular`): 10x10 features 0.75 -> 0.57 us per step, while 5x5 ones were
+slower (0.21 -> 0.25; measured on the 2-core machine)."""
+
+
+@nb.njit(cache=True, inline="always")
+def _entropies(belief: np.ndarray, g: np.ndarray) -> None:
+    """``g[c] = _entropy(belief[c])`` for every cell, bit for bit."""
+    cells = belief.shape[0]
+    if cells >= VECTOR_ENTROPY_CELLS:
+        irregular = False
+        for c in range(cells):
+            p = belief[c]
+            g[c] = -(p * libm.log2_regular(p) + (1.0 - p) * libm.log2_regular(1.0 - p))
+            irregular |= libm.log2_irregular(p) | libm.log2_irregular(1.0 - p)
+        if not irregular:  # every p in (0, 1), p and 1 - p normal numbers: as _entropy
+            return
+    for c in range(cells):
+        g[c] = _entropy(belief[c])
+
+
 @nb.njit(cache=True, inline="always")
 def _features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray) -> None:
     """`features` of one lane: (cells,) belief, (2,) position -> (F,) ``out``; ``g`` (cells+1,) scratch."""
@@ -178,8 +200,11 @@ def _features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarr
     gather, n_onehot, start = feats.gather, feats.n_onehot, feats.sub_start
     n_gather, n_sub = gather.shape[1], start.shape[1] - 1
     h = pos[0] * feats.cols + pos[1]
-    for c in range(cells):
-        g[c] = _entropy(belief[c]) if feats.use_entropy else belief[c]
+    if feats.use_entropy:
+        _entropies(belief, g)
+    else:
+        for c in range(cells):
+            g[c] = belief[c]
     out[:] = 0.0
     out[feats.onehot[h]] = 1.0
     for k in range(n_gather):
