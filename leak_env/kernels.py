@@ -31,7 +31,7 @@ _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 _TWO_M53 = 1.0 / 9007199254740992.0
-_TWO_GAMMA = np.uint64(2 * 0x9E3779B97F4A7C15 % 2**64)
+_TWO_GAMMA = np.uint64(2 * int(_GAMMA) % 2**64)
 
 WORLD, FIXED, MEMS, TIES = 0, 1, 2, 3
 """Stream ids: the world (leak, start corner, gas, latents), fixed-sensor readings,
@@ -639,11 +639,11 @@ def step_queues(batch: int, cells: int, n_dist: int) -> BeliefQueue:
     return belief_queues(1 if batch < PARALLEL_MIN_BATCH else PARALLEL_MIN_BATCH, cells, n_dist)
 
 
-GROUP_MIN_CELLS = 36
+GROUP_MIN_CELLS = 16
 """Grids smaller than this compute every belief alone. Measured in the thesis learners' block
-loops (10 lanes, 2-core machine): groups make 10x10 steps ~17% faster, while 3x3 and 5x5 steps
-were no faster (within the machine's noise, or a few per cent slower), so they keep the
-one-env kernel."""
+loops (10 lanes, 2-core machine): groups make 10x10 steps ~17% faster; on 5x5 they were no
+faster while numba counted references (the queue's views cost more than the groups saved),
+and 4-5% faster since (`no_refcount`); 3x3 steps are no faster with them."""
 
 QUEUE_MIN = 2
 """A shorter queue is flushed env by env (`_belief_one`). Longer ones go in lanes of 8, or of 4

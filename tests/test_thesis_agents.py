@@ -517,12 +517,13 @@ def test_uncounted_env_step_frees_what_it_allocates(num_envs):
     assert _unfreed_nrt_allocations(steps) == (0, 0)
 
 
-@pytest.mark.parametrize("cells", [25, 100])
+@pytest.mark.parametrize("cells", [9, 25, 100])
 def test_entropy_features_equal_the_scalar_binary_entropy(cells):
-    # 100 cells take the vectorised loop, which must fall back where a belief is 0, 1 or subnormal.
+    # 25 and 100 cells take the vectorised loop, which must fall back where a belief is 0, 1 or
+    # subnormal.
     from thesis_agents import _kernels
 
-    assert 25 < _kernels.VECTOR_ENTROPY_CELLS <= 100
+    assert 9 < _kernels.VECTOR_ENTROPY_CELLS <= 25
     rng = np.random.default_rng(cells)
     beliefs = [rng.dirichlet(np.full(cells, a)) for a in (0.05, 0.3, 3.0) for _ in range(50)]
     for edge in ([0.0], [1.0], [1e-310], [1.0 - 2.0**-53, 2.0**-53]):

@@ -171,10 +171,11 @@ def _entropy(p: float) -> float:
     return -(p * libm.log2(p) + (1.0 - p) * libm.log2(1.0 - p))
 
 
-VECTOR_ENTROPY_CELLS = 36
+VECTOR_ENTROPY_CELLS = 16
 """Grids of this many cells or more compute the entropy features in a vectorised loop
-(`leak_env.libm.log2_regular`): 10x10 features 0.75 -> 0.57 us per step, while 5x5 ones were
-slower (0.21 -> 0.25; measured on the 2-core machine)."""
+(`leak_env.libm.log2_regular`): 10x10 features 0.76 -> 0.60 us per step, 5x5 learning steps
+0.95 -> 0.82 with groups of beliefs (`leak_env.kernels.GROUP_MIN_CELLS`); 3x3 ones were no
+faster (measured on the 2-core machine)."""
 
 
 @nb.njit(cache=True, inline="always")
