@@ -12,6 +12,8 @@ bit (``tests/test_libm.py`` compares them on millions of inputs of every path), 
 number the project computes stays what it was; inlined, a loop's calls overlap instead of
 waiting for one another. Inputs outside the main paths (exp: ``|x| < 2**-54`` or
 ``|x| >= 512``; log2: ``x`` subnormal, ``<= 0``, inf or NaN) go to the library itself.
+`log2_regular` is `log2` without branches for the inputs of its two main paths: a loop of it
+vectorises (the 10x10 entropy features).
 
 On a machine whose libm differs (an older glibc, a CPU without FMA, another C library) the main
 paths still give the FMA build's results, those of the machine the committed results came from.
