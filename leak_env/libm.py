@@ -192,7 +192,14 @@ def exp(x: float) -> float:
 
 
 @nb.njit(cache=True, inline="always")
+def _log2_is_near_one(ix: np.uint64) -> bool:
+    return ix - _LOG2_NEAR_ONE_LO < _LOG2_NEAR_ONE_SPAN
+
+
+@nb.njit(cache=True, inline="always")
 def _log2_near_one(x: float) -> float:
+    if bits(x) == _ONE_BITS:
+        return 0.0
     r = x - 1.0
     hi = r * _LOG2_INV_LN2_HI
     lo = fma(r, _LOG2_INV_LN2_LO, fma(_LOG2_INV_LN2_HI, r, -hi))
@@ -239,8 +246,8 @@ def log2_irregular(x: float) -> bool:
 def log2(x: float) -> float:
     """``np.log2(x)`` of a float64, bit for bit (see the module docstring)."""
     ix = bits(x)
-    if ix - _LOG2_NEAR_ONE_LO < _LOG2_NEAR_ONE_SPAN:
-        return 0.0 if ix == _ONE_BITS else _log2_near_one(x)
+    if _log2_is_near_one(ix):
+        return _log2_near_one(x)
     if log2_irregular(x):
         return np.log2(x)
     i = _log2_row(ix)
@@ -257,5 +264,5 @@ def log2_regular(x: float) -> float:
     ix = bits(x)
     i = _log2_row(ix)
     main = _log2_main(ix, _LOG2_TABLE[i], _LOG2_TABLE[i + np.uint64(1)])
-    near = 0.0 if ix == _ONE_BITS else _log2_near_one(x)
-    return near if ix - _LOG2_NEAR_ONE_LO < _LOG2_NEAR_ONE_SPAN else main
+    near = _log2_near_one(x)
+    return near if _log2_is_near_one(ix) else main
