@@ -7,6 +7,7 @@ shells over `reset` and `step`.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -17,16 +18,38 @@ from leak_env import kernels
 from leak_env.model import READINGS_PER_STEP, SENSORS, ModelParams, SensorModel, resolve_scenario
 
 OUTCOMES = ("running", "correct", "wrong", "abort")
+"""Names of the outcome codes stored in `BatchState.outcome`."""
 LLR_TABLE_LIMIT = 20_000
 """Largest ``|k_true - k_false|`` tabulated; larger differences are computed on the fly."""
-"""Names of the outcome codes stored in `BatchState.outcome`."""
+MAX_COUNT = 2**32
+"""Most readings of one sensor in one cell `soft_evidence` takes: the log-ratio of ``k`` readings
+cancels two sums of size ``k``, so z is off by about ``k * 1e-16`` (measured: 1e-7 at 2**34,
+6e-6 at 2**40, 0.17 at 2**62, where 2/3 came out as 0.5). An episode holds at most 5 per step."""
+
+
+TABLE_BYTES_PER_CELL_PAIR = 28
+"""Peak bytes per (cell, cell) pair while `make_tables` builds ``dist`` and ``index``: the int64
+distances, their int64 temporaries and the uint32 index (the rest of the model is linear in cells)."""
+
+
+def _physical_memory() -> int:
+    return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
 
 
 def check_grid(rows: int, cols: int) -> None:
-    """Raise ValueError unless ``rows`` and ``cols`` are integers >= 1."""
+    """Raise ValueError unless ``rows`` and ``cols`` are integers >= 1 whose tables fit in memory."""
     for name, value in (("rows", rows), ("cols", cols)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+    # The (cells, cells) distance tables grow with the square of the grid: a 200x200 grid
+    # would fail with a MemoryError seconds into building them, so say it first.
+    need = TABLE_BYTES_PER_CELL_PAIR * (int(rows) * int(cols)) ** 2
+    have = _physical_memory()
+    if need > have:
+        raise ValueError(
+            f"rows x cols = {rows}x{cols} needs about {need / 2**30:,.1f} GiB for its (cells x cells) "
+            f"distance tables; this machine has {have / 2**30:,.1f} GiB: choose a smaller grid"
+        )
 
 
 def distance_matrix(rows: int, cols: int) -> np.ndarray:
@@ -82,6 +105,8 @@ class Tables(NamedTuple):
     log_1mq: np.ndarray  # (distances,)
     dist: np.ndarray  # (cells, cells) int64 Manhattan distances
     index: np.ndarray  # (cells, cells) uint32 kernels.factor_index of dist
+    latents_per_step: bool  # reading B (SPEC.md section 2): latents drawn afresh every step
+    step_llr: np.ndarray  # (3, kernels.HIST_BINS) log-ratio of one step's k true readings (reading B)
 
 
 def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
@@ -103,8 +128,23 @@ def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
     return Tables(
         rows, cols, params.max_steps, params.p, params.rho, rewards, np.array(params.nature.latent), cdf,
         dpn, kernels.llr_table(dpn, min(5 * params.max_steps, LLR_TABLE_LIMIT)), q, log_q, log_1mq,
-        dist, kernels.factor_index(dist, n_dist),
+        dist, kernels.factor_index(dist, n_dist), params.latents == "step", step_llr_table(dpn),
     )
+
+
+def step_llr_table(dpn: np.ndarray) -> np.ndarray:
+    """``[s, k]``: the DPN's log-likelihood ratio of Gas for one step with ``k`` true readings of sensor ``s``.
+
+    Under reading B a step's readings of a sensor share one latent, so the step contributes
+    ``log sum_x P(x|T) P(S=T|x)^k P(S=F|x)^(n-k) - (the same for Gas=F)`` (`kernels.sensor_llr`
+    with ``n - k`` false readings; for a direct model the plain i.i.d. ratio). Bins past
+    ``n`` are 0.
+    """
+    out = np.zeros((3, kernels.HIST_BINS))
+    for s, n in enumerate(READINGS_PER_STEP):
+        for k in range(n + 1):
+            out[s, k] = kernels.sensor_llr(float(k), float(n - k), dpn[s])
+    return out
 
 
 @dataclass
@@ -117,8 +157,10 @@ class BatchState:
     pos: np.ndarray  # (batch, 2) int64 helicopter (y, x)
     t: np.ndarray  # (batch,) int64 actions taken this episode
     leak: np.ndarray  # (batch,) int64 leak cell
-    latent: np.ndarray  # (batch, 3, cells) bool X_{c,s} of Mother Nature
+    gas: np.ndarray  # (batch, cells) bool Gas_c of Mother Nature
+    latent: np.ndarray  # (batch, 3, cells) bool X_{c,s}: the episode's (reading A) or the last step's (B)
     counts: np.ndarray  # (batch, 3, 2, cells) int64 true / false readings per sensor
+    hist: np.ndarray  # (batch, 3, HIST_BINS, cells) int64 steps with k true readings (reading B only)
     llr: np.ndarray  # (batch, 3, cells) float64 log-likelihood ratio of Gas per sensor
     belief: np.ndarray  # (batch, cells) float64 P(L = c | readings)
     outcome: np.ndarray  # (batch,) int8 index into OUTCOMES
@@ -135,8 +177,10 @@ class BatchState:
             pos=np.zeros((batch, 2), np.int64),
             t=np.zeros(batch, np.int64),
             leak=np.zeros(batch, np.int64),
+            gas=np.zeros((batch, cells), np.bool_),
             latent=np.zeros((batch, 3, cells), np.bool_),
             counts=np.zeros((batch, 3, 2, cells), np.int64),
+            hist=np.zeros((batch, 3, kernels.HIST_BINS, cells), np.int64),
             llr=np.zeros((batch, 3, cells)),
             belief=np.full((batch, cells), 1.0 / cells),
             outcome=np.zeros(batch, np.int8),
@@ -169,11 +213,7 @@ def root_key(seed: int) -> np.uint64:
 def reset(tables: Tables, state: BatchState, mask: np.ndarray) -> None:
     """Start the next episode of each env where ``mask`` (batch,) bool is set, in place."""
     kernel = kernels.reset_parallel if mask.shape[0] >= kernels.PARALLEL_MIN_BATCH else kernels.reset_serial
-    kernel(
-        mask, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
-        state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
-        tables.rows, tables.cols, tables.p, tables.rho, tables.nature_latent,
-    )
+    kernel(mask, state.arrays(), tables)
 
 
 def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
@@ -183,16 +223,11 @@ def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
     is left as it ended until `reset`.
     """
     rewards = np.empty(actions.shape[0])
-    args = (
-        actions, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts,
-        state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
-        tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-        tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.index,
-    )
     if actions.shape[0] < kernels.PARALLEL_MIN_BATCH:
-        kernels.step_serial(*args)  # makes its own queues: cheaper than handing them in
+        kernels.step_serial(actions, rewards, state.arrays(), tables)  # makes its own queues
     else:
-        kernels.step_queued_parallel(*args, _queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0]))
+        queues = _queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0])
+        kernels.step_queued_parallel(actions, rewards, state.arrays(), tables, queues)
     return rewards
 
 
@@ -252,6 +287,12 @@ def soft_evidence(counts: dict[str, np.ndarray], scenario: str | SensorModel = "
         raise ValueError("counts must map every sensor to an array of shape (2, rows, cols)")
     if any((a < 0).any() for a in arrays):
         raise ValueError("counts must be non-negative")
+    for name, a in zip(SENSORS, arrays, strict=True):
+        if a.dtype.kind not in "iub" and not (np.isfinite(a).all() and (a == np.floor(a)).all()):
+            bad = a[~(np.isfinite(a) & (a == np.floor(a)))].ravel()[0]
+            raise ValueError(f"counts[{name!r}] must hold whole numbers of readings; got {bad!r}")
+        if (a > MAX_COUNT).any():
+            raise ValueError(f"counts[{name!r}] must be at most 2**32 readings per cell; got {a.max()}")
     stacked = np.stack(arrays).reshape(1, 3, 2, -1).astype(np.float64)
     lam = kernels.logit_soft_evidence(stacked, sensor_params(model))
     return _expit(lam[0]).reshape(shape[1:])

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from leak_env.vector import LeakDetectionVectorEnv
+from leak_env.vector import LeakDetectionVectorEnv, check_actions
 
 
 class LeakDetectionVecEnv(VecEnv):
@@ -42,7 +42,10 @@ class LeakDetectionVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions of the next `step_wait`."""
-        self._actions = np.asarray(actions).reshape(self.num_envs).astype(np.int64)
+        actions = np.asarray(actions)
+        if actions.size == self.num_envs:  # SB3 may hand (num_envs, 1)
+            actions = actions.reshape(self.num_envs)
+        self._actions = check_actions(actions, self.num_envs)  # floats are refused, not truncated
 
     def step_wait(self) -> VecEnvStepReturn:
         """Step every env; finished ones are reset in the same call."""

@@ -218,3 +218,54 @@ def test_render_mode_validation():
         leak_env.LeakDetectionEnv(render_mode="bogus")
     with pytest.raises(ValueError, match="render"):
         leak_env.LeakDetectionVectorEnv(num_envs=2, render_mode="rgb_array")
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, 1.5, 2**40, 2**62])
+def test_soft_evidence_rejects_non_integer_non_finite_and_huge_counts(bad):
+    """NaN or inf counts gave all-NaN, 1.5 was taken as a count and 2**62 true Ion readings gave
+    0.5 (the log-ratio's cancellation): each is a ValueError naming counts."""
+    arrays = counts(0, (2, 1, 1))
+    arrays = {s: a.astype(np.float64) for s, a in arrays.items()}
+    arrays["ion"][0, 0, 0] = bad
+    with pytest.raises(ValueError, match="counts"):
+        leak_env.soft_evidence(arrays)
+    huge = {s: np.zeros((2, 1, 1), np.int64) for s in ("ion", "cond", "mems")}
+    huge["ion"][0, 0, 0] = 2**62
+    with pytest.raises(ValueError, match="counts"):
+        leak_env.soft_evidence(huge)
+
+
+def test_soft_evidence_takes_integral_floats_and_large_valid_counts():
+    exact = leak_env.soft_evidence({s: np.full((2, 1, 1), 3) for s in ("ion", "cond", "mems")})
+    floats = leak_env.soft_evidence({s: np.full((2, 1, 1), 3.0) for s in ("ion", "cond", "mems")})
+    assert exact == floats
+    big = {s: np.zeros((2, 1, 1), np.int64) for s in ("ion", "cond", "mems")}
+    big["ion"][0, 0, 0] = 2**32
+    assert abs(leak_env.soft_evidence(big)[0, 0] - 2 / 3) < 1e-6
+
+
+def test_sb3_vec_env_rejects_non_integer_actions():
+    """step_async([2.7, 4.9, 0.2, 1.5]) truncated the floats to actions 2, 4, 0, 1."""
+    pytest.importorskip("stable_baselines3")
+    from leak_env.sb3 import LeakDetectionVecEnv
+
+    vec = LeakDetectionVecEnv(4, rows=2, cols=2)
+    vec.reset()
+    for bad in ([2.7, 4.9, 0.2, 1.5], [0, 1, 2, 6], [0, 1, 2]):
+        with raises_naming("actions"):
+            vec.step_async(bad)
+    vec.step_async(np.array([0, 1, 4, 3]))
+    vec.step_wait()
+
+
+@pytest.mark.parametrize("shape", [(10**6, 1), (200, 200)])
+def test_a_grid_too_big_for_memory_is_refused_up_front(shape, monkeypatch):
+    """rows=10**6 or 200x200 crashed with a numpy MemoryError after seconds; the error now
+    comes first and says how much memory the grid needs."""
+    from leak_env import core
+
+    monkeypatch.setattr(core, "_physical_memory", lambda: 16 * 2**30)
+    with pytest.raises(ValueError, match=r"rows x cols = .* needs about [\d.,]+ GiB"):
+        leak_env.LeakDetectionEnv(rows=shape[0], cols=shape[1])
+    with pytest.raises(ValueError, match="GiB"):
+        leak_env.LeakDetectionVectorEnv(num_envs=2, rows=shape[0], cols=shape[1])
