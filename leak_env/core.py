@@ -18,9 +18,9 @@ from leak_env import kernels
 from leak_env.model import READINGS_PER_STEP, SENSORS, ModelParams, SensorModel, resolve_scenario
 
 OUTCOMES = ("running", "correct", "wrong", "abort")
-"""Names of the outcome codes stored in `BatchState.outcome`."""
 LLR_TABLE_LIMIT = 20_000
 """Largest ``|k_true - k_false|`` tabulated; larger differences are computed on the fly."""
+"""Names of the outcome codes stored in `BatchState.outcome`."""
 MAX_COUNT = 2**32
 """Most readings of one sensor in one cell `soft_evidence` takes: the log-ratio of ``k`` readings
 cancels two sums of size ``k``, so z is off by about ``k * 1e-16`` (measured: 1e-7 at 2**34,
@@ -105,8 +105,6 @@ class Tables(NamedTuple):
     log_1mq: np.ndarray  # (distances,)
     dist: np.ndarray  # (cells, cells) int64 Manhattan distances
     index: np.ndarray  # (cells, cells) uint32 kernels.factor_index of dist
-    latents_per_step: bool  # reading B (SPEC.md section 2): latents drawn afresh every step
-    step_llr: np.ndarray  # (3, kernels.HIST_BINS) log-ratio of one step's k true readings (reading B)
 
 
 def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
@@ -128,23 +126,8 @@ def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
     return Tables(
         rows, cols, params.max_steps, params.p, params.rho, rewards, np.array(params.nature.latent), cdf,
         dpn, kernels.llr_table(dpn, min(5 * params.max_steps, LLR_TABLE_LIMIT)), q, log_q, log_1mq,
-        dist, kernels.factor_index(dist, n_dist), params.latents == "step", step_llr_table(dpn),
+        dist, kernels.factor_index(dist, n_dist),
     )
-
-
-def step_llr_table(dpn: np.ndarray) -> np.ndarray:
-    """``[s, k]``: the DPN's log-likelihood ratio of Gas for one step with ``k`` true readings of sensor ``s``.
-
-    Under reading B a step's readings of a sensor share one latent, so the step contributes
-    ``log sum_x P(x|T) P(S=T|x)^k P(S=F|x)^(n-k) - (the same for Gas=F)`` (`kernels.sensor_llr`
-    with ``n - k`` false readings; for a direct model the plain i.i.d. ratio). Bins past
-    ``n`` are 0.
-    """
-    out = np.zeros((3, kernels.HIST_BINS))
-    for s, n in enumerate(READINGS_PER_STEP):
-        for k in range(n + 1):
-            out[s, k] = kernels.sensor_llr(float(k), float(n - k), dpn[s])
-    return out
 
 
 @dataclass
@@ -157,10 +140,8 @@ class BatchState:
     pos: np.ndarray  # (batch, 2) int64 helicopter (y, x)
     t: np.ndarray  # (batch,) int64 actions taken this episode
     leak: np.ndarray  # (batch,) int64 leak cell
-    gas: np.ndarray  # (batch, cells) bool Gas_c of Mother Nature
-    latent: np.ndarray  # (batch, 3, cells) bool X_{c,s}: the episode's (reading A) or the last step's (B)
+    latent: np.ndarray  # (batch, 3, cells) bool X_{c,s} of Mother Nature
     counts: np.ndarray  # (batch, 3, 2, cells) int64 true / false readings per sensor
-    hist: np.ndarray  # (batch, 3, HIST_BINS, cells) int64 steps with k true readings (reading B only)
     llr: np.ndarray  # (batch, 3, cells) float64 log-likelihood ratio of Gas per sensor
     belief: np.ndarray  # (batch, cells) float64 P(L = c | readings)
     outcome: np.ndarray  # (batch,) int8 index into OUTCOMES
@@ -177,10 +158,8 @@ class BatchState:
             pos=np.zeros((batch, 2), np.int64),
             t=np.zeros(batch, np.int64),
             leak=np.zeros(batch, np.int64),
-            gas=np.zeros((batch, cells), np.bool_),
             latent=np.zeros((batch, 3, cells), np.bool_),
             counts=np.zeros((batch, 3, 2, cells), np.int64),
-            hist=np.zeros((batch, 3, kernels.HIST_BINS, cells), np.int64),
             llr=np.zeros((batch, 3, cells)),
             belief=np.full((batch, cells), 1.0 / cells),
             outcome=np.zeros(batch, np.int8),
@@ -213,7 +192,11 @@ def root_key(seed: int) -> np.uint64:
 def reset(tables: Tables, state: BatchState, mask: np.ndarray) -> None:
     """Start the next episode of each env where ``mask`` (batch,) bool is set, in place."""
     kernel = kernels.reset_parallel if mask.shape[0] >= kernels.PARALLEL_MIN_BATCH else kernels.reset_serial
-    kernel(mask, state.arrays(), tables)
+    kernel(
+        mask, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
+        state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
+        tables.rows, tables.cols, tables.p, tables.rho, tables.nature_latent,
+    )
 
 
 def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
@@ -223,11 +206,16 @@ def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
     is left as it ended until `reset`.
     """
     rewards = np.empty(actions.shape[0])
+    args = (
+        actions, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts,
+        state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
+        tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
+        tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.index,
+    )
     if actions.shape[0] < kernels.PARALLEL_MIN_BATCH:
-        kernels.step_serial(actions, rewards, state.arrays(), tables)  # makes its own queues
+        kernels.step_serial(*args)  # makes its own queues: cheaper than handing them in
     else:
-        queues = _queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0])
-        kernels.step_queued_parallel(actions, rewards, state.arrays(), tables, queues)
+        kernels.step_queued_parallel(*args, _queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0]))
     return rewards
 
 
