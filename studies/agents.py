@@ -11,7 +11,7 @@ imported only when a job runs, so a study of reference policies needs no torch.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 from studies.config import RunSpec
@@ -39,6 +39,25 @@ class AgentSpec:
     """True when the agent always uses ``default_representation``."""
     batches_seeds: bool = False
     """True when all run seeds of a setting run as lanes of one job."""
+    options: Callable[[], tuple[type | None, tuple[str, ...]]] = lambda: (None, ())
+    """The agent's config class (None: it takes no options) and the fields the study sets itself;
+    ``agent_options`` may override the class's other fields (`check_options`)."""
+
+    def check_options(self, agent: str, options: Any) -> None:
+        """Raise a ValueError naming an unknown or invalid key of ``agent_options[agent]``."""
+        config_cls, reserved = self.options()
+        allowed = [] if config_cls is None else [f.name for f in fields(config_cls) if f.name not in reserved]
+        if not isinstance(options, dict):
+            raise ValueError(f"agent_options[{agent!r}] must map option names to values; got {options!r}")
+        unknown = sorted(set(options) - set(allowed))
+        if unknown:
+            raise ValueError(f"agent_options[{agent!r}] has unknown key(s) {unknown}; "
+                             f"{agent} takes {', '.join(allowed) or 'no options'}")
+        if options:
+            try:
+                config_cls(**options)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"agent_options[{agent!r}]: {err}") from None
 
 
 def _thesis(learner: str) -> Callable[[RunSpec], Rows]:
@@ -111,18 +130,42 @@ def _sb3(algo: str) -> Callable[[RunSpec], Rows]:
     return run
 
 
+def _thesis_options() -> tuple[type, tuple[str, ...]]:
+    from thesis_agents.config import AgentConfig
+
+    return AgentConfig, ("learner", "gamma")
+
+
+def _sb3_options(algo: str) -> Callable[[], tuple[type, tuple[str, ...]]]:
+    def options() -> tuple[type, tuple[str, ...]]:
+        from baselines.sb3_configs import CONFIGS  # dataclasses only: no torch
+
+        return CONFIGS[algo], ("gamma",)
+
+    return options
+
+
+def _reference_options(name: str) -> Callable[[], tuple[type | None, tuple[str, ...]]]:
+    def options() -> tuple[type | None, tuple[str, ...]]:
+        from baselines.reference_stats import _CONFIGS
+
+        return _CONFIGS[name][1], ()  # random's seed is the run seed: not an option
+
+    return options
+
+
 def _no_learning(name: str) -> AgentSpec:
     return AgentSpec(_reference(name), learns=False, default_representation="belief_state",
-                     fixed_representation=True)
+                     fixed_representation=True, options=_reference_options(name))
 
 
 AGENTS: dict[str, AgentSpec] = {
-    "linear_q": AgentSpec(_thesis("linear"), batches_seeds=True),
+    "linear_q": AgentSpec(_thesis("linear"), batches_seeds=True, options=_thesis_options),
     "tabular_q": AgentSpec(
         _thesis("tabular"), accepts=lambda r: r.startswith("bins_"), default_representation="bins_2",
-        batches_seeds=True,
+        batches_seeds=True, options=_thesis_options,
     ),
-    **{algo: AgentSpec(_sb3(algo)) for algo in ("dqn", "qrdqn", "ppo", "recurrent_ppo")},
+    **{algo: AgentSpec(_sb3(algo), options=_sb3_options(algo)) for algo in ("dqn", "qrdqn", "ppo", "recurrent_ppo")},
     **{name: _no_learning(name) for name in ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")},
 }
 """Agent name -> `AgentSpec`; `studies.agents_baselines` adds the baselines."""

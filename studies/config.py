@@ -9,7 +9,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import tomllib
+from collections.abc import Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from leak_env import SCENARIOS, make_representation
@@ -63,35 +66,46 @@ class StudyConfig:
     def __post_init__(self) -> None:
         from studies.agents import AGENTS  # the registry imports agents lazily
 
-        if not self.name or "/" in self.name:
-            raise ValueError(f"name must be a non-empty folder name; got {self.name!r}")
+        if not isinstance(self.name, str) or self.name in ("", ".", "..") or any(c in self.name for c in "/\\\0"):
+            raise ValueError(f"name must be a folder name (no /, not . or ..); got {self.name!r}")
         for field_name in ("agents", "representations", "grids", "scenarios", "gammas", "seeds"):
             value = getattr(self, field_name)
-            if isinstance(value, (str, bytes)) or not value:
+            if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable) or not value:
                 raise ValueError(f"{field_name} must be a non-empty list; got {value!r}")
-            object.__setattr__(self, field_name, tuple(value))
-        object.__setattr__(self, "grids", tuple(tuple(int(v) for v in g) for g in self.grids))
+            object.__setattr__(self, field_name, tuple(tuple(v) if field_name == "grids" else v for v in value))
+        for rows_cols in self.grids:
+            if len(rows_cols) != 2 or not all(_is_int(v, 1) for v in rows_cols):
+                raise ValueError(f"grids must hold [rows, cols] pairs of integers >= 1; got {list(rows_cols)!r}")
+        if not all(_is_int(s, 0) for s in self.seeds):
+            raise ValueError(f"seeds must be integers >= 0; got {list(self.seeds)!r}")
+        if any(isinstance(g, bool) or not isinstance(g, (int, float)) or not 0.0 <= g <= 1.0 for g in self.gammas):
+            raise ValueError(f"gammas must be numbers in [0, 1]; got {list(self.gammas)!r}")
+        for field_name in ("agents", "representations", "grids", "scenarios", "gammas", "seeds"):
+            _distinct(field_name, getattr(self, field_name))
         unknown = [a for a in self.agents if a not in AGENTS]
         if unknown:
             raise ValueError(f"agent(s) {unknown} unknown; choose from {', '.join(AGENTS)}")
-        for name in self.agent_options:
+        if not isinstance(self.agent_options, dict):
+            raise ValueError(f"agent_options must map agent names to options; got {self.agent_options!r}")
+        for name, options in self.agent_options.items():
             if name not in self.agents:
                 raise ValueError(f"agent_options names {name!r}, which is not among agents {self.agents}")
+            AGENTS[name].check_options(name, options)
         for rows, cols in self.grids:
             for rep in self.representations:
                 make_representation(rep, rows, cols)  # raises a ValueError naming the problem
         bad = [s for s in self.scenarios if s not in SCENARIOS]
         if bad:
             raise ValueError(f"scenario(s) {bad} unknown; choose from {', '.join(SCENARIOS)}")
-        if any(not 0.0 <= g <= 1.0 for g in self.gammas):
-            raise ValueError(f"gammas must lie in [0, 1]; got {self.gammas}")
         if self.budget not in BUDGETS:
             raise ValueError(f"budget must be one of {', '.join(BUDGETS)}; got {self.budget!r}")
         for field_name in ("learning_episodes", "block_episodes", "test_episodes", "max_steps", "timesteps",
                            "block_steps"):
             value = getattr(self, field_name)
-            if not isinstance(value, int) or value < (0 if field_name == "learning_episodes" else 1):
+            if not _is_int(value, 0 if field_name == "learning_episodes" else 1):
                 raise ValueError(f"{field_name} must be a positive integer; got {value!r}")
+        if not _is_int(self.test_bank_start, 0):
+            raise ValueError(f"test_bank_start must be an integer >= 0; got {self.test_bank_start!r}")
 
     def to_json(self) -> str:
         """Canonical JSON (sorted keys), the bytes written to ``config.json``."""
@@ -99,13 +113,34 @@ class StudyConfig:
 
     @classmethod
     def from_json(cls, text: str) -> StudyConfig:
-        """Inverse of `to_json`."""
-        data = json.loads(text)
-        data["grids"] = [tuple(g) for g in data["grids"]]
+        """Inverse of `to_json`; a ValueError says what is wrong with the text."""
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise ValueError(f"not valid JSON ({err})") from None
+        return cls.from_dict(data)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> StudyConfig:
+        """A config from a dict of its fields (JSON or TOML); unknown or missing fields are a ValueError."""
+        if not isinstance(data, dict):
+            raise ValueError(f"a study config is a table of fields; got {type(data).__name__}")
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = sorted(set(data) - set(names))
+        if unknown:
+            raise ValueError(f"field(s) {unknown} unknown; a study config has {', '.join(names)}")
+        missing = [f.name for f in dataclasses.fields(cls) if f.name not in data
+                   and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+        if missing:
+            raise ValueError(f"field(s) {missing} missing")
         return cls(**data)
 
     def replace(self, **changes: Any) -> StudyConfig:
-        """A copy with some fields changed (validated again)."""
+        """A copy with some fields changed (validated again); an unknown field is a ValueError."""
+        names = [f.name for f in dataclasses.fields(self)]
+        unknown = sorted(set(changes) - set(names))
+        if unknown:
+            raise ValueError(f"field(s) {unknown} unknown; a study config has {', '.join(names)}")
         return dataclasses.replace(self, **changes)
 
     def runs(self) -> list[RunSpec]:
@@ -138,6 +173,54 @@ class StudyConfig:
                                     options=tuple(sorted(self.agent_options.get(agent, {}).items())),
                                 ))
         return out
+
+
+def configs_from_file(path: str | Path) -> list[StudyConfig]:
+    """The study parts in a ``.toml`` or ``.json`` file; errors name the file.
+
+    The file holds one config's fields, or a list of them (TOML: ``[[parts]]`` tables; JSON: a
+    list or ``{"parts": [...]}``).
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise ValueError(f"study file {path}: {err.strerror}") from None
+    try:
+        if path.suffix == ".toml":
+            data: Any = tomllib.loads(raw.decode())
+        elif path.suffix == ".json":
+            data = json.loads(raw)
+        else:
+            raise ValueError(f"a study file ends in .toml or .json; got {path.name!r}")
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path} is not valid {path.suffix[1:].upper()}: {err}") from None
+    if isinstance(data, dict) and set(data) == {"parts"}:
+        data = data["parts"]
+    parts = data if isinstance(data, list) else [data]
+    if not parts:
+        raise ValueError(f"{path} holds no study")
+    configs = []
+    for number, part in enumerate(parts):
+        where = f"{path}" if len(parts) == 1 else f"{path} part {number}"
+        try:
+            configs.append(StudyConfig.from_dict(part))
+        except (ValueError, TypeError) as err:
+            raise ValueError(f"{where}: {err}") from None
+    return configs
+
+
+def _is_int(value: Any, minimum: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+
+
+def _distinct(field_name: str, values: tuple[Any, ...]) -> None:
+    """A repeated entry would run (or file) the same jobs twice: ``seeds=[0, 0]`` doubles rows."""
+    seen: dict[Any, Any] = {}
+    for value in values:
+        if value in seen:  # 1 == 1.0, so gammas [1.0, 1] repeat
+            raise ValueError(f"{field_name} must not repeat an entry; got {seen[value]!r} and {value!r}")
+        seen[value] = value
 
 
 @dataclass(frozen=True)

@@ -1,49 +1,65 @@
-"""Running a study: one file per finished job, written atomically, resumable, on a backend.
+"""Running a study: one file per finished job, written atomically, verified, resumable, on a backend.
 
 Layout of ``results/<study>/``: ``config.json`` (written before the first job), ``runs/`` (one
-CSV per finished job plus its ``.meta.json``; a job is finished exactly when its CSV exists),
-then, once every job is done, ``tests.csv`` (one row per test episode), ``learning.csv`` (one
-row per learning block), ``summary.csv`` and ``meta.json``. Wall-clock times go to the meta
-files only, so the CSVs of two runs of the same config are byte-identical.
+CSV per finished job, then its ``.meta.json``, which records the CSV's row count and sha256 and
+the code, packages and CPU that made it; a job is finished exactly when its CSV matches its
+meta), then, once every job is done, ``tests.csv`` (one row per test episode), ``learning.csv``
+(one row per learning block), ``summary.csv`` and ``meta.json``. Wall-clock times go to the
+meta files only, so the CSVs of two runs of the same config are byte-identical. A running study
+holds a lock on its folder; an interrupted one leaves only whole files.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import fcntl
+import hashlib
 import io
 import json
 import os
-import platform
-import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from datetime import datetime, timezone
-from importlib import metadata
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from studies import backends, provenance
 from studies.config import RunSpec, StudyConfig
 
-BACKENDS = ("local", "ray", "serial")
+BACKENDS = backends.BACKENDS
 FIRST_COLUMNS = (
     "kind", "study", "agent", "representation", "rows", "cols", "scenario", "gamma", "run_seed",
     "block", "learning_episodes", "learning_steps", "test_episode", "episode_seed", "return",
     "length", "outcome", "sense", "move", "distance",
 )
 WALL_KEYS = ("wall_s", "train_wall_s")
-PACKAGES = ("numpy", "numba", "gymnasium", "scipy", "pandas", "torch", "stable-baselines3", "sb3-contrib", "ray")
+
+
+_WRITING: set[str] = set()
+"""Temporary files this process is writing now (`remove_partial_files` removes them)."""
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: never half a file."""
+    """Write ``text`` to ``path`` through a temporary file and a rename: never half a file.
+
+    The file gets the permissions ``open`` would give it (0666 less the umask), not
+    ``mkstemp``'s 0600.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    _WRITING.add(tmp)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, "w", newline="") as handle:
             handle.write(text)
             handle.flush()
@@ -52,6 +68,50 @@ def atomic_write(path: Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    finally:
+        _WRITING.discard(tmp)
+
+
+def remove_partial_files() -> None:
+    """Remove the temporary files of writes in progress (a stopped worker calls it before it exits)."""
+    for tmp in list(_WRITING):
+        Path(tmp).unlink(missing_ok=True)
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def write_run(runs: Path, run_id: str, rows: Sequence[dict[str, Any]], meta: dict[str, Any]) -> None:
+    """A run's CSV, then its meta with the CSV's row count and sha256: the meta vouches for the CSV."""
+    text = to_csv(rows)
+    atomic_write(runs / f"{run_id}.csv", text)
+    meta = {**meta, "run_id": run_id, "rows": len(rows), "csv_sha256": _sha256(text)}
+    atomic_write(runs / f"{run_id}.meta.json", json.dumps(meta, indent=2) + "\n")
+
+
+def run_problem(folder: Path, run_id: str) -> str | None:
+    """Why run ``run_id`` does not count as finished (None when its CSV matches its meta).
+
+    Metas written before the hash was recorded are checked by their row count.
+    """
+    csv_path, meta_path = folder / "runs" / f"{run_id}.csv", folder / "runs" / f"{run_id}.meta.json"
+    if not csv_path.exists():
+        return "no CSV"
+    try:
+        meta = json.loads(meta_path.read_text())
+        expected = int(meta["rows"])
+    except FileNotFoundError:
+        return "its CSV has no .meta.json (stopped between the two)"
+    except (ValueError, KeyError, TypeError):
+        return "its .meta.json is unreadable"
+    text = csv_path.read_bytes().decode(errors="replace")
+    if "csv_sha256" in meta and _sha256(text) != meta["csv_sha256"]:
+        return "its CSV's sha256 differs from the one its .meta.json recorded"
+    found = len(list(csv.DictReader(io.StringIO(text))))
+    if found != expected or not text.endswith("\n"):
+        return f"its CSV has {found} rows where its .meta.json recorded {expected}"
+    return None
 
 
 def _cell(value: Any) -> str:
@@ -80,8 +140,12 @@ def read_csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(handle))
 
 
-def execute_job(spec: RunSpec, folder: str) -> float:
-    """Run one job, write its CSV and meta atomically; return its wall seconds."""
+def execute_job(spec: RunSpec, folder: str, origin: dict[str, Any] | None = None) -> float:
+    """Run one job and write its CSV and meta (`write_run`); return its wall seconds.
+
+    ``origin`` is the `studies.provenance.code_provenance` of the study (computed once, where
+    it started); the job's meta records it.
+    """
     from studies.agents import AGENTS
 
     start = time.perf_counter()
@@ -93,32 +157,87 @@ def execute_job(spec: RunSpec, folder: str) -> float:
             walls.setdefault(str(row.get("block")), block_walls)
         rows.append({**row, **spec.factors()})  # the study's names win over an agent's own
     wall = time.perf_counter() - start
-    runs = Path(folder) / "runs"
-    meta = {"run_id": spec.run_id, "wall_s": wall, "blocks_wall_s": walls, "rows": len(rows)}
-    atomic_write(runs / f"{spec.run_id}.meta.json", json.dumps(meta, indent=2) + "\n")
-    atomic_write(runs / f"{spec.run_id}.csv", to_csv(rows))
+    meta = {"wall_s": wall, "blocks_wall_s": walls, "provenance": origin or provenance.code_provenance()}
+    write_run(Path(folder) / "runs", spec.run_id, rows, meta)
     return wall
 
 
+def _clean_partial_files(folder: Path) -> None:
+    """Remove the temporary files an earlier, killed run left (the folder's lock is held)."""
+    for tmp in [*folder.glob(".*.tmp"), *(folder / "runs").glob(".*.tmp")]:
+        tmp.unlink(missing_ok=True)
+
+
 def prepare(config: StudyConfig, root: Path) -> Path:
-    """Create the study folder and its ``config.json``; refuse a changed config."""
+    """Create the study folder and its ``config.json``; refuse a changed or unreadable config."""
     folder = root / config.name
     path = folder / "config.json"
     text = config.to_json()
-    # Compared as configs, so a folder written before a field with a default was added resumes.
-    if path.exists() and type(config).from_json(path.read_text()) != config:
-        raise ValueError(
-            f"{path} holds a different config than the one asked for; a study folder keeps one "
-            "config. Use another study name (--name) or delete the folder to start afresh."
-        )
+    if path.exists():
+        try:
+            held = type(config).from_json(path.read_text())
+        except ValueError as err:
+            raise ValueError(f"{path} is not a study config: {err}. Fix it or delete the folder") from None
+        # Compared as configs, so a folder written before a field with a default was added resumes.
+        if held != config:
+            raise ValueError(
+                f"{path} holds a different config than the one asked for; a study folder keeps one "
+                "config. Use another study name (--name) or delete the folder to start afresh."
+            )
+    _clean_partial_files(folder)
     if not path.exists():
         atomic_write(path, text)
     return folder
 
 
+class StudyRefused(ValueError):
+    """A study cannot start as asked: raised before any job runs, with a message a user can act on.
+
+    Bad backend arguments, a changed or unreadable config, a held lock, mixed code.
+    """
+
+
+@contextmanager
+def _refusals() -> Iterator[None]:
+    try:
+        yield
+    except StudyRefused:
+        raise
+    except ValueError as err:
+        raise StudyRefused(str(err)) from None
+
+
+@contextmanager
+def locked(folders: Iterable[Path]) -> Iterator[None]:
+    """Hold an exclusive lock on each study folder (created if need be); a held one is `StudyRefused`."""
+    fds: list[int] = []
+    try:
+        for folder in folders:
+            folder.mkdir(parents=True, exist_ok=True)
+            fd = os.open(folder, os.O_RDONLY)
+            fds.append(fd)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise StudyRefused(f"study folder {folder} is in use by another run (it holds the folder's "
+                                   "lock); wait for that run to end, or use another --name or --root") from None
+        yield
+    finally:
+        for fd in fds:
+            os.close(fd)  # closing releases the lock
+
+
 def pending_jobs(config: StudyConfig, folder: Path) -> list[RunSpec]:
-    """The jobs of the study whose CSV is not there yet."""
-    return [s for s in config.runs() if not (folder / "runs" / f"{s.run_id}.csv").exists()]
+    """The jobs of the study that are not finished; a CSV that does not match its meta is named."""
+    pending = []
+    for spec in config.runs():
+        problem = run_problem(folder, spec.run_id)
+        if problem is not None:
+            if problem != "no CSV":
+                print(f"{config.name}: run {spec.run_id} is not finished ({problem}); running it again",
+                      file=sys.stderr)
+            pending.append(spec)
+    return pending
 
 
 def _progress(total: int, quiet: bool) -> Callable[[], None]:
@@ -132,37 +251,16 @@ def _progress(total: int, quiet: bool) -> Callable[[], None]:
 
 def run_jobs(
     jobs: Sequence[tuple[RunSpec, Path]], backend: str = "local", workers: int | None = None,
-    address: str | None = None, quiet: bool = False,
+    address: str | None = None, quiet: bool = False, origin: dict[str, Any] | None = None,
 ) -> None:
-    """Execute ``(job, study folder)`` pairs on a backend, taken in the order given.
+    """Execute ``(job, study folder)`` pairs on a backend (`studies.backends`), taken in the order given.
 
-    Each finished job is on disk as soon as it ends.
+    Each finished job is on disk as soon as it ends; a Ctrl-C or SIGTERM stops the rest.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend {backend!r} is unknown; choose one of {', '.join(BACKENDS)}")
-    tick = _progress(len(jobs), quiet)
-    if not jobs:
-        return
-    if backend == "serial":
-        for spec, folder in jobs:
-            execute_job(spec, str(folder))
-            tick()
-    elif backend == "local":
-        workers = workers or min(len(jobs), os.cpu_count() or 1)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-            for future in as_completed([pool.submit(execute_job, s, str(f)) for s, f in jobs]):
-                future.result()
-                tick()
-    else:
-        import ray
-
-        ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
-        remote = ray.remote(num_cpus=1)(execute_job)
-        waiting = [remote.remote(s, str(f)) for s, f in jobs]
-        while waiting:
-            done, waiting = ray.wait(waiting, num_returns=1)
-            ray.get(done)
-            tick()
+    backends.check_backend(backend, workers, address)
+    origin = origin or provenance.code_provenance()
+    backends.run(execute_job, [(s, str(f), origin) for s, f in jobs], backend, workers, address,
+                 _progress(len(jobs), quiet), remove_partial_files)
 
 
 def largest_first(jobs: Sequence[tuple[RunSpec, Path]]) -> list[tuple[RunSpec, Path]]:
@@ -207,36 +305,17 @@ def copy_job(spec: RunSpec, folder: Path, twin: RunSpec, twin_folder: Path) -> N
 
     The rows are the twin's with this study's name: byte for byte what running the job
     would write (a job's rows depend on its setting and seeds only). The meta keeps the
-    twin's wall seconds and names it (``shared_with``); the CSV is written last, so an
-    interrupted copy is redone on resume.
+    twin's wall seconds and provenance and names it (``shared_with``).
     """
-    runs = Path(folder) / "runs"
     twin_runs = Path(twin_folder) / "runs"
     meta = json.loads((twin_runs / f"{twin.run_id}.meta.json").read_text())
-    meta = {**meta, "run_id": spec.run_id, "shared_with": f"{twin.study}/{twin.run_id}"}
+    meta = {**meta, "shared_with": f"{twin.study}/{twin.run_id}"}
     rows = [{**row, "study": spec.study} for row in read_csv(twin_runs / f"{twin.run_id}.csv")]
-    atomic_write(runs / f"{spec.run_id}.meta.json", json.dumps(meta, indent=2) + "\n")
-    atomic_write(runs / f"{spec.run_id}.csv", to_csv(rows))
+    write_run(Path(folder) / "runs", spec.run_id, rows, meta)
 
 
-def _versions() -> dict[str, str]:
-    out = {}
-    for name in PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            continue
-    return out
-
-
-def _git_commit() -> str | None:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
-            cwd=Path(__file__).resolve().parent,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
+def _run_provenance(folder: Path, run_id: str) -> dict[str, Any] | None:
+    return json.loads((folder / "runs" / f"{run_id}.meta.json").read_text()).get("provenance")
 
 
 def collect(config: StudyConfig, folder: Path) -> dict[str, list[dict[str, str]]]:
@@ -256,64 +335,106 @@ def collect(config: StudyConfig, folder: Path) -> dict[str, list[dict[str, str]]
 def run_study(
     config: StudyConfig, root: str | Path = "results", backend: str = "local", workers: int | None = None,
     address: str | None = None, quiet: bool = False, summarise: Callable[[Path], None] | None = None,
+    allow_mixed: bool = False,
 ) -> Path:
     """Run (or resume) a study and write its combined CSVs; return the study folder."""
-    return run_studies([config], root, backend, workers, address, quiet, summarise)[0]
+    return run_studies([config], root, backend, workers, address, quiet, summarise, allow_mixed)[0]
 
 
 def run_studies(
     configs: Sequence[StudyConfig], root: str | Path = "results", backend: str = "local",
     workers: int | None = None, address: str | None = None, quiet: bool = False,
-    summarise: Callable[[Path], None] | None = None,
+    summarise: Callable[[Path], None] | None = None, allow_mixed: bool = False,
 ) -> list[Path]:
     """Run (or resume) several studies (a preset's parts) with one pool; return their folders.
 
-    Every folder is prepared first (a changed config is refused before any job runs), then
-    the pending jobs of all the studies go to the backend together, `largest_first`, so no
-    worker idles at the end of one study while another study's jobs wait; a setting that two
-    studies share runs once (`shared_jobs`, `copy_job`). Then each study
-    gets its combined CSVs, summary and ``meta.json``, as if it had run alone: its CSVs do
-    not depend on what ran beside it.
+    Every folder is locked and prepared first (a changed config, or finished runs of other
+    code without ``allow_mixed``, is refused before any job runs), then the pending jobs of
+    all the studies go to the backend together, `largest_first`, so no worker idles at the
+    end of one study while another study's jobs wait; a setting that two studies share runs
+    once (`shared_jobs`, `copy_job`). Then each study gets its combined CSVs, summary and
+    ``meta.json``, as if it had run alone: its CSVs do not depend on what ran beside it.
     """
     names = [config.name for config in configs]
-    if len(set(names)) < len(names):
-        raise ValueError(f"studies run together need distinct names (one folder each); got {names}")
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    commit = _git_commit()  # the code that runs now, not whatever is checked out at the end
-    folders = [prepare(config, Path(root)) for config in configs]
-    pending = [pending_jobs(config, folder) for config, folder in zip(configs, folders, strict=True)]
-    finished = [(spec, folder) for config, folder, jobs in zip(configs, folders, pending, strict=True)
-                for spec in config.runs() if spec not in jobs]
-    to_run, copies = shared_jobs(
-        [(spec, folder) for jobs, folder in zip(pending, folders, strict=True) for spec in jobs], finished)
-    t0 = time.perf_counter()
-    run_jobs(largest_first(to_run), backend, workers, address, quiet)
-    for job in copies:
-        copy_job(*job)
-    wall = time.perf_counter() - t0
-    for config, folder, jobs in zip(configs, folders, pending, strict=True):
-        shared = sum(copy[1] == folder for copy in copies)
-        rows = collect(config, folder)
-        atomic_write(folder / "tests.csv", _csv_of(rows["test"]))
-        atomic_write(folder / "learning.csv", _csv_of(rows["learning"]))
-        if rows.get("episode"):
-            atomic_write(folder / "episode.csv", _csv_of(rows["episode"]))
-        if summarise is not None:
-            summarise(folder)
-        walls = {}
-        for spec in config.runs():
-            meta = json.loads((folder / "runs" / f"{spec.run_id}.meta.json").read_text())
-            walls[spec.run_id] = meta["wall_s"]
-        meta = {
-            "study": config.name, "git_commit": commit, "packages": _versions(),
-            "python": sys.version.split()[0], "machine": platform.platform(), "cpus": os.cpu_count(),
-            "backend": backend, "started": started,
-            "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-            "wall_s_this_invocation": wall, "jobs_run_now": len(jobs) - shared, "jobs_copied_now": shared,
-            "studies_run_together": names, "wall_s_per_run": walls,
-        }
-        atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")
+    origin = provenance.code_provenance()  # the code that runs now, not whatever is checked out at the end
+    with _refusals():
+        if len(set(names)) < len(names):
+            raise ValueError(f"studies run together need distinct names (one folder each); got {names}")
+        backends.check_backend(backend, workers, address)
+        if backend == "ray" and address is not None:
+            backends.wait_for_ray(address)
+    with locked(Path(root) / name for name in names):
+        with _refusals():
+            folders = [prepare(config, Path(root)) for config in configs]
+            pending = [pending_jobs(config, folder) for config, folder in zip(configs, folders, strict=True)]
+            finished = [(spec, folder) for config, folder, jobs in zip(configs, folders, pending, strict=True)
+                        for spec in config.runs() if spec not in jobs]
+            to_run, copies = shared_jobs(
+                [(spec, folder) for jobs, folder in zip(pending, folders, strict=True) for spec in jobs], finished)
+            origins = _origins(configs, folders, pending, copies, origin)
+            if not allow_mixed:
+                for config, runs in zip(configs, origins, strict=True):
+                    provenance.check_unmixed(config.name, runs)
+        t0 = time.perf_counter()
+        run_jobs(largest_first(to_run), backend, workers, address, quiet, origin)
+        for job in copies:
+            copy_job(*job)
+        wall = time.perf_counter() - t0
+        for config, folder, jobs in zip(configs, folders, pending, strict=True):
+            copied = sum(copy[1] == folder for copy in copies)
+            _combine(config, folder, summarise, {
+                "backend": backend, "started": started, "wall_s_this_invocation": wall,
+                "jobs_run_now": len(jobs) - copied, "jobs_copied_now": copied, "studies_run_together": names,
+            })
     return folders
+
+
+def _origins(
+    configs: Sequence[StudyConfig], folders: Sequence[Path], pending: Sequence[list[RunSpec]],
+    copies: Sequence[tuple[RunSpec, Path, RunSpec, Path]], origin: dict[str, Any],
+) -> list[dict[str, dict[str, Any] | None]]:
+    """Per study, run id -> the provenance its run will have once this invocation ends."""
+    copied = {(spec.run_id, folder): (twin, twin_folder) for spec, folder, twin, twin_folder in copies}
+    out = []
+    for config, folder, jobs in zip(configs, folders, pending, strict=True):
+        runs: dict[str, dict[str, Any] | None] = {}
+        for spec in config.runs():
+            if spec not in jobs:
+                runs[spec.run_id] = _run_provenance(folder, spec.run_id)
+            elif (spec.run_id, folder) in copied:
+                twin, twin_folder = copied[spec.run_id, folder]
+                done = run_problem(twin_folder, twin.run_id) is None  # else the twin runs now
+                runs[spec.run_id] = _run_provenance(twin_folder, twin.run_id) if done else origin
+            else:
+                runs[spec.run_id] = origin
+        out.append(runs)
+    return out
+
+
+def _combine(config: StudyConfig, folder: Path, summarise: Callable[[Path], None] | None,
+             invocation: dict[str, Any]) -> None:
+    """A finished study's combined CSVs, summary and ``meta.json`` (with its runs' provenance)."""
+    rows = collect(config, folder)
+    atomic_write(folder / "tests.csv", _csv_of(rows["test"]))
+    atomic_write(folder / "learning.csv", _csv_of(rows["learning"]))
+    if rows.get("episode"):
+        atomic_write(folder / "episode.csv", _csv_of(rows["episode"]))
+    if summarise is not None:
+        summarise(folder)
+    metas = {spec.run_id: json.loads((folder / "runs" / f"{spec.run_id}.meta.json").read_text())
+             for spec in config.runs()}
+    origins = {run_id: meta.get("provenance") for run_id, meta in metas.items()}
+    keys = {provenance.code_key(p) for p in origins.values()}
+    one = next(iter(origins.values())) if len(keys) == 1 else None
+    meta = {
+        "study": config.name, **invocation,
+        "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "git_commit": None if one is None else one.get("git_commit"), "mixed": len(keys) > 1,
+        "provenance": one, "provenance_per_run": origins if len(keys) > 1 else None,
+        "cpus": os.cpu_count(), "wall_s_per_run": {run_id: m["wall_s"] for run_id, m in metas.items()},
+    }
+    atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")
 
 
 def _csv_of(rows: Iterable[dict[str, str]]) -> str:

@@ -24,6 +24,17 @@ TINY = dict(
 )
 
 
+@pytest.fixture(autouse=True)
+def one_code_version(monkeypatch):
+    """The code's provenance, taken once per test: these tests resume what the same code wrote, and
+    edits others save to a shared working tree meanwhile would make their resumes "mixed"
+    (tests/test_study_faults.py tests the refusal itself)."""
+    from studies import provenance
+
+    once = provenance.code_provenance()
+    monkeypatch.setattr(provenance, "code_provenance", lambda: once)
+
+
 def _study_cli(root, *extra):
     return [sys.executable, "-m", "studies", "run", "smoke", "--root", str(root), "--quiet", *extra]
 
@@ -110,7 +121,8 @@ def test_resume_skips_finished_runs(tmp_path, monkeypatch):
     import studies.harness as harness
 
     real = harness.execute_job
-    monkeypatch.setattr(harness, "execute_job", lambda spec, f: calls.append(spec.run_id) or real(spec, f))
+    monkeypatch.setattr(harness, "execute_job",
+                        lambda spec, f, *rest: calls.append(spec.run_id) or real(spec, f, *rest))
     run_study(config, tmp_path, backend="serial", quiet=True)
     assert [f"{c}.csv" for c in calls] == [victim]
     after = {p.name: p.stat().st_mtime_ns for p in (folder / "runs").glob("*.csv")}
@@ -276,7 +288,7 @@ def test_parts_run_in_one_pool_largest_first_write_what_they_write_alone(tmp_pat
     alone = [run_study(p, tmp_path / "alone", backend="serial", quiet=True) for p in parts]
     calls = []
     real = harness.execute_job
-    monkeypatch.setattr(harness, "execute_job", lambda spec, f: calls.append(spec) or real(spec, f))
+    monkeypatch.setattr(harness, "execute_job", lambda spec, f, *rest: calls.append(spec) or real(spec, f, *rest))
     together = harness.run_studies(parts, tmp_path / "together", backend="serial", quiet=True)
     # Every job of the bigger study (more cells) was taken before any of the smaller one.
     assert [c.study for c in calls] == ["big"] * 8 + ["small"] * 6
@@ -298,7 +310,7 @@ def test_parts_run_together_refuse_a_shared_name_and_a_changed_later_part_first(
     b = StudyConfig(**{**TINY, "name": "b"})
     harness.run_studies([b], tmp_path, backend="serial", quiet=True)
     calls = []
-    monkeypatch.setattr(harness, "execute_job", lambda spec, f: calls.append(spec))
+    monkeypatch.setattr(harness, "execute_job", lambda spec, f, *rest: calls.append(spec))
     with pytest.raises(ValueError, match="different config"):
         harness.run_studies([a, b.replace(seeds=(0,))], tmp_path, backend="serial", quiet=True)
     assert calls == []  # the earlier part ran no job before the later one was refused
@@ -314,7 +326,7 @@ def test_a_setting_two_studies_share_runs_once_and_both_write_what_they_write_al
     alone = [run_study(p, tmp_path / "alone", backend="serial", quiet=True) for p in parts]
     calls = []
     real = harness.execute_job
-    monkeypatch.setattr(harness, "execute_job", lambda spec, f: calls.append(spec) or real(spec, f))
+    monkeypatch.setattr(harness, "execute_job", lambda spec, f, *rest: calls.append(spec) or real(spec, f, *rest))
     together = harness.run_studies(parts, tmp_path / "together", backend="serial", quiet=True)
     assert sorted((c.study, c.agent) for c in calls) == [("first", "report_at_once")] * 3 + [("second", "seek")] * 3
     for a, b in zip(alone, together, strict=True):

@@ -1,0 +1,193 @@
+"""Where a study's jobs run: in this process, on a local process pool, or on a Ray cluster.
+
+Stopping is part of the contract. One Ctrl-C (SIGINT) or SIGTERM stops within seconds: queued
+jobs are cancelled, running ones are stopped and remove their partial file, finished ones are
+on disk already (`studies.harness` writes each job atomically). Pool workers also die with
+their parent (``PR_SET_PDEATHSIG`` on Linux, a watchdog thread elsewhere), so a SIGKILLed
+study leaves no worker running on.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from typing import Any
+
+BACKENDS = ("local", "ray", "serial")
+RAY_CONNECT_TIMEOUT_S = 15.0
+"""How long `run` waits for a Ray cluster at ``address`` to accept a connection."""
+STOP_GRACE_S = 5.0
+"""How long a stopped worker gets to remove its partial file before it is killed."""
+_PR_SET_PDEATHSIG = 1
+
+
+def check_backend(backend: str, workers: int | None, address: str | None) -> None:
+    """Raise a ValueError naming a bad ``backend``, ``workers`` or ``address``."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend {backend!r} is unknown; choose one of {', '.join(BACKENDS)}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers (--workers) must be an integer >= 1, or left out for one per core; "
+                         f"got {workers!r}")
+    if workers is not None and backend != "local":
+        raise ValueError(f"workers (--workers) applies to the local backend only; got backend {backend!r}")
+    if address is not None and backend != "ray":
+        raise ValueError(f"address (--address) applies to the ray backend only; got backend {backend!r}")
+
+
+def _sigterm_raises() -> Callable[[], None]:
+    """Make SIGTERM raise KeyboardInterrupt in the main thread (as Ctrl-C does); returns the undo."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def interrupt(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    old = signal.signal(signal.SIGTERM, interrupt)
+    return lambda: signal.signal(signal.SIGTERM, old)
+
+
+def run(
+    fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]], backend: str, workers: int | None,
+    address: str | None, tick: Callable[[], None], on_stop: Callable[[], None],
+) -> None:
+    """Call ``fn(*args)`` for every ``args`` in ``jobs`` on ``backend``; ``tick()`` after each.
+
+    ``on_stop`` runs in a worker that is being stopped (it removes the worker's partial files).
+    """
+    check_backend(backend, workers, address)
+    if not jobs:
+        return
+    undo = _sigterm_raises()
+    try:
+        if backend == "serial":
+            for args in jobs:
+                fn(*args)
+                tick()
+        elif backend == "local":
+            _local(fn, jobs, workers or min(len(jobs), os.cpu_count() or 1), tick, on_stop)
+        else:
+            _ray(fn, jobs, address, tick)
+    finally:
+        undo()
+
+
+def _die(on_stop: Callable[[], None]) -> None:
+    try:
+        on_stop()
+    finally:
+        os._exit(143)
+
+
+def _worker_init(parent: int, on_stop: Callable[[], None]) -> None:
+    """In each pool worker: leave Ctrl-C to the parent, clean up on SIGTERM, die with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers itself
+    signal.signal(signal.SIGTERM, lambda *_: _die(on_stop))
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    else:
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(1.0)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        threading.Thread(target=watch, daemon=True).start()
+    if os.getppid() != parent:  # the parent died before the death signal was set up
+        _die(on_stop)
+
+
+def _local(fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]], workers: int,
+           tick: Callable[[], None], on_stop: Callable[[], None]) -> None:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                               initializer=_worker_init, initargs=(os.getpid(), on_stop))
+    try:
+        for future in as_completed([pool.submit(fn, *args) for args in jobs]):
+            future.result()
+            tick()
+    except BaseException:
+        _stop(pool)
+        raise
+    pool.shutdown()
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queued jobs and stop the running ones now (a second Ctrl-C waits for this)."""
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        # The pool keeps its workers in a private dict; it offers no other handle on them,
+        # and shutdown() alone would let every running job run to its end.
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for worker in workers:
+            if worker.is_alive():
+                worker.terminate()
+        deadline = time.monotonic() + STOP_GRACE_S
+        for worker in workers:
+            worker.join(max(0.0, deadline - time.monotonic()))
+            if worker.is_alive():
+                worker.kill()
+                worker.join()
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, old)
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """``host:port`` of a Ray address (``ray://`` allowed); None for ``auto``/``local``."""
+    bare = address.removeprefix("ray://")
+    host, sep, port = bare.rpartition(":")
+    if not sep or not port.isdigit():
+        if address in ("auto", "local"):
+            return None
+        raise ValueError(f"address must be host:port, ray://host:port, auto or local; got {address!r}")
+    return host.strip("[]"), int(port)
+
+
+def wait_for_ray(address: str, timeout: float | None = None) -> None:
+    """Raise a ValueError unless something accepts connections at ``address`` within ``timeout`` s.
+
+    ``ray.init`` retries an unreachable address for minutes with warnings only. ``timeout``
+    defaults to `RAY_CONNECT_TIMEOUT_S`.
+    """
+    timeout = RAY_CONNECT_TIMEOUT_S if timeout is None else timeout
+    target = _host_port(address)
+    if target is None:
+        return
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            with socket.create_connection(target, timeout=max(0.1, min(2.0, deadline - time.monotonic()))):
+                return
+        except OSError as err:
+            if time.monotonic() >= deadline:
+                raise ValueError(f"address {address!r}: no Ray cluster answered within {timeout:.0f} s ({err}); "
+                                 "start one with `ray start --head` or check the address") from None
+            time.sleep(0.5)
+
+
+def _ray(fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]], address: str | None,
+         tick: Callable[[], None]) -> None:
+    import ray
+
+    if address is not None:
+        wait_for_ray(address)
+    ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(num_cpus=1)(fn)
+    waiting = [remote.remote(*args) for args in jobs]
+    try:
+        while waiting:
+            done, waiting = ray.wait(waiting, num_returns=1)
+            ray.get(done)
+            tick()
+    except BaseException:
+        for ref in waiting:
+            ray.cancel(ref, force=True)
+        raise

@@ -1,0 +1,267 @@
+"""The study harness under faults: verified resumes, provenance, the folder lock, partial files,
+permissions, an unreachable Ray cluster, and stopping with Ctrl-C, SIGTERM and SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from studies import harness, provenance
+from studies.config import StudyConfig
+from studies.harness import StudyRefused, run_study
+
+CODE_PROVENANCE = provenance.code_provenance  # the fixture below stands in for it in most tests
+TINY = dict(name="tiny", agents=("report_at_once", "seek"), grids=((2, 2),), seeds=(0, 1, 2),
+            test_episodes=15, max_steps=60)
+
+
+@pytest.fixture(autouse=True)
+def one_code_version(monkeypatch):
+    """The code's provenance taken once per test (others' edits to a shared tree would change it)."""
+    once = provenance.code_provenance()
+    monkeypatch.setattr(provenance, "code_provenance", lambda: once)
+    return once
+
+
+def _count_calls(monkeypatch):
+    calls = []
+    real = harness.execute_job
+    monkeypatch.setattr(harness, "execute_job",
+                        lambda spec, f, *rest: calls.append(spec.run_id) or real(spec, f, *rest))
+    return calls
+
+
+def _damage_empty(path: Path) -> None:
+    path.write_text("")
+
+
+def _damage_line(path: Path) -> None:  # cut at a line boundary: 10 rows lost
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(lines[:-10]))
+
+
+def _damage_mid_line(path: Path) -> None:
+    text = path.read_text()
+    path.write_text(text[: len(text) // 2])
+
+
+def _damage_same_length(path: Path) -> None:  # one digit changed: only the hash sees it
+    text = path.read_text()
+    at = text.index(",-") + 2
+    path.write_text(text[:at] + ("1" if text[at] != "1" else "2") + text[at + 1:])
+
+
+@pytest.mark.parametrize("damage", [_damage_empty, _damage_line, _damage_mid_line, _damage_same_length])
+def test_a_damaged_run_csv_is_named_and_run_again(tmp_path, monkeypatch, capsys, damage):
+    """Resume took any existing CSV as finished: an empty one lost 20 test rows, one cut at a line
+    boundary changed a mean, one cut mid-line made every later run fail."""
+    config = StudyConfig(**TINY)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    clean = (folder / "tests.csv").read_bytes()
+    victim = sorted((folder / "runs").glob("seek-*.csv"))[0]
+    damage(victim)
+    calls = _count_calls(monkeypatch)
+    run_study(config, tmp_path, backend="serial", quiet=True)
+    assert calls == [victim.stem]
+    assert victim.stem in capsys.readouterr().err
+    assert (folder / "tests.csv").read_bytes() == clean
+
+
+def test_a_csv_without_its_meta_is_run_again(tmp_path, monkeypatch):
+    config = StudyConfig(**TINY)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    victim = sorted((folder / "runs").glob("*.meta.json"))[0]
+    victim.unlink()
+    calls = _count_calls(monkeypatch)
+    run_study(config, tmp_path, backend="serial", quiet=True)
+    assert calls == [victim.name.removesuffix(".meta.json")]
+
+
+def test_every_run_records_its_provenance_and_a_study_refuses_to_mix(tmp_path, monkeypatch, one_code_version):
+    config = StudyConfig(**TINY)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    meta = json.loads(next((folder / "runs").glob("*.meta.json")).read_text())
+    for key in ("git_commit", "git_dirty", "git_diff_sha256", "packages", "cpu_model", "cpu_flags"):
+        assert key in meta["provenance"], key
+    assert meta["provenance"]["packages"]["numpy"] and meta["provenance"] == one_code_version
+    assert json.loads((folder / "meta.json").read_text())["mixed"] is False
+    # Two runs lost, then the code changes (a new commit): resuming would mix two code versions.
+    for lost in sorted((folder / "runs").glob("seek-*.csv"))[:2]:
+        lost.unlink()
+    other = {**one_code_version, "git_commit": "f" * 40, "git_dirty": False, "git_diff_sha256": None}
+    monkeypatch.setattr(provenance, "code_provenance", lambda: other)
+    calls = _count_calls(monkeypatch)
+    with pytest.raises(StudyRefused, match=r"would mix code versions.*commit ffffffffff.*--allow-mixed"):
+        run_study(config, tmp_path, backend="serial", quiet=True)
+    assert calls == []
+    run_study(config, tmp_path, backend="serial", quiet=True, allow_mixed=True)
+    study = json.loads((folder / "meta.json").read_text())
+    assert study["mixed"] is True and study["git_commit"] is None
+    commits = [p["git_commit"] for p in study["provenance_per_run"].values()]
+    assert commits.count("f" * 40) == 2 and len(commits) == 6
+    # Uncommitted changes differ by their hash: the same commit with other edits is other code.
+    edited = {**one_code_version, "git_dirty": True, "git_diff_sha256": "0" * 64}
+    assert provenance.code_key(edited) != provenance.code_key(one_code_version)
+
+
+def test_the_code_provenance_names_a_dirty_tree(tmp_path, monkeypatch):
+    """A dirty tree was recorded as plain HEAD."""
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    (repo / "a.py").write_text("x = 1\n")
+    subprocess.run([*git, "add", "a.py"], check=True)
+    subprocess.run([*git, "commit", "-q", "-m", "a"], check=True)
+    monkeypatch.setattr(provenance, "_REPO", repo)
+    clean = CODE_PROVENANCE()
+    assert clean["git_dirty"] is False and len(clean["git_commit"]) == 40
+    (repo / "a.py").write_text("x = 2\n")
+    dirty = CODE_PROVENANCE()
+    assert dirty["git_dirty"] is True and dirty["git_commit"] == clean["git_commit"]
+    (repo / "a.py").write_text("x = 3\n")
+    assert CODE_PROVENANCE()["git_diff_sha256"] != dirty["git_diff_sha256"]
+    assert CODE_PROVENANCE()["cpu_model"]
+
+
+def test_a_study_folder_in_use_is_refused(tmp_path):
+    """Two invocations at once were both accepted and left config.json beside other rows."""
+    config = StudyConfig(**TINY)
+    with harness.locked([tmp_path / "tiny"]):
+        with pytest.raises(StudyRefused, match="in use by another run"):
+            run_study(config, tmp_path, backend="serial", quiet=True)
+        assert not (tmp_path / "tiny" / "config.json").exists()
+    run_study(config, tmp_path, backend="serial", quiet=True)  # the lock went with its holder
+
+
+def test_partial_files_of_a_killed_run_are_removed_and_results_follow_the_umask(tmp_path):
+    config = StudyConfig(**TINY)
+    runs = tmp_path / "tiny" / "runs"
+    runs.mkdir(parents=True)
+    stale = [runs / ".seek-x.csv.abc123.tmp", tmp_path / "tiny" / ".tests.csv.def456.tmp"]
+    for path in stale:
+        path.write_text("half a fi")
+    old = os.umask(0o022)
+    try:
+        folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    finally:
+        os.umask(old)
+    assert not any(path.exists() for path in stale)
+    for path in [folder / "tests.csv", folder / "config.json", *runs.iterdir()]:
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path  # mkstemp wrote 0600
+
+
+def test_an_unreachable_ray_address_fails_in_bounded_time(tmp_path, monkeypatch):
+    """``--address 127.0.0.1:1`` retried for minutes with warnings only."""
+    from studies import backends
+
+    monkeypatch.setattr(backends, "RAY_CONNECT_TIMEOUT_S", 1.0)
+    start = time.monotonic()
+    with pytest.raises(StudyRefused, match=r"127\.0\.0\.1:1.*no Ray cluster answered within 1 s"):
+        run_study(StudyConfig(**TINY), tmp_path, backend="ray", address="127.0.0.1:1", quiet=True)
+    assert time.monotonic() - start < 10
+    assert not (tmp_path / "tiny").exists()
+
+
+# ---------------------------------------------------------------- stopping
+
+SLOW = ["--set", 'agents=["linear_q"]', "--set", 'representations=["ego_0","ego_1","ego_2","ego_full"]',
+        "--set", "grids=[[3,3]]", "--set", "seeds=[0]", "--set", 'scenarios=["corr_corr","wrong_corr"]',
+        "--set", "learning_episodes=400", "--set", "block_episodes=400", "--set", "test_episodes=10",
+        "--backend", "local", "--workers", "2", "--no-figures", "--allow-mixed"]
+"""Eight jobs of a few seconds each on two workers. ``--allow-mixed``: the resume is not what
+these tests are about, and others' edits to a shared tree would otherwise refuse it."""
+
+
+def _children(pid: int) -> set[int]:
+    try:
+        text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+    except OSError:
+        return set()
+    return {int(p) for p in text.split()}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+def _start(root: Path) -> tuple[subprocess.Popen, set[int]]:
+    cmd = [sys.executable, "-m", "studies", "run", "smoke", "--root", str(root), "--quiet", "--name", "slow", *SLOW]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    runs = root / "slow" / "runs"
+    deadline = time.time() + 240
+    workers: set[int] = set()
+    while time.time() < deadline and len(list(runs.glob("*.csv"))) < 1:
+        workers |= {c for c in _children(proc.pid) if "spawn_main" in _cmdline(c)}
+        time.sleep(0.05)
+    workers |= {c for c in _children(proc.pid) if "spawn_main" in _cmdline(c)}
+    assert proc.poll() is None, proc.stderr.read()
+    assert len(workers) == 2
+    return proc, workers
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_text()
+    except OSError:
+        return ""
+
+
+def _wait_gone(pids: set[int], seconds: float) -> set[int]:
+    deadline = time.time() + seconds
+    while time.time() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.05)
+    return {p for p in pids if _alive(p)}
+
+
+def _check_stopped(root: Path) -> int:
+    runs = root / "slow" / "runs"
+    assert not list((root / "slow").rglob("*.tmp")), "a partial file was left behind"
+    finished = [p.stem for p in runs.glob("*.csv")]
+    assert all(harness.run_problem(root / "slow", run_id) is None for run_id in finished)
+    return len(finished)
+
+
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_one_interrupt_stops_within_seconds_and_the_next_run_resumes(tmp_path, how):
+    """Ctrl-C ran every queued job on (1 of 16 done -> 14 of 16 at exit, 11.7 s later)."""
+    proc, workers = _start(tmp_path)
+    finished_before = _check_stopped(tmp_path)
+    start = time.monotonic()
+    if how == "ctrl-c":
+        os.killpg(proc.pid, signal.SIGINT)  # the terminal signals the whole process group
+    else:
+        proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=30)
+    assert time.monotonic() - start < 10
+    assert proc.returncode == 130, proc.stderr.read()
+    assert _wait_gone(workers, 5) == set(), "a worker outlived the study"
+    finished = _check_stopped(tmp_path)
+    assert finished_before <= finished < 8, "queued jobs were cancelled"
+    cmd = [sys.executable, "-m", "studies", "run", "smoke", "--root", str(tmp_path), "--quiet", "--name", "slow",
+           *SLOW]
+    resumed = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads((tmp_path / "slow" / "meta.json").read_text())["jobs_run_now"] == 8 - finished
+
+
+def test_workers_die_with_a_killed_study(tmp_path):
+    """SIGKILL of the main process left workers running on, then idle forever at 230 MB each."""
+    proc, workers = _start(tmp_path)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert _wait_gone(workers, 10) == set(), "a worker outlived the study"
+    _check_stopped(tmp_path)  # the stopped workers removed their partial files

@@ -1,0 +1,123 @@
+"""A study's config and command line are checked before any work: one-line errors, no config.json."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from studies.__main__ import main
+from studies.config import StudyConfig
+from studies.harness import run_study
+
+TINY = dict(name="tiny", agents=("report_at_once", "seek"), grids=((2, 2),), seeds=(0, 1),
+            test_episodes=5, max_steps=30)
+
+
+@pytest.mark.parametrize(("changes", "named"), [
+    ({"seeds": (0, 0)}, "seeds"),  # doubled 240 of 480 rows silently
+    ({"gammas": (1.0, 1)}, "gammas"),  # two jobs merged under one gamma
+    ({"grids": ((3.7, 3),)}, "grids"),  # ran 3x3 silently
+    ({"grids": ((2, 2), (2, 2))}, "grids"),
+    ({"agents": ("seek", "seek")}, "agents"),
+    ({"seeds": (-1,)}, "seeds"),
+    ({"seeds": ("a",)}, "seeds"),
+    ({"seeds": (1.5,)}, "seeds"),  # KeyError: 'run_seed' in a job
+    ({"seeds": (True,)}, "seeds"),
+    ({"learning_episodes": True}, "learning_episodes"),
+    ({"gammas": (True,)}, "gammas"),
+    ({"gammas": ("0.9",)}, "gammas"),
+    ({"test_bank_start": -1}, "test_bank_start"),
+    ({"test_bank_start": 2.5}, "test_bank_start"),
+    ({"name": ".."}, "name"),  # wrote the study into the parent of the root
+    ({"name": "."}, "name"),
+    ({"agents": ("linear_q",), "agent_options": {"linear_q": {"alfa": 0.1}}}, "alfa"),
+    ({"agents": ("linear_q",), "agent_options": {"linear_q": {"alpha": 5.0}}}, "alpha"),
+    ({"agents": ("seek",), "agent_options": {"seek": {"bogus": 1}}}, "bogus"),
+    ({"agents": ("random",), "agent_options": {"random": {"seed": 3}}}, "seed"),
+    ({"agents": ("dqn",), "agent_options": {"dqn": {"learning_rat": 0.1}}}, "learning_rat"),
+    ({"agents": ("dqn",), "agent_options": {"dqn": {"gamma": 0.5}}}, "gamma"),
+])
+def test_bad_config_fields_are_refused_by_name(changes, named):
+    with pytest.raises(ValueError, match=named):
+        StudyConfig(**{**TINY, **changes})
+
+
+def test_valid_agent_options_are_accepted():
+    StudyConfig(**{**TINY, "agents": ("linear_q", "seek", "dqn"),
+                   "agent_options": {"linear_q": {"alpha": 0.005}, "seek": {"threshold": 0.5},
+                                     "dqn": {"learning_rate": 0.001}}})
+
+
+@pytest.mark.parametrize("text", ["{not json", '{"name": "tiny", "agents": ["seek"], "colour": 1}', "[]"])
+def test_a_bad_config_json_is_a_value_error_naming_the_file(tmp_path, text):
+    (tmp_path / "tiny").mkdir()
+    (tmp_path / "tiny" / "config.json").write_text(text)
+    with pytest.raises(ValueError, match=r"config\.json"):
+        run_study(StudyConfig(**TINY), tmp_path, backend="serial", quiet=True)
+
+
+def _run(capsys, *argv):
+    with pytest.raises(SystemExit) as stop:
+        main(["run", "smoke", "--quiet", "--no-figures", *argv])
+    err = capsys.readouterr().err.strip()
+    return stop.value.code, err
+
+
+@pytest.mark.parametrize(("argv", "named"), [
+    (["--set", "seeds=[0,0]"], "seeds"),
+    (["--set", "seeds=[1.5]"], "seeds"),
+    (["--set", "grids=[[3.7,3]]"], "grids"),
+    (["--set", "colour=1"], "colour"),
+    (["--name", ".."], "name"),
+    (["--workers", "-1"], "--workers"),
+    (["--workers", "0"], "--workers"),
+    (["--backend", "serial", "--address", "127.0.0.1:6379"], "--address"),
+])
+def test_bad_command_lines_are_one_line_errors_before_config_json(tmp_path, capsys, argv, named):
+    code, err = _run(capsys, "--root", str(tmp_path), *argv)
+    assert code == 2 and named in err
+    assert len(err.splitlines()) == 1, err
+    assert not any(tmp_path.rglob("config.json"))
+
+
+def test_a_study_file_runs_like_a_preset_and_is_validated_the_same(tmp_path, capsys):
+    """``python -m studies run my_study.toml`` (or .json): one config or a list of parts."""
+    toml = tmp_path / "my_study.toml"
+    toml.write_text('name = "mine"\nagents = ["report_at_once", "seek"]\ngrids = [[2, 2]]\n'
+                    'seeds = [0, 1]\ntest_episodes = 4\nmax_steps = 30\n')
+    assert main(["run", str(toml), "--root", str(tmp_path / "out"), "--quiet", "--no-figures",
+                 "--backend", "serial"]) == 0
+    assert (tmp_path / "out" / "mine" / "tests.csv").read_text().count("\n") == 1 + 2 * 2 * 4
+    parts = tmp_path / "parts.json"
+    parts.write_text(json.dumps([{"name": "a", "agents": ["seek"], "grids": [[2, 2]], "test_episodes": 3},
+                                 {"name": "b", "agents": ["report_at_once"], "test_episodes": 3}]))
+    assert main(["run", str(parts), "--root", str(tmp_path / "out"), "--quiet", "--no-figures",
+                 "--backend", "serial", "--set", "max_steps=20"]) == 0
+    assert json.loads((tmp_path / "out" / "b" / "config.json").read_text())["max_steps"] == 20
+    capsys.readouterr()
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"name": "bad", "agents": ["seek"], "seeds": [0, 0]}))
+    with pytest.raises(SystemExit):
+        main(["run", str(bad), "--root", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert "seeds" in err and "bad.json" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "out" / "bad").exists()
+    with pytest.raises(SystemExit):
+        main(["run", str(tmp_path / "missing.toml"), "--root", str(tmp_path / "out")])
+    assert "missing.toml" in capsys.readouterr().err
+
+
+def test_the_python_api_and_the_example_script(tmp_path):
+    """``from studies import StudyConfig, run_study``; the example runs at a tiny budget."""
+    import runpy
+
+    import studies
+
+    assert studies.StudyConfig is StudyConfig and studies.run_study is run_study
+    namespace = runpy.run_path("studies/examples/my_study.py", run_name="not_main")
+    folder = namespace["main"](root=tmp_path, tiny=True)
+    assert folder == tmp_path / "my_study" and (folder / "summary.csv").exists()
+    from studies.config import configs_from_file
+
+    assert configs_from_file("studies/examples/my_study.toml") == [namespace["STUDY"]]  # the same study
