@@ -1,9 +1,14 @@
 """Belief-state representations of thesis Section 6.1 (SPEC.md section 6), chosen by name.
 
-Each representation is a small observation function: ``rep(belief, pos)`` maps a batch of
-leak beliefs (batch, cells) and helicopter positions (batch, 2) to a batch of observations.
-Names: ``prob``, ``entropy``, ``ego_full``, ``ego_<v>`` (v >= 0) and ``bins_<k>`` (k >= 2), and
-``belief_state`` (not the thesis's: the model-based state reference policies read).
+Each representation is a small observation function: ``rep.observe(state)`` maps a batch state
+to a batch of observations. Names: ``prob``, ``entropy``, ``ego_full``, ``ego_<v>`` (v >= 0) and
+``bins_<k>`` (k >= 2), and ``belief_state`` (not the thesis's: the model-based state reference
+policies read).
+
+The continuous ones are computed by compiled code from their tables (`tables`, evaluated by
+`leak_env.observations.features`, the same code the thesis learners inline). ``rep(belief,
+pos)`` is the readable NumPy definition, kept as the test oracle: the compiled observations
+equal it to within one float32 ulp (tests/test_observations.py says why not always exactly).
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import numpy as np
 from gymnasium import spaces
 
 from leak_env.core import BatchState, check_grid
+from leak_env.observations import ObservationTables, features_packed, features_where, observation_tables, pack
 
 SUBURBS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
 
@@ -83,19 +89,45 @@ def _suburb_weights(v: int, rows: int, cols: int) -> np.ndarray:
 
 
 class Representation:
-    """Base of the observation functions: a name, a Gymnasium space and ``__call__``."""
+    """Base of the observation functions: a name, a Gymnasium space, ``observe`` and ``__call__``."""
 
     name: str
     size: int
     space: spaces.Space
+    tables: ObservationTables | None = None
+    """The compiled form (`leak_env.observations`) of a continuous representation; None otherwise."""
 
     def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        """Map (batch, cells) beliefs and (batch, 2) positions to (batch, size) observations."""
+        """Map (batch, cells) beliefs and (batch, 2) positions to (batch, size) observations (NumPy)."""
         raise NotImplementedError
 
     def observe(self, state: BatchState) -> np.ndarray:
         """The observations of a batch state; what every env and evaluation loop calls."""
-        return self(state.belief, state.pos)
+        return self.compute(state.belief, state.pos)
+
+    def observe_where(self, state: BatchState, mask: np.ndarray, out: np.ndarray) -> None:
+        """Overwrite the rows of ``out`` where ``mask`` (batch,) is set with those envs' observations."""
+        if self.tables is None:
+            out[mask] = self.observe(state.take(mask))
+        else:
+            features_where(state.belief, state.pos, *self._packed(), mask, out)
+
+    def compute(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """(batch, size) observations of (batch, cells) beliefs and (batch, 2) positions.
+
+        Compiled where the representation has `tables` (float32), else ``__call__``.
+        """
+        if self.tables is None:
+            return self(belief, pos)
+        out = np.empty((belief.shape[0], self.size), np.float32)
+        features_packed(belief, pos, *self._packed(), out)
+        return out
+
+    def _packed(self) -> tuple[np.ndarray, np.ndarray]:
+        # `tables` packed into two arrays (`leak_env.observations.pack`: cheaper calls), once.
+        if getattr(self, "_pack", None) is None or self._pack[0] is not self.tables:
+            self._pack = (self.tables, pack(self.tables))
+        return self._pack[1]
 
 
 class _Continuous(Representation):
@@ -110,6 +142,10 @@ class Prob(_Continuous):
     def __init__(self, rows: int, cols: int) -> None:
         super().__init__("prob", 2 * rows * cols)
         self.cols = cols
+        every = np.arange(rows * cols)
+        self.tables = observation_tables(
+            cols, every, rows * cols, np.tile(every, (rows * cols, 1)), None, False, self.size,
+        )
 
     def features(self, belief: np.ndarray) -> np.ndarray:
         """The per-cell part of the observation: the belief itself."""
@@ -130,6 +166,7 @@ class Entropy(Prob):
     def __init__(self, rows: int, cols: int) -> None:
         super().__init__(rows, cols)
         self.name = "entropy"
+        self.tables = self.tables._replace(use_entropy=True)
 
     def features(self, belief: np.ndarray) -> np.ndarray:
         """The per-cell part of the observation: the entropy of every cell's belief."""
@@ -148,6 +185,9 @@ class EgoFull(_Continuous):
         super().__init__("ego_full", rows * cols + len(offsets))
         self.cols = cols
         self.gather = _gather_table(offsets, rows, cols)
+        self.tables = observation_tables(
+            cols, np.arange(rows * cols), rows * cols, self.gather, None, True, self.size,
+        )
 
     def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """See `Representation.__call__`."""
@@ -176,6 +216,7 @@ class Ego(_Continuous):
         self.partition = boundary_partition(rows, cols)
         self.gather = _gather_table(offsets, rows, cols)
         self.suburbs = _suburb_weights(v, rows, cols)
+        self.tables = observation_tables(cols, self.partition, 9, self.gather, self.suburbs, True, self.size)
 
     def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """See `Representation.__call__`."""

@@ -11,11 +11,14 @@ import math
 import numba as nb
 import numpy as np
 
-from leak_env import kernels, libm
+from leak_env import kernels
+from leak_env.actions import N_ACTIONS, REPORT
 from leak_env.kernels import no_refcount
-
-N_ACTIONS = 6
-REPORT = 5
+from leak_env.observations import VECTOR_ENTROPY_CELLS, features  # noqa: F401  (tests and runner read them here)
+from leak_env.observations import entropies as _entropies  # noqa: F401
+from leak_env.observations import entropy as _entropy  # noqa: F401
+from leak_env.observations import features_row as _features_row
+from leak_env.observations import features_rows as _features_rows
 
 
 @nb.njit(cache=True, inline="always")
@@ -161,78 +164,6 @@ def tabular_td(
                 best = max(best, values[row_next[i], b])
             target += gamma * best
         values[s, a] += alpha * (target - values[s, a])
-
-
-@nb.njit(cache=True, inline="always")
-def _entropy(p: float) -> float:
-    # Same expression as leak_env.representations.binary_entropy (bits, H(0) = H(1) = 0).
-    if p <= 0.0 or p >= 1.0:
-        return 0.0
-    return -(p * libm.log2(p) + (1.0 - p) * libm.log2(1.0 - p))
-
-
-VECTOR_ENTROPY_CELLS = 16
-"""Grids of this many cells or more compute the entropy features in a vectorised loop
-(`leak_env.libm.log2_regular`): 10x10 features 0.76 -> 0.60 us per step, 5x5 learning steps
-0.95 -> 0.82 with groups of beliefs (`leak_env.kernels.GROUP_MIN_CELLS`); 3x3 ones were no
-faster (measured on the 2-core machine)."""
-
-
-@nb.njit(cache=True, inline="always")
-def _entropies(belief: np.ndarray, g: np.ndarray) -> None:
-    """``g[c] = _entropy(belief[c])`` for every cell, bit for bit."""
-    cells = belief.shape[0]
-    if cells >= VECTOR_ENTROPY_CELLS:
-        irregular = False
-        for c in range(cells):
-            p = belief[c]
-            g[c] = -(p * libm.log2_regular(p) + (1.0 - p) * libm.log2_regular(1.0 - p))
-            irregular |= libm.log2_irregular(p) | libm.log2_irregular(1.0 - p)
-        if not irregular:  # every p in (0, 1), p and 1 - p normal numbers: as _entropy
-            return
-    for c in range(cells):
-        g[c] = _entropy(belief[c])
-
-
-@nb.njit(cache=True, inline="always")
-def _features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray) -> None:
-    """`features` of one lane: (cells,) belief, (2,) position -> (F,) ``out``; ``g`` (cells+1,) scratch."""
-    cells = belief.shape[0]
-    gather, n_onehot, start = feats.gather, feats.n_onehot, feats.sub_start
-    n_gather, n_sub = gather.shape[1], start.shape[1] - 1
-    h = pos[0] * feats.cols + pos[1]
-    if feats.use_entropy:
-        _entropies(belief, g)
-    else:
-        for c in range(cells):
-            g[c] = belief[c]
-    out[:] = 0.0
-    out[feats.onehot[h]] = 1.0
-    for k in range(n_gather):
-        out[n_onehot + k] = np.float32(g[gather[h, k]])
-    for s in range(n_sub):
-        acc = 0.0
-        for k in range(start[h, s], start[h, s + 1]):
-            acc += feats.sub_weight[k] * g[feats.sub_cell[k]]
-        out[n_onehot + n_gather + s] = np.float32(acc)
-
-
-@nb.njit(cache=True, inline="always")
-def _features_rows(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray) -> None:
-    for i in range(belief.shape[0]):
-        _features_row(belief[i], pos[i], feats, g, out[i])
-
-
-@nb.njit(cache=True)
-def features(belief: np.ndarray, pos: np.ndarray, feats: tuple, out: np.ndarray) -> None:
-    """A continuous representation from its tables ``feats`` (a `thesis_agents.features.FeatureTables`).
-
-    Feature vector of a lane with the helicopter in flat cell ``h``: a one-hot of
-    ``onehot[h]`` (``n_onehot`` wide), then the per-cell values ``g`` (entropy or belief) of the
-    cells ``gather[h]`` (index ``cells`` reads 0), then the suburbs' averages of ``g``; every
-    value rounded to float32 as the env's observations are. Written into ``out``.
-    """
-    _features_rows(belief, pos, feats, np.zeros(belief.shape[1] + 1), out)
 
 
 @no_refcount
