@@ -2,37 +2,63 @@
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import fields
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 
 from leak_env import core
-from leak_env.model import NATURE, SENSORS, ModelParams, SensorModel, resolve_scenario
+from leak_env.actions import ACTION_NAMES, N_ACTIONS
+from leak_env.model import NATURE, SENSORS, ModelParams, resolve_scenario
 from leak_env.render import render_ansi, render_rgb
-from leak_env.representations import make_representation
+from leak_env.representations import Representation, make_representation
 
-N_ACTIONS = 6
-ACTION_NAMES = ("north", "south", "east", "west", "sense", "report")
+__all__ = ["ACTION_NAMES", "ENV_ARGS", "INFO_MODES", "N_ACTIONS", "LeakDetectionEnv", "EnvSetup", "setup_env"]
+
+INFO_MODES = ("full", "lean")
+"""``info="full"``: every step's info (`batch_info`); ``"lean"``: only what learners read, the
+episode's end (``outcome``, ``declared``, ``leak``; `end_info`)."""
+
+STRUCTURE_DEFAULTS: dict[str, Any] = {
+    "rows": 5, "cols": 5, "scenario": "corr_corr", "representation": "ego_2", "nature": None, "info": "full",
+}
+"""The env arguments that are not model numbers, with their defaults."""
+MODEL_ARGS = tuple(f.name for f in fields(ModelParams) if f.name not in ("dpn", "nature"))
+"""The env arguments that are `ModelParams` fields (defaults: the dataclass's own)."""
+ENV_ARGS = tuple(STRUCTURE_DEFAULTS) + MODEL_ARGS
+"""Every argument the envs (single, vector, SB3 VecEnv) take besides their own (num_envs, ...)."""
 
 
-def build_params(
-    scenario: str | SensorModel,
-    nature: SensorModel | None,
-    max_steps: int,
-    p: float,
-    rho: float,
-    step_reward: float,
-    wrong_report_reward: float,
-    correct_report_reward: float,
-    abort_reward: float,
-) -> ModelParams:
-    """The validated `ModelParams` behind the env constructors' keyword arguments."""
-    return ModelParams(
-        dpn=resolve_scenario(scenario), nature=NATURE if nature is None else nature,
-        p=p, rho=rho, max_steps=max_steps, step_reward=step_reward,
-        wrong_report_reward=wrong_report_reward, correct_report_reward=correct_report_reward,
-        abort_reward=abort_reward,
+class EnvSetup(NamedTuple):
+    """What an env builds from its arguments: the one place they are read (`setup_env`)."""
+
+    rows: int
+    cols: int
+    params: ModelParams
+    tables: core.Tables
+    representation: Representation
+    info: str
+
+
+def setup_env(owner: str, kwargs: Mapping[str, Any]) -> EnvSetup:
+    """Validate the env arguments ``kwargs`` (`ENV_ARGS`) of class ``owner``; build what they fix."""
+    unknown = sorted(set(kwargs) - set(ENV_ARGS))
+    if unknown:
+        raise TypeError(f"{owner} got unknown arguments {unknown}; it takes {', '.join(ENV_ARGS)}")
+    args = {**STRUCTURE_DEFAULTS, **kwargs}
+    rows, cols = args["rows"], args["cols"]
+    core.check_grid(rows, cols)
+    if args["info"] not in INFO_MODES:
+        raise ValueError(f"info {args['info']!r} is unknown; choose 'full' or 'lean'")
+    params = ModelParams(
+        dpn=resolve_scenario(args["scenario"]), nature=NATURE if args["nature"] is None else args["nature"],
+        **{k: kwargs[k] for k in MODEL_ARGS if k in kwargs},
+    )
+    return EnvSetup(
+        int(rows), int(cols), params, core.make_tables(params, rows, cols),
+        make_representation(args["representation"], rows, cols), args["info"],
     )
 
 
@@ -41,11 +67,11 @@ def batch_info(tables: core.Tables, state: core.BatchState) -> dict[str, Any]:
     rows, cols = tables.rows, tables.cols
     batch = state.t.shape[0]
     lam = core.logit_z(tables, state)
-    counts = state.counts.reshape(batch, 3, 2, rows, cols)
+    counts = state.counts.reshape(batch, 3, 2, rows, cols).copy()
     return {
         "leak_belief": state.belief.reshape(batch, rows, cols).copy(),
         "soft_evidence": (0.5 * (1.0 + np.tanh(0.5 * lam))).reshape(batch, rows, cols),
-        "reading_counts": {s: counts[:, i].copy() for i, s in enumerate(SENSORS)},
+        "reading_counts": {s: counts[:, i] for i, s in enumerate(SENSORS)},
         "position": state.pos.copy(),
         "t": state.t.copy(),
     }
@@ -64,9 +90,12 @@ def end_info(tables: core.Tables, state: core.BatchState, index: int) -> dict[st
 
 def check_action(action: Any, name: str = "action") -> int:
     """Return ``action`` as an int in 0..5, else raise ValueError."""
-    value = np.asarray(action)
-    if value.shape != () or not np.issubdtype(value.dtype, np.integer):
-        raise ValueError(f"{name} must be an integer in 0..5; got {action!r}")
+    if type(action) is int or type(action) is np.int64:  # the common cases, without np.asarray
+        value: Any = action
+    else:
+        value = np.asarray(action)
+        if value.shape != () or not np.issubdtype(value.dtype, np.integer):
+            raise ValueError(f"{name} must be an integer in 0..5; got {action!r}")
     if not 0 <= int(value) < N_ACTIONS:
         raise ValueError(f"{name} must be an integer in 0..5 (N, S, E, W, sense, report); got {action!r}")
     return int(value)
@@ -117,10 +146,12 @@ class LeakDetectionEnv(gym.Env):
     bootstrap through it. The env never truncates by itself.
 
     ## Info
-    After every step (and reset): ``leak_belief`` and ``soft_evidence`` (float64, (rows, cols)),
-    ``reading_counts`` (``"ion"``, ``"cond"``, ``"mems"`` -> int (2, rows, cols): [0] true,
-    [1] false readings, cumulative), ``position`` (y, x) and ``t`` (actions taken). At the end
-    also ``outcome`` ("correct", "wrong" or "abort"), ``declared`` ((y, x) or None) and ``leak``.
+    With ``info="full"`` (the default), after every step (and reset): ``leak_belief`` and
+    ``soft_evidence`` (float64, (rows, cols)), ``reading_counts`` (``"ion"``, ``"cond"``,
+    ``"mems"`` -> int (2, rows, cols): [0] true, [1] false readings, cumulative), ``position``
+    (y, x) and ``t`` (actions taken). At the end also ``outcome`` ("correct", "wrong" or
+    "abort"), ``declared`` ((y, x) or None) and ``leak``. With ``info="lean"`` (for learners,
+    who read none of the rest) only the three end fields, at the end; ``{}`` before.
 
     ## Seeding
     ``reset(seed=s)`` fixes the whole episode, and the episodes that later ``reset()`` calls
@@ -131,13 +162,15 @@ class LeakDetectionEnv(gym.Env):
     never used.
 
     ## Arguments
-    rows, cols: grid shape (>= 1). scenario: the DPN sensor model, one of ``corr_corr``,
-    ``corr_soft``, ``corr_hard``, ``wrong_corr``, ``wrong_soft``, ``wrong_hard`` or a
-    `SensorModel`. representation: see above. max_steps: the abort budget (>= 1). p, rho:
-    contamination (eq. 42). step_reward, wrong_report_reward, correct_report_reward,
-    abort_reward: the reward constants. nature: Mother Nature's causal `SensorModel`
-    (default: thesis Tables 1-4, the same in every scenario). render_mode: ``"ansi"`` or
-    ``"rgb_array"``.
+    Keywords only, `ENV_ARGS` (read by `setup_env`, shared with the vector envs): rows, cols:
+    grid shape (>= 1; default 5 x 5). scenario: the DPN sensor model, one of ``corr_corr``
+    (default), ``corr_soft``, ``corr_hard``, ``wrong_corr``, ``wrong_soft``, ``wrong_hard`` or
+    a `SensorModel`. representation: see above (default ``ego_2``). nature: Mother Nature's
+    causal `SensorModel` (default: thesis Tables 1-4, the same in every scenario). info:
+    ``"full"`` or ``"lean"``, see Info. The other keywords are the fields of
+    `leak_env.model.ModelParams`, with its defaults: max_steps (1000), p (1.0) and rho (0.2)
+    (contamination, eq. 42), step_reward, wrong_report_reward, correct_report_reward,
+    abort_reward. render_mode: ``"ansi"`` or ``"rgb_array"``.
 
     ## Version History
     v0: the thesis's model as pinned down by SPEC.md.
@@ -145,35 +178,15 @@ class LeakDetectionEnv(gym.Env):
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 4}
 
-    def __init__(
-        self,
-        rows: int = 5,
-        cols: int = 5,
-        scenario: str | SensorModel = "corr_corr",
-        representation: str = "ego_2",
-        max_steps: int = 1000,
-        p: float = 1.0,
-        rho: float = 0.2,
-        step_reward: float = -1.0,
-        wrong_report_reward: float = -1000.0,
-        correct_report_reward: float = 0.0,
-        abort_reward: float = -2000.0,
-        nature: SensorModel | None = None,
-        render_mode: str | None = None,
-    ) -> None:
-        core.check_grid(rows, cols)
+    def __init__(self, *, render_mode: str | None = None, **env_args: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r} is unknown; choose 'ansi' or 'rgb_array'")
-        self.params = build_params(
-            scenario, nature, max_steps, p, rho, step_reward, wrong_report_reward,
-            correct_report_reward, abort_reward,
-        )
-        self.rows, self.cols, self.render_mode = rows, cols, render_mode
-        self.tables = core.make_tables(self.params, rows, cols)
-        self.representation = make_representation(representation, rows, cols)
+        setup = setup_env("LeakDetectionEnv", env_args)
+        self.rows, self.cols, self.params, self.tables, self.representation, self.info_mode = setup
+        self.render_mode = render_mode
         self.observation_space = self.representation.space
         self.action_space = gym.spaces.Discrete(N_ACTIONS)
-        self.state = core.BatchState.empty(1, rows, cols)
+        self.state = core.BatchState.empty(1, self.rows, self.cols)
         self._seeded = False
         self._path: list[tuple[int, int]] = []
 
@@ -181,16 +194,23 @@ class LeakDetectionEnv(gym.Env):
         return self.representation.observe(self.state)[0]
 
     def _info(self) -> dict[str, Any]:
-        info = batch_info(self.tables, self.state)
+        state = self.state
+        ended = state.outcome[0] != 0
+        if self.info_mode == "lean":
+            return end_info(self.tables, state, 0) if ended else {}
+        # batch_info's values for a batch of one, without its batch axis (fresh arrays).
+        rows, cols = self.rows, self.cols
+        lam = state.llr[0].sum(axis=0)
+        counts = state.counts[0].reshape(3, 2, rows, cols).copy()
         out: dict[str, Any] = {
-            "leak_belief": info["leak_belief"][0],
-            "soft_evidence": info["soft_evidence"][0],
-            "reading_counts": {s: a[0] for s, a in info["reading_counts"].items()},
-            "position": info_pos(self.state),
-            "t": int(self.state.t[0]),
+            "leak_belief": state.belief[0].reshape(rows, cols).copy(),
+            "soft_evidence": (0.5 * (1.0 + np.tanh(0.5 * lam))).reshape(rows, cols),
+            "reading_counts": {s: counts[i] for i, s in enumerate(SENSORS)},
+            "position": info_pos(state),
+            "t": int(state.t[0]),
         }
-        if self.state.outcome[0] != 0:
-            out.update(end_info(self.tables, self.state, 0))
+        if ended:
+            out.update(end_info(self.tables, state, 0))
         return out
 
     def reset(

@@ -22,11 +22,15 @@ class LeakDetectionVecEnv(VecEnv):
 
     Args:
         num_envs: number of envs (>= 1).
-        **env_kwargs: the arguments of `LeakDetectionEnv` (rows, cols, scenario,
-            representation, max_steps, p, rho, reward constants, nature).
+        **env_kwargs: the arguments of `LeakDetectionEnv` (`leak_env.env.ENV_ARGS`: rows, cols,
+            scenario, representation, max_steps, p, rho, reward constants, nature, info).
+            ``info`` defaults to ``"lean"`` here: SB3 and VecMonitor read only
+            ``terminal_observation``, ``TimeLimit.truncated`` and, at an episode's end,
+            ``outcome`` (the learners' books); ``info="full"`` gives `LeakDetectionEnv`'s infos.
     """
 
     def __init__(self, num_envs: int, **env_kwargs: Any) -> None:
+        env_kwargs = {"info": "lean", **env_kwargs}
         self.vector = LeakDetectionVectorEnv(num_envs=num_envs, autoreset_mode="SameStep", **env_kwargs)
         super().__init__(num_envs, self.vector.single_observation_space, self.vector.single_action_space)
         self._actions = np.zeros(num_envs, np.int64)

@@ -10,9 +10,8 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from leak_env import core
-from leak_env.env import N_ACTIONS, batch_info, build_params
-from leak_env.model import SensorModel
-from leak_env.representations import make_representation
+from leak_env.actions import N_ACTIONS
+from leak_env.env import batch_info, setup_env
 
 
 def check_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
@@ -56,20 +55,10 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
     def __init__(
         self,
         num_envs: int = 1,
-        rows: int = 5,
-        cols: int = 5,
-        scenario: str | SensorModel = "corr_corr",
-        representation: str = "ego_2",
-        max_steps: int = 1000,
-        p: float = 1.0,
-        rho: float = 0.2,
-        step_reward: float = -1.0,
-        wrong_report_reward: float = -1000.0,
-        correct_report_reward: float = 0.0,
-        abort_reward: float = -2000.0,
-        nature: SensorModel | None = None,
+        *,
         autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
         render_mode: str | None = None,
+        **env_args: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1; got {num_envs!r}")
@@ -81,19 +70,14 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
             choices = ", ".join(m.value for m in AutoresetMode)
             raise ValueError(f"autoreset_mode {autoreset_mode!r} is unknown; choose one of {choices}") from err
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
-        core.check_grid(rows, cols)
-        self.params = build_params(
-            scenario, nature, max_steps, p, rho, step_reward, wrong_report_reward,
-            correct_report_reward, abort_reward,
-        )
-        self.num_envs, self.rows, self.cols = int(num_envs), rows, cols
-        self.tables = core.make_tables(self.params, rows, cols)
-        self.representation = make_representation(representation, rows, cols)
+        setup = setup_env("LeakDetectionVectorEnv", env_args)
+        self.rows, self.cols, self.params, self.tables, self.representation, self.info_mode = setup
+        self.num_envs = int(num_envs)
         self.single_observation_space = self.representation.space
         self.single_action_space = gym.spaces.Discrete(N_ACTIONS)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.state = core.BatchState.empty(self.num_envs, rows, cols)
+        self.state = core.BatchState.empty(self.num_envs, self.rows, self.cols)
         self._started = np.zeros(self.num_envs, np.bool_)
         self._pending = np.zeros(self.num_envs, np.bool_)  # NEXT_STEP: reset on next step
 
@@ -123,20 +107,19 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
         core.reset(self.tables, self.state, mask)
         return self._obs(), self._info(np.zeros(self.num_envs, np.bool_))
 
-    def _info(self, done: np.ndarray, values: dict[str, Any] | None = None) -> dict[str, Any]:
+    def _info(self, done: np.ndarray) -> dict[str, Any]:
         """Batched info of every env.
 
-        ``values`` is `batch_info` of the current state (computed when not given).
+        Full info: `batch_info` of the current state, every key unmasked. Both modes:
         ``outcome`` (str), ``declared`` and ``leak`` ((y, x), -1 when none) are filled, and
         unmasked, only for the envs in ``done``.
         """
         out: dict[str, Any] = {}
-        if values is None:
-            values = batch_info(self.tables, self.state)
-        for key, value in values.items():
-            if key == "reading_counts":
-                value = {**value, **{f"_{s}": np.ones(self.num_envs, np.bool_) for s in value}}
-            out[key], out[f"_{key}"] = value, np.ones(self.num_envs, np.bool_)
+        if self.info_mode == "full":
+            for key, value in batch_info(self.tables, self.state).items():
+                if key == "reading_counts":
+                    value = {**value, **{f"_{s}": np.ones(self.num_envs, np.bool_) for s in value}}
+                out[key], out[f"_{key}"] = value, np.ones(self.num_envs, np.bool_)
         if done.any():
             state = self.state
             outcome = np.array(core.OUTCOMES, dtype=object)[state.outcome]
@@ -168,44 +151,27 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
             self.state.put(live, sub)
         terminated = (self.state.outcome != 0) & live
         truncated = np.zeros(self.num_envs, np.bool_)
+        obs = self._obs()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and terminated.any():
-            # Only the envs that reset change: their new observations and infos are computed
-            # on their own and spliced into fresh copies of the final ones.
-            final_obs = self._obs()
-            final_values = batch_info(self.tables, self.state)
-            final_info = self._info(terminated, final_values)
-            core.reset(self.tables, self.state, terminated)
-            started = self.state.take(terminated)
-            obs = final_obs.copy()
-            obs[terminated] = self.representation.observe(started)
-            values = _splice(final_values, batch_info(self.tables, started), terminated)
-            info = self._info(np.zeros(self.num_envs, np.bool_), values)
-            info["final_obs"] = np.full(self.num_envs, None, dtype=object)
+            # The ended envs' last observations go to final_obs; only their rows of obs are
+            # recomputed after the reset.
+            final_obs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(terminated):
-                info["final_obs"][i] = final_obs[i]
-            info["_final_obs"] = terminated.copy()
-            info["final_info"] = _mask_info(final_info, terminated)
-            info["_final_info"] = terminated.copy()
+                final_obs[i] = obs[i].copy()
+            final_info = self._info(terminated)
+            core.reset(self.tables, self.state, terminated)
+            self.representation.observe_where(self.state, terminated, obs)
+            info = self._info(np.zeros(self.num_envs, np.bool_))
+            info["final_obs"], info["_final_obs"] = final_obs, terminated.copy()
+            info["final_info"], info["_final_info"] = _mask_info(final_info, terminated), terminated.copy()
         else:
-            obs, info = self._obs(), self._info(terminated)
+            info = self._info(terminated)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._pending = terminated
         return obs, rewards, terminated, truncated, info
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the batch lives in NumPy arrays."""
-
-
-def _splice(values: dict[str, Any], sub: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
-    """Fresh copies of the batched ``values`` with the envs in ``mask`` replaced by ``sub``."""
-    out: dict[str, Any] = {}
-    for key, value in values.items():
-        if isinstance(value, dict):
-            out[key] = _splice(value, sub[key], mask)
-        else:
-            out[key] = value.copy()
-            out[key][mask] = sub[key]
-    return out
 
 
 def _mask_info(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:

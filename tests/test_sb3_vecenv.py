@@ -11,9 +11,10 @@ from leak_env import LeakDetectionEnv  # noqa: E402
 from leak_env.sb3 import LeakDetectionVecEnv  # noqa: E402
 
 
+@pytest.mark.parametrize("info_mode", ["full", "lean"])
 @pytest.mark.parametrize("representation", ["ego_1", "bins_3"])
-def test_matches_dummy_vec_env(representation):
-    kw = dict(rows=3, cols=3, representation=representation, max_steps=25)
+def test_matches_dummy_vec_env(representation, info_mode):
+    kw = dict(rows=3, cols=3, representation=representation, max_steps=25, info=info_mode)
     ours = LeakDetectionVecEnv(4, **kw)
     ref = DummyVecEnv([lambda: LeakDetectionEnv(**kw) for _ in range(4)])
     ours.seed(11)
@@ -36,10 +37,23 @@ def test_matches_dummy_vec_env(representation):
             if done[i]:
                 finished += 1
                 np.testing.assert_array_equal(info[i]["terminal_observation"], info_r[i]["terminal_observation"])
-                for key in ("outcome", "declared", "leak", "t", "position"):
+                for key in ("outcome", "declared", "leak", "t", "position") if info_mode == "full" else ("outcome",):
                     assert info[i][key] == info_r[i][key]
-                np.testing.assert_array_equal(info[i]["leak_belief"], info_r[i]["leak_belief"])
+                if info_mode == "full":
+                    np.testing.assert_array_equal(info[i]["leak_belief"], info_r[i]["leak_belief"])
     assert finished > 20  # the comparison covered many autoresets
+
+
+def test_lean_info_is_the_default():
+    """SB3 reads no more than the lean info; a full one cost more than the step."""
+    env = LeakDetectionVecEnv(2, rows=2, cols=2)
+    env.seed(0)
+    env.reset()
+    assert env.vector.info_mode == "lean" and env.reset_infos == [{}, {}]
+    _, _, done, info = env.step(np.array([4, 5]))
+    assert list(done) == [False, True]
+    assert info[0] == {"TimeLimit.truncated": False}
+    assert set(info[1]) == {"outcome", "declared", "leak", "terminal_observation", "TimeLimit.truncated"}
 
 
 def test_terminal_observation_is_a_fresh_array():
