@@ -21,7 +21,12 @@ import numpy as np
 
 from baselines.sb3_agents import TEST_BANK_START, train_and_evaluate
 from baselines.sb3_configs import CONFIGS, config_from_dict
+from leak_env.env import LeakDetectionEnv
 from leak_env.evaluation import REPORT, bootstrap_ci, evaluate
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The description as written, every option's default shown."""
 
 
 class ReportAtOnce:
@@ -58,40 +63,66 @@ def _fmt(name: str, ci: tuple[float, float, float], digits: int = 1) -> str:
     return f"{name} {ci[0]:.{digits}f} [{ci[1]:.{digits}f}, {ci[2]:.{digits}f}]"
 
 
-def main() -> None:
+def main(argv: Sequence[str] | None = None) -> None:
     """Train, test, print."""
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m baselines.sb3_run", description=__doc__,
+                                     formatter_class=_HelpFormatter)
     parser.add_argument("--algo", choices=sorted(CONFIGS), help="defaults of this algorithm (or --config)")
     parser.add_argument("--config", type=Path, help="a JSON config (baselines/configs/*.json)")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=JSON", help="override config fields")
-    parser.add_argument("--rows", type=int)
-    parser.add_argument("--cols", type=int)
-    parser.add_argument("--scenario")
-    parser.add_argument("--representation")
+    parser.add_argument("--rows", type=int, help="grid rows (default: the config file's, else 3)")
+    parser.add_argument("--cols", type=int, help="grid columns (default: the config file's, else 3)")
+    parser.add_argument("--scenario", help="DPN sensor model (default: the config file's, else corr_corr)")
+    parser.add_argument("--representation", help="observation (default: the config file's, else prob)")
     parser.add_argument("--max-steps", type=int, default=1000, help="of test episodes")
     parser.add_argument("--timesteps", type=int, help="learning env steps (default: the config file's, else 100k)")
     parser.add_argument("--eval-every", type=int, default=2_000, help="learning episodes per block")
     parser.add_argument("--seed", type=int, default=0, help="run seed")
-    parser.add_argument("--test-episodes", type=int, default=500)
+    parser.add_argument("--test-episodes", type=int, default=500, help="test episodes per block")
     parser.add_argument("--log-dir", type=Path, help="SB3 CSV and TensorBoard logs")
     parser.add_argument("--json", action="store_true", help="also print the final summary as JSON")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if (args.algo is None) == (args.config is None):
         parser.error("give exactly one of --algo and --config")
+    for flag, minimum in (("--timesteps", 1), ("--eval-every", 1), ("--test-episodes", 1), ("--max-steps", 1),
+                          ("--seed", 0)):
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if value is not None and value < minimum:
+            parser.error(f"{flag} must be an integer >= {minimum}; got {value}")
 
-    record: dict[str, Any] = json.loads(args.config.read_text()) if args.config else {"config": {"algo": args.algo}}
+    try:
+        record: dict[str, Any] = (json.loads(args.config.read_text()) if args.config
+                                  else {"config": {"algo": args.algo}})
+    except OSError as err:
+        parser.error(f"--config {args.config}: {err.strerror}")
+    except json.JSONDecodeError as err:
+        parser.error(f"--config {args.config} is not valid JSON: {err}")
     data = dict(record.get("config", record))
     for item in args.set:
-        key, _, value = item.partition("=")
-        data[key] = json.loads(value)
-    config = config_from_dict(data)
+        key, sep, value = item.partition("=")
+        try:
+            data[key] = json.loads(value)
+        except json.JSONDecodeError:
+            sep = ""
+        if not sep or not key:
+            parser.error(f"--set wants FIELD=JSON (e.g. learning_rate=0.001); got {item!r}")
+    try:
+        config = config_from_dict(data)
+    except (ValueError, TypeError) as err:
+        parser.error(f"--set/--config: {err}")
     env_kwargs = {"rows": 3, "cols": 3, "scenario": "corr_corr", "representation": "prob",
                   **record.get("env_kwargs", {})}
     for key in ("rows", "cols", "scenario", "representation"):
         if getattr(args, key) is not None:
             env_kwargs[key] = getattr(args, key)
     env_kwargs["max_steps"] = args.max_steps
-    timesteps = args.timesteps or record.get("total_timesteps", record.get("timesteps", 100_000))
+    try:
+        LeakDetectionEnv(**env_kwargs)  # a bad grid or scenario is an error now, not after training
+    except ValueError as err:
+        parser.error(str(err))
+    timesteps = args.timesteps
+    if timesteps is None:
+        timesteps = record.get("total_timesteps", record.get("timesteps", 100_000))
     seeds = [TEST_BANK_START + j for j in range(args.test_episodes)]
     baseline = evaluate(ReportAtOnce(), env_kwargs, seeds)
     print(f"{config.algo} {env_kwargs} seed {args.seed}, {timesteps:,} steps; config {config.to_dict()}")

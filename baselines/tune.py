@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,7 @@ import optuna
 
 from baselines.sb3_agents import train_and_evaluate
 from baselines.sb3_configs import CONFIGS, SB3Config
+from leak_env.env import LeakDetectionEnv
 from leak_env.evaluation import TUNING_BANK_START
 
 VALIDATION_START = TUNING_BANK_START
@@ -32,6 +34,10 @@ RUN_SEED_START = 10_000
 """Run seed of trial 0; trial ``k`` uses ``RUN_SEED_START + 100 * k``."""
 
 NET_ARCHS = {"64": (64,), "64x64": (64, 64), "128x128": (128, 128)}
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    """The description as written, every option's default shown."""
 
 
 def sample_config(trial: optuna.Trial, base: SB3Config) -> SB3Config:
@@ -88,25 +94,37 @@ def objective_value(rows: list[dict[str, Any]], objective: str) -> float:
     return means[True] if objective == "greedy" else max(means.values())
 
 
-def main() -> None:
+def main(argv: Sequence[str] | None = None) -> None:
     """Run the study and write the best config."""
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--algo", choices=sorted(CONFIGS), required=True)
-    parser.add_argument("--rows", type=int, default=3)
-    parser.add_argument("--cols", type=int, default=3)
-    parser.add_argument("--scenario", default="corr_corr")
-    parser.add_argument("--representation", default="prob")
+    parser = argparse.ArgumentParser(prog="python -m baselines.tune", description=__doc__,
+                                     formatter_class=_HelpFormatter)
+    parser.add_argument("--algo", choices=sorted(CONFIGS), required=True, help="the SB3 learner to tune")
+    parser.add_argument("--rows", type=int, default=3, help="grid rows")
+    parser.add_argument("--cols", type=int, default=3, help="grid columns")
+    parser.add_argument("--scenario", default="corr_corr", help="DPN sensor model")
+    parser.add_argument("--representation", default="prob", help="observation")
     parser.add_argument("--max-steps", type=int, default=1000, help="of validation episodes")
     parser.add_argument("--timesteps", type=int, default=50_000, help="learning env steps per trial")
-    parser.add_argument("--trials", type=int, default=10)
-    parser.add_argument("--validation-episodes", type=int, default=200)
-    parser.add_argument("--objective", choices=["greedy", "best"], default="greedy")
-    parser.add_argument("--sampler-seed", type=int, default=0)
+    parser.add_argument("--trials", type=int, default=10, help="Optuna trials (trial 0: the defaults)")
+    parser.add_argument("--validation-episodes", type=int, default=200, help="validation episodes per trial")
+    parser.add_argument("--objective", choices=["greedy", "best"], default="greedy",
+                        help="greedy test return, or the better of greedy and sampled")
+    parser.add_argument("--sampler-seed", type=int, default=0, help="seed of the TPE sampler")
     parser.add_argument("--out", type=Path, required=True, help="JSON file for the best config")
-    args = parser.parse_args()
-
+    args = parser.parse_args(argv)
+    for flag, minimum in (("--timesteps", 1), ("--trials", 1), ("--validation-episodes", 1), ("--max-steps", 1),
+                          ("--sampler-seed", 0)):
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if value < minimum:
+            parser.error(f"{flag} must be an integer >= {minimum}; got {value}")
+    if args.out.is_dir():
+        parser.error(f"--out {args.out} is a directory; give a file name, e.g. {args.out / 'best.json'}")
     env_kwargs = dict(rows=args.rows, cols=args.cols, scenario=args.scenario,
                       representation=args.representation, max_steps=args.max_steps)
+    try:
+        LeakDetectionEnv(**env_kwargs)  # a bad grid or scenario is an error now, not in trial 0
+    except ValueError as err:
+        parser.error(str(err))
     seeds = [VALIDATION_START + j for j in range(args.validation_episodes)]
     base = CONFIGS[args.algo]()
 

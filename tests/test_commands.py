@@ -1,7 +1,10 @@
-"""The README's commands run: the demo episode and the benchmark (in its quick form)."""
+"""The README's commands run (the demo episode, the benchmark in its quick form), and the command
+lines refuse bad arguments before any work."""
 
 import subprocess
 import sys
+
+import pytest
 
 from leak_env import demo
 
@@ -31,3 +34,92 @@ def test_thesis_benchmark_quick_prints_every_configuration():
     ).stdout
     assert out.count("us CPU per env-step") == len(CONFIGS)
     assert "10x10 ego_5" in out and "tabular" in out
+
+
+# ---------------------------------------------------------------- bad arguments, refused before any work
+
+
+def _refused(capsys, main, argv, named, monkeypatch=None, module=None, work=None):
+    """``main(argv)`` exits 2 (or returns 2) naming ``named``, without calling ``work`` of ``module``."""
+    if module is not None:
+        monkeypatch.setattr(module, work, lambda *a, **k: (_ for _ in ()).throw(AssertionError("work started")))
+    try:
+        code = main(argv)
+    except SystemExit as stop:
+        code = stop.code
+    err = capsys.readouterr().err
+    assert code == 2 and named in err, err
+    assert "Traceback" not in err
+    return err
+
+
+@pytest.mark.parametrize(("argv", "named"), [
+    (["--out", "{tmp}/missing/rows.csv"], "--out"),  # trained fully, then lost every row
+    (["--out", "{tmp}"], "--out"),  # a directory
+    (["--threads", "0"], "--threads"),
+    (["--threads", "100000"], "--threads"),
+])
+def test_thesis_run_refuses_bad_arguments_before_learning(tmp_path, capsys, monkeypatch, argv, named):
+    import thesis_agents.cli as cli
+
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    _refused(capsys, cli.main, ["run", "--learning-episodes", "10", "--block", "10", *argv], named,
+             monkeypatch, cli, "run_lanes")
+
+
+@pytest.mark.parametrize(("argv", "named"), [
+    (["--timesteps", "0"], "--timesteps"),  # ran 100,000 steps
+    (["--timesteps", "-10"], "--timesteps"),  # "ran -10 steps" with rc 0
+    (["--seed", "-1"], "--seed"),
+    (["--set", "learning_rate"], "--set"),
+    (["--set", "learning_rat=0.1"], "learning_rat"),
+    (["--set", "learning_rate=[1"], "--set"),
+    (["--eval-every", "0"], "--eval-every"),
+    (["--test-episodes", "0"], "--test-episodes"),
+    (["--rows", "0"], "rows"),
+])
+def test_sb3_run_refuses_bad_arguments_before_training(capsys, monkeypatch, argv, named):
+    pytest.importorskip("stable_baselines3")
+    import baselines.sb3_run as sb3_run
+
+    _refused(capsys, sb3_run.main, ["--algo", "dqn", *argv], named, monkeypatch, sb3_run, "train_and_evaluate")
+
+
+def test_sb3_run_refuses_a_missing_config_file(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    import baselines.sb3_run as sb3_run
+
+    _refused(capsys, sb3_run.main, ["--config", str(tmp_path / "nope.json")], "--config", monkeypatch, sb3_run,
+             "train_and_evaluate")
+
+
+@pytest.mark.parametrize(("argv", "named"), [
+    (["--trials", "0"], "--trials"),  # "No trials are completed yet"
+    (["--validation-episodes", "0"], "--validation-episodes"),  # KeyError: True
+    (["--timesteps", "0"], "--timesteps"),
+    (["--out", "{tmp}"], "--out"),
+])
+def test_tune_refuses_bad_arguments_before_any_trial(tmp_path, capsys, monkeypatch, argv, named):
+    pytest.importorskip("optuna")
+    import baselines.tune as tune
+
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    if "--out" not in argv:
+        argv += ["--out", str(tmp_path / "best.json")]
+    _refused(capsys, tune.main, ["--algo", "dqn", *argv], named, monkeypatch, tune, "train_and_evaluate")
+
+
+@pytest.mark.parametrize(("module", "prog", "default"), [
+    ("baselines.sb3_run", "python -m baselines.sb3_run", "(default: 2000)"),
+    ("baselines.tune", "python -m baselines.tune", "(default: 10)"),
+])
+def test_sb3_run_and_tune_help_names_the_command_and_shows_defaults(capsys, module, prog, default):
+    """Their usage lines said ``sb3_run.py`` / ``tune.py``, and --help showed no defaults."""
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("optuna")
+    import importlib
+
+    with pytest.raises(SystemExit):
+        importlib.import_module(module).main(["--help"])
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: {prog} ") and default in out

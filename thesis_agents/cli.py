@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 
 from leak_env.evaluation import bootstrap_ci
@@ -81,6 +84,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                             test_episodes=args.test_episodes)
         if args.runs < 1:
             raise ValueError(f"--runs must be >= 1; got {args.runs}")
+        if not 1 <= args.threads <= numba.config.NUMBA_NUM_THREADS:
+            raise ValueError(f"--threads must lie in 1..{numba.config.NUMBA_NUM_THREADS} (numba's threads on "
+                             f"this machine); got {args.threads}")
+        if args.out:
+            _check_out(Path(args.out))
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -159,6 +167,16 @@ def _summary(rows: list[dict[str, Any]], args: argparse.Namespace, wall: float, 
         mean_entries = np.mean([r["table_entries"] for r in sizes])
         print(f"  table entries visited (mean over runs): {mean_entries:,.0f} of at most "
               f"{table_entries_bound(args.rows, args.cols, k):,}")
+
+
+def _check_out(path: Path) -> None:
+    """Refuse an ``--out`` the rows could not be written to, before hours of learning."""
+    if path.is_dir():
+        raise ValueError(f"--out {path} is a directory; give a file name, e.g. {path / 'rows.csv'}")
+    if not path.parent.is_dir():
+        raise ValueError(f"--out {path}: the folder {path.parent} does not exist")
+    if not os.access(path.parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ValueError(f"--out {path}: not writable")
 
 
 def _write_csv(rows: list[dict[str, Any]], path: str) -> None:
