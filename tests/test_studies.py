@@ -132,7 +132,8 @@ def test_resume_skips_finished_runs(tmp_path, monkeypatch):
 def test_killed_study_resumes_to_the_same_bytes(tmp_path):
     """SIGKILL a study mid-way (a real kill, not an exception), resume it, compare with a clean run."""
     over = ["--set", 'agents=["report_at_once","seek","centre"]', "--set", "seeds=[0,1,2,3]",
-            "--set", "test_episodes=40", "--backend", "serial", "--no-figures"]
+            "--set", "test_episodes=40", "--backend", "serial", "--no-figures",
+            "--allow-mixed"]  # edits others save to a shared working tree would refuse the resume
     clean = subprocess.run(_study_cli(tmp_path / "clean", *over), capture_output=True, text=True)
     assert clean.returncode == 0, clean.stderr
     runs = tmp_path / "killed" / "smoke" / "runs"
