@@ -3,7 +3,8 @@
 `train_and_evaluate` builds the learner of a config (`baselines.sb3_configs`) on
 ``leak_env.sb3.LeakDetectionVecEnv`` (SB3's DummyVecEnv when it learns on one env) and
 tests its greedy policy (and, for the PPO family, its stochastic policy) on a fixed bank of
-seeded episodes after every ``eval_every_episodes`` learning episodes, through
+seeded episodes after every ``block_steps`` learning env steps (or ``eval_every_episodes``
+learning episodes), through
 `leak_env.evaluation.evaluate`: the rows are the thesis learners' rows plus the run and
 block fields.
 
@@ -38,8 +39,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper,
 from torch.nn import functional as F
 
 from baselines.sb3_configs import SB3Config
+from leak_env.actions import REPORT
 from leak_env.env import LeakDetectionEnv
-from leak_env.evaluation import REPORT, TEST_BANK_START, episode_trace, evaluate
+from leak_env.evaluation import TEST_BANK_START, episode_trace, evaluate
 from leak_env.sb3 import LeakDetectionVecEnv
 
 ALGORITHM_NAMES = ("dqn", "qrdqn", "ppo", "recurrent_ppo")
@@ -164,7 +166,7 @@ def make_learning_env(
         VecMonitor (unscaled episode returns in ``info["episode"]``) -> `ScaleReward`
         -> `VecTimeFeature` if asked.
     """
-    kwargs = {**env_kwargs, "max_steps": config.train_max_steps}
+    kwargs = {**env_kwargs, "max_steps": config.train_max_steps, "info": "lean"}  # SB3 reads no more
     if vec_env == "auto":
         vec_env = "batched" if config.n_envs > 1 else "dummy"
     if vec_env == "batched":
@@ -273,13 +275,24 @@ def test_predictor(model: BaseAlgorithm, config: SB3Config, env_kwargs: Mapping[
 
 
 class _Blocks(BaseCallback):
-    """Counts finished learning episodes from ``dones``; calls ``test`` every ``every`` of them."""
+    """Hands every learning block to ``test``, by episodes or by env steps.
 
-    def __init__(self, every: int, test: Callable[[dict[str, Any]], None]) -> None:
+    Without ``block_steps``: after every ``every`` finished learning episodes. With it: at env
+    steps ``block_steps, 2 * block_steps, ...`` and ``total``. Steps are SB3's
+    ``num_timesteps``, which grows by ``n_envs`` per vectorised step, so the caller makes
+    ``block_steps`` and ``total`` multiples of ``n_envs`` and every test lands on its exact step.
+    At ``total`` the callback stops learning: PPO would otherwise finish its rollout past the
+    budget (the steps it drops are never trained on).
+    """
+
+    def __init__(
+        self, every: int | None, test: Callable[[dict[str, Any]], None], block_steps: int | None = None,
+        total: int = 0,
+    ) -> None:
         super().__init__()
-        self.every, self.test = every, test
+        self.every, self.test, self.block_steps, self.total = every, test, block_steps, total
         self.episodes = 0
-        self.next_mark = every
+        self.next_mark = min(block_steps, total) if block_steps else every
         self.block: list[tuple[float, int, str]] = []  # (return, length, outcome) since the last test
 
     def _on_step(self) -> bool:
@@ -288,10 +301,20 @@ class _Blocks(BaseCallback):
             self.episodes += 1
             ep = infos[i]["episode"]
             self.block.append((float(ep["r"]), int(ep["l"]), str(infos[i].get("outcome"))))
+        if self.block_steps:
+            if self.num_timesteps >= self.next_mark:
+                self.flush()
+                self.next_mark = min(self.next_mark + self.block_steps, self.total)
+            return self.num_timesteps < self.total
         if self.episodes >= self.next_mark:
             self.flush()
             self.next_mark = (self.episodes // self.every + 1) * self.every
         return True
+
+    def finish(self) -> None:
+        """After learning: the episodes since the last test make a last block (episode blocks only)."""
+        if self.block and not self.block_steps:
+            self.flush()
 
     def flush(self) -> None:
         """Hand the learning block so far to ``test`` and start a new one."""
@@ -305,18 +328,31 @@ class _Blocks(BaseCallback):
         self.block = []
 
 
+def check_block_steps(block_steps: int, total_timesteps: int, n_envs: int) -> None:
+    """Raise ValueError unless test points every ``block_steps`` can land on exact env steps."""
+    for name, value in (("block_steps", block_steps), ("total_timesteps", total_timesteps)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+        if value % n_envs:
+            raise ValueError(
+                f"{name} must be a multiple of n_envs ({n_envs}): SB3 counts {n_envs} env steps per "
+                f"vectorised step, so a test every {value} steps could not land on it exactly; got {value}"
+            )
+
+
 def train_and_evaluate(
     config: SB3Config,
     env_kwargs: Mapping[str, Any],
     test_seeds: Sequence[int],
     seed: int,
     total_timesteps: int,
-    eval_every_episodes: int,
+    eval_every_episodes: int | None = None,
     eval_at_start: bool = False,
     stochastic_eval: bool | None = None,
     log_dir: str | Path | None = None,
     vec_env: str = "auto",
     trace_seed: int | None = None,
+    block_steps: int | None = None,
 ) -> Iterator[dict[str, Any]]:
     """Train one SB3 learner for ``total_timesteps`` env steps, testing it in blocks.
 
@@ -329,7 +365,12 @@ def train_and_evaluate(
         seed: the run seed (SB3's ``seed=``).
         total_timesteps: learning env steps (SB3's ``total_timesteps``).
         eval_every_episodes: test after every this many finished learning episodes (counted
-            over all learning envs), and once more at the end of training.
+            over all learning envs), and once more at the end of training. Give this or
+            ``block_steps``.
+        block_steps: test after every this many learning env steps (SB3's ``num_timesteps``)
+            and at ``total_timesteps``, where learning stops: every run seed is tested at the
+            same steps, as the thesis learners with ``budget="steps"``. It and
+            ``total_timesteps`` must be multiples of ``config.n_envs``.
         eval_at_start: also test the untrained policy, as block 0.
         stochastic_eval: also test with sampled actions (default: for PPO and RecurrentPPO).
         log_dir: where SB3 writes its CSV and TensorBoard logs (default: nowhere).
@@ -349,8 +390,12 @@ def train_and_evaluate(
         SB3's ``learn`` is one blocking call (stopping it from a callback would drop a
         transition or a rollout), so the rows come when training ends.
     """
-    if eval_every_episodes < 1:
-        raise ValueError(f"eval_every_episodes must be >= 1; got {eval_every_episodes}")
+    if (eval_every_episodes is None) == (block_steps is None):
+        raise ValueError("give one of eval_every_episodes and block_steps (test blocks by episodes or by steps)")
+    if block_steps is not None:
+        check_block_steps(block_steps, total_timesteps, config.n_envs)
+    elif isinstance(eval_every_episodes, bool) or not isinstance(eval_every_episodes, int) or eval_every_episodes < 1:
+        raise ValueError(f"eval_every_episodes must be an integer >= 1; got {eval_every_episodes!r}")
     clash = set(range(seed, seed + config.n_envs)) & {int(s) for s in test_seeds}
     if clash:
         raise ValueError(f"learning env seeds {sorted(clash)} are in the test bank; pick another run seed")
@@ -391,10 +436,9 @@ def train_and_evaluate(
 
     if eval_at_start:
         test(None)
-    blocks = _Blocks(eval_every_episodes, test)
+    blocks = _Blocks(eval_every_episodes, test, block_steps, total_timesteps)
     model.learn(total_timesteps=total_timesteps, callback=blocks)
-    if blocks.block:
-        blocks.flush()
+    blocks.finish()
     if trace_seed is not None:
         with torch.random.fork_rng(devices=[]):  # greedy, but leave torch's generator untouched anyway
             trace = episode_trace(test_predictor(model, config, env_kwargs), env_kwargs, trace_seed)

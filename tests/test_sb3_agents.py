@@ -115,24 +115,51 @@ def test_batched_learning_env_matches_dummy_vec_env(time_feat):
     ref.seed(7)
     obs, obs_r = ours.reset(), ref.reset()
     finished = 0
+    t = np.zeros(config.n_envs, np.int64)  # actions of each env's episode (the lean info has no "t")
     for _ in range(300):
         np.testing.assert_array_equal(obs, obs_r)
         actions = np.where(obs[:, 9] < 0.8, REPORT, SENSE)  # a fixed policy of the observation
         obs, rew, done, info = ours.step(actions)
         obs_r, rew_r, done_r, info_r = ref.step(actions)
+        t += 1
         np.testing.assert_array_equal(rew, rew_r)
         np.testing.assert_array_equal(done, done_r)
         if time_feat:  # the feature restarts with every episode; the terminal one is the episode's last
-            t = np.array([inf["t"] for inf in info])
             np.testing.assert_allclose(obs[:, -1], np.where(done, 1.0, np.maximum(0, 1 - t / 30)), rtol=1e-6)
         for i in np.flatnonzero(done):
             finished += 1
+            assert info[i]["outcome"] == info_r[i]["outcome"] and info[i]["episode"]["l"] == t[i]
             if time_feat:
-                assert info[i]["terminal_observation"][-1] == pytest.approx(max(0.0, 1 - info[i]["t"] / 30))
+                assert info[i]["terminal_observation"][-1] == pytest.approx(max(0.0, 1 - t[i] / 30))
             np.testing.assert_array_equal(info[i]["terminal_observation"], info_r[i]["terminal_observation"])
             assert info[i]["episode"]["r"] == info_r[i]["episode"]["r"]
+        t[done] = 0
     assert finished > 20
     assert obs.shape[1] == 18 + time_feat
+
+
+@pytest.mark.parametrize("algo", ["dqn", "ppo"])
+def test_step_blocks_test_every_seed_at_exact_multiples_of_block_steps(algo):
+    """Episode blocks tested wherever an episode ended (7,011 to 22,575 steps for 15,000)."""
+    config = TINY[algo]  # PPO: 4 envs, rollouts of 128 steps, so 360 is not a rollout's end
+    for seed in (3, 8):
+        rows = list(train_and_evaluate(config, ENV, SEEDS[:2], seed, total_timesteps=360, block_steps=96,
+                                       eval_at_start=True))
+        marks = [0, 96, 192, 288, 360]
+        assert [r["learning_steps"] for r in rows if r["kind"] == "learning"] == marks[1:]
+        assert sorted({r["learning_steps"] for r in rows if r["kind"] == "test"}) == marks
+        assert [r["block"] for r in rows if r["kind"] == "learning"] == [1, 2, 3, 4]
+
+
+def test_step_blocks_must_land_on_exact_steps():
+    with pytest.raises(ValueError, match=r"block_steps must be a multiple of n_envs \(4\)"):
+        next(train_and_evaluate(TINY["ppo"], ENV, SEEDS, 3, 400, block_steps=90))
+    with pytest.raises(ValueError, match=r"total_timesteps must be a multiple of n_envs \(4\)"):
+        next(train_and_evaluate(TINY["ppo"], ENV, SEEDS, 3, 402, block_steps=100))
+    with pytest.raises(ValueError, match="one of eval_every_episodes and block_steps"):
+        next(train_and_evaluate(TINY["ppo"], ENV, SEEDS, 3, 400, 10, block_steps=100))
+    with pytest.raises(ValueError, match="one of eval_every_episodes and block_steps"):
+        next(train_and_evaluate(TINY["ppo"], ENV, SEEDS, 3, 400))
 
 
 @pytest.mark.parametrize("algo", ["dqn", "ppo"])
