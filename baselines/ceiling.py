@@ -9,9 +9,14 @@ Bayes decision given everything any policy could learn, so no policy's chance of
 report exceeds this accuracy (SPEC.md section 7: about 60%, 44%, 28%, 14% on 2x2, 3x3, 5x5,
 10x10), and no policy's mean return exceeds `ceiling_return` of it.
 
+Under reading B (``latents="step"``, SPEC.md section 2) every step draws fresh latents, so
+unlimited readings reveal each cell's Gas value itself; the ceiling is then the accuracy of the
+argmax of ``P(L | all Gas_c)`` (about 82% on 2x2 and 79% on 3x3), whatever the DPN model.
+
 `information_ceiling` estimates it by Monte Carlo with a 95% Wilson interval;
 `exact_information_ceiling` sums over every configuration of per-cell latent counts (the number
-of true latents of a cell is a sufficient statistic), feasible up to about 9 cells.
+of true latents of a cell is a sufficient statistic; under reading B over every Gas
+configuration), feasible up to about 9 cells (12 under reading B).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from scipy.stats import binom, norm
 
 from leak_env import core
 from leak_env.core import check_grid, contamination_tables, distance_matrix
-from leak_env.model import NATURE, SENSORS, SensorModel, resolve_scenario
+from leak_env.model import LATENT_READINGS, NATURE, SENSORS, SensorModel, resolve_scenario
 
 _EXACT_LIMIT = 12  # cells: 4**12 = 16.8M latent-count configurations
 _TIE = 1e-12  # relative tolerance under which two leak locations count as tied
@@ -53,6 +58,28 @@ def _beliefs(lam: np.ndarray, rows: int, cols: int, p: float, rho: float) -> np.
     return belief
 
 
+def _check_latents(latents: str) -> None:
+    if latents not in LATENT_READINGS:
+        raise ValueError(f"latents must be one of {list(LATENT_READINGS)}; got {latents!r}")
+
+
+def _gas_log_likelihood(gas: np.ndarray, rows: int, cols: int, p: float, rho: float) -> np.ndarray:
+    """``log P(Gas = gas | L = l)`` (eq. 42) of (n, cells) bool Gas values: (n, cells) over ``l``."""
+    _, log_q, log_1mq = contamination_tables(p, rho, rows + cols - 1)
+    d = distance_matrix(rows, cols)  # (l, c)
+    with np.errstate(invalid="ignore"):
+        terms = np.where(gas[:, None, :], log_q[d][None], log_1mq[d][None])  # (n, l, c)
+    return terms.sum(axis=2)
+
+
+def _argmax_set(score: np.ndarray, log_space: bool) -> np.ndarray:
+    """(n, cells) bool: the locations tied at the maximum within `_TIE` (relative)."""
+    top = score.max(axis=1, keepdims=True)
+    if log_space:
+        return score >= top + np.log1p(-_TIE)
+    return score >= top * (1 - _TIE)
+
+
 def wilson_interval(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a binomial proportion."""
     if n <= 0:
@@ -73,6 +100,7 @@ def information_ceiling(
     nature: SensorModel = NATURE,
     p: float = 1.0,
     rho: float = 0.2,
+    latents: str = "episode",
 ) -> tuple[float, float, float]:
     """Monte Carlo estimate of the information ceiling with a 95% Wilson interval.
 
@@ -89,11 +117,13 @@ def information_ceiling(
         nature: Mother Nature's causal sensor model.
         p: ``P(Gas | leak here)`` (eq. 42).
         rho: contamination smoothing factor (eq. 42).
+        latents: ``"episode"`` (reading A) or ``"step"`` (reading B: Gas itself is revealed).
 
     Returns:
         ``(accuracy, ci_low, ci_high)``.
     """
     check_grid(rows, cols)
+    _check_latents(latents)
     if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 1:
         raise ValueError(f"n_samples must be an integer >= 1; got {n_samples!r}")
     rng = np.random.default_rng(seed)
@@ -108,8 +138,10 @@ def information_ceiling(
         leak = rng.integers(0, cells, size=n)
         gas = rng.random((n, cells)) < p * rho ** dist[leak]
         true_latents = (rng.random((n, cells, len(SENSORS))) < np.where(gas, w1, w0)[..., None]).sum(axis=2)
-        belief = _beliefs(logits[true_latents], rows, cols, p, rho)
-        tied = belief >= belief.max(axis=1, keepdims=True) * (1 - _TIE)
+        if latents == "step":
+            tied = _argmax_set(_gas_log_likelihood(gas, rows, cols, p, rho), log_space=True)
+        else:
+            tied = _argmax_set(_beliefs(logits[true_latents], rows, cols, p, rho), log_space=False)
         pick = (rng.random(n) * tied.sum(axis=1)).astype(np.int64)
         declared = np.argmax(np.cumsum(tied, axis=1) > pick[:, None], axis=1)
         hits += int((declared == leak).sum())
@@ -124,17 +156,27 @@ def exact_information_ceiling(
     nature: SensorModel = NATURE,
     p: float = 1.0,
     rho: float = 0.2,
+    latents: str = "episode",
 ) -> float:
     """The information ceiling summed exactly over all per-cell latent counts (up to 12 cells).
 
     ``accuracy = sum_k sum_{l in A(k)} P(L = l, k) / |A(k)|`` over configurations ``k`` of
     per-cell true-latent counts (0..3 each), ``A(k)`` the argmax set of the DPN's belief,
     ``P(k | L = l) = prod_c [q_lc Bin(k_c; 3, w_T) + (1 - q_lc) Bin(k_c; 3, w_F)]``.
+    Under reading B (``latents="step"``) the sum runs over Gas configurations ``g`` instead,
+    ``P(g | L = l) = prod_c q_lc^g_c (1 - q_lc)^(1 - g_c)``, with ``A(g)`` its own argmax set.
     """
     check_grid(rows, cols)
+    _check_latents(latents)
     cells = rows * cols
     if cells > _EXACT_LIMIT:
         raise ValueError(f"exact enumeration is limited to {_EXACT_LIMIT} cells; use information_ceiling")
+    if latents == "step":
+        gas = np.array(list(itertools.product((False, True), repeat=cells)))
+        log_like = _gas_log_likelihood(gas, rows, cols, p, rho)  # (configs, l)
+        tied = _argmax_set(log_like, log_space=True)
+        joint = np.exp(log_like) / cells
+        return float((joint * tied / tied.sum(axis=1, keepdims=True)).sum())
     q, _, _ = contamination_tables(p, rho, rows + cols - 1)
     qd = q[distance_matrix(rows, cols)]  # (l, c)
     n_lat = len(SENSORS)
@@ -150,8 +192,7 @@ def exact_information_ceiling(
         # P(k, L = l) = (1/N) prod_c (q_lc like[T, k_c] + (1 - q_lc) like[F, k_c])
         per_cell = qd[None] * like[0][counts][:, None, :] + (1 - qd[None]) * like[1][counts][:, None, :]
         joint = per_cell.prod(axis=2) / cells  # (configs, l)
-        belief = _beliefs(logits[counts], rows, cols, p, rho)
-        tied = belief >= belief.max(axis=1, keepdims=True) * (1 - _TIE)
+        tied = _argmax_set(_beliefs(logits[counts], rows, cols, p, rho), log_space=False)
         total += float((joint * tied / tied.sum(axis=1, keepdims=True)).sum())
     return total
 

@@ -8,7 +8,7 @@ the inference so anyone can check it.
 
 from gymnasium.envs.registration import register, registry
 
-from leak_env.core import leak_belief, soft_evidence
+from leak_env.core import leak_belief, soft_evidence, soft_evidence_per_step
 from leak_env.env import ACTION_NAMES, LeakDetectionEnv
 from leak_env.model import NATURE, SCENARIOS, ModelParams, SensorModel
 from leak_env.representations import (
@@ -42,5 +42,6 @@ __all__ = [
     "make_representation",
     "representation_size",
     "soft_evidence",
+    "soft_evidence_per_step",
     "table_entries_bound",
 ]

@@ -11,6 +11,7 @@ import os
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba as nb
 import numpy as np
 from scipy.stats import binom
 
@@ -18,9 +19,9 @@ from leak_env import kernels
 from leak_env.model import READINGS_PER_STEP, SENSORS, ModelParams, SensorModel, resolve_scenario
 
 OUTCOMES = ("running", "correct", "wrong", "abort")
+"""Names of the outcome codes stored in `BatchState.outcome`."""
 LLR_TABLE_LIMIT = 20_000
 """Largest ``|k_true - k_false|`` tabulated; larger differences are computed on the fly."""
-"""Names of the outcome codes stored in `BatchState.outcome`."""
 MAX_COUNT = 2**32
 """Most readings of one sensor in one cell `soft_evidence` takes: the log-ratio of ``k`` readings
 cancels two sums of size ``k``, so z is off by about ``k * 1e-16`` (measured: 1e-7 at 2**34,
@@ -105,6 +106,8 @@ class Tables(NamedTuple):
     log_1mq: np.ndarray  # (distances,)
     dist: np.ndarray  # (cells, cells) int64 Manhattan distances
     index: np.ndarray  # (cells, cells) uint32 kernels.factor_index of dist
+    latents_per_step: bool  # reading B (SPEC.md section 2): latents drawn afresh every step
+    step_llr: np.ndarray  # (3, kernels.HIST_BINS) log-ratio of one step's k true readings (reading B)
 
 
 def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
@@ -126,8 +129,23 @@ def make_tables(params: ModelParams, rows: int, cols: int) -> Tables:
     return Tables(
         rows, cols, params.max_steps, params.p, params.rho, rewards, np.array(params.nature.latent), cdf,
         dpn, kernels.llr_table(dpn, min(5 * params.max_steps, LLR_TABLE_LIMIT)), q, log_q, log_1mq,
-        dist, kernels.factor_index(dist, n_dist),
+        dist, kernels.factor_index(dist, n_dist), params.latents == "step", step_llr_table(dpn),
     )
+
+
+def step_llr_table(dpn: np.ndarray) -> np.ndarray:
+    """``[s, k]``: the DPN's log-likelihood ratio of Gas for one step with ``k`` true readings of sensor ``s``.
+
+    Under reading B a step's readings of a sensor share one latent, so the step contributes
+    ``log sum_x P(x|T) P(S=T|x)^k P(S=F|x)^(n-k) - (the same for Gas=F)`` (`kernels.sensor_llr`
+    with ``n - k`` false readings; for a direct model the plain i.i.d. ratio). Bins past
+    ``n`` are 0.
+    """
+    out = np.zeros((3, kernels.HIST_BINS))
+    for s, n in enumerate(READINGS_PER_STEP):
+        for k in range(n + 1):
+            out[s, k] = kernels.sensor_llr(float(k), float(n - k), dpn[s])
+    return out
 
 
 @dataclass
@@ -140,8 +158,10 @@ class BatchState:
     pos: np.ndarray  # (batch, 2) int64 helicopter (y, x)
     t: np.ndarray  # (batch,) int64 actions taken this episode
     leak: np.ndarray  # (batch,) int64 leak cell
-    latent: np.ndarray  # (batch, 3, cells) bool X_{c,s} of Mother Nature
+    gas: np.ndarray  # (batch, cells) bool Gas_c of Mother Nature
+    latent: np.ndarray  # (batch, 3, cells) bool X_{c,s}: the episode's (reading A) or the last step's (B)
     counts: np.ndarray  # (batch, 3, 2, cells) int64 true / false readings per sensor
+    hist: np.ndarray  # (batch, 3, HIST_BINS, cells) int64 steps with k true readings (reading B only)
     llr: np.ndarray  # (batch, 3, cells) float64 log-likelihood ratio of Gas per sensor
     belief: np.ndarray  # (batch, cells) float64 P(L = c | readings)
     outcome: np.ndarray  # (batch,) int8 index into OUTCOMES
@@ -158,8 +178,10 @@ class BatchState:
             pos=np.zeros((batch, 2), np.int64),
             t=np.zeros(batch, np.int64),
             leak=np.zeros(batch, np.int64),
+            gas=np.zeros((batch, cells), np.bool_),
             latent=np.zeros((batch, 3, cells), np.bool_),
             counts=np.zeros((batch, 3, 2, cells), np.int64),
+            hist=np.zeros((batch, 3, kernels.HIST_BINS, cells), np.int64),
             llr=np.zeros((batch, 3, cells)),
             belief=np.full((batch, cells), 1.0 / cells),
             outcome=np.zeros(batch, np.int8),
@@ -189,14 +211,29 @@ def root_key(seed: int) -> np.uint64:
     return np.random.SeedSequence(seed).generate_state(1, dtype=np.uint64)[0]
 
 
+# The kernels take `Tables` and `StateArrays`. Numba types a named tuple from Python through
+# its slow generic path (about 20 us a call), a plain tuple as cheaply as loose arrays, so a
+# small batch's plain tuples are rebuilt into the named tuples in compiled code. A big batch
+# hands the named tuples to the parallel kernels directly (a cached compiled caller of a
+# parallel kernel crashed when loaded from numba's cache).
+
+
+@nb.njit(cache=True)
+def _reset_small(mask: np.ndarray, state: tuple, tables: tuple) -> None:
+    kernels.reset_serial(mask, StateArrays(*state), Tables(*tables))
+
+
+@nb.njit(cache=True)
+def _step_small(actions: np.ndarray, rewards: np.ndarray, state: tuple, tables: tuple) -> None:
+    kernels.step_serial(actions, rewards, StateArrays(*state), Tables(*tables))  # makes its own queues
+
+
 def reset(tables: Tables, state: BatchState, mask: np.ndarray) -> None:
     """Start the next episode of each env where ``mask`` (batch,) bool is set, in place."""
-    kernel = kernels.reset_parallel if mask.shape[0] >= kernels.PARALLEL_MIN_BATCH else kernels.reset_serial
-    kernel(
-        mask, state.root_key, state.episode, state.ep_key, state.pos, state.t, state.leak,
-        state.latent, state.counts, state.llr, state.belief, state.outcome, state.declared,
-        tables.rows, tables.cols, tables.p, tables.rho, tables.nature_latent,
-    )
+    if mask.shape[0] >= kernels.PARALLEL_MIN_BATCH:
+        kernels.reset_parallel(mask, state.arrays(), tables)
+    else:
+        _reset_small(mask, tuple(vars(state).values()), tuple(tables))
 
 
 def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
@@ -206,16 +243,11 @@ def step(tables: Tables, state: BatchState, actions: np.ndarray) -> np.ndarray:
     is left as it ended until `reset`.
     """
     rewards = np.empty(actions.shape[0])
-    args = (
-        actions, state.ep_key, state.pos, state.t, state.leak, state.latent, state.counts,
-        state.llr, state.belief, state.outcome, state.declared, rewards, tables.rows,
-        tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-        tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq, tables.index,
-    )
-    if actions.shape[0] < kernels.PARALLEL_MIN_BATCH:
-        kernels.step_serial(*args)  # makes its own queues: cheaper than handing them in
+    if actions.shape[0] >= kernels.PARALLEL_MIN_BATCH:
+        queues = _queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0])
+        kernels.step_queued_parallel(actions, rewards, state.arrays(), tables, queues)
     else:
-        kernels.step_queued_parallel(*args, _queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0]))
+        _step_small(actions, rewards, tuple(vars(state).values()), tuple(tables))
     return rewards
 
 
@@ -273,17 +305,56 @@ def soft_evidence(counts: dict[str, np.ndarray], scenario: str | SensorModel = "
     shape = arrays[0].shape
     if len(shape) != 3 or shape[0] != 2 or any(a.shape != shape for a in arrays):
         raise ValueError("counts must map every sensor to an array of shape (2, rows, cols)")
-    if any((a < 0).any() for a in arrays):
-        raise ValueError("counts must be non-negative")
     for name, a in zip(SENSORS, arrays, strict=True):
-        if a.dtype.kind not in "iub" and not (np.isfinite(a).all() and (a == np.floor(a)).all()):
-            bad = a[~(np.isfinite(a) & (a == np.floor(a)))].ravel()[0]
-            raise ValueError(f"counts[{name!r}] must hold whole numbers of readings; got {bad!r}")
-        if (a > MAX_COUNT).any():
-            raise ValueError(f"counts[{name!r}] must be at most 2**32 readings per cell; got {a.max()}")
+        _check_whole(f"counts[{name!r}]", a)
     stacked = np.stack(arrays).reshape(1, 3, 2, -1).astype(np.float64)
     lam = kernels.logit_soft_evidence(stacked, sensor_params(model))
     return _expit(lam[0]).reshape(shape[1:])
+
+
+def _check_whole(name: str, a: np.ndarray) -> None:
+    """Raise ValueError unless ``a`` holds whole numbers of readings in [0, `MAX_COUNT`]."""
+    if a.dtype.kind not in "iub" and not (np.isfinite(a).all() and (a == np.floor(a)).all()):
+        bad = a[~(np.isfinite(a) & (a == np.floor(a)))].ravel()[0]
+        raise ValueError(f"{name} must hold whole numbers of readings; got {bad!r}")
+    if (a < 0).any():
+        raise ValueError(f"{name} must be non-negative")
+    if (a > MAX_COUNT).any():
+        raise ValueError(f"{name} must be at most 2**32 readings per cell; got {a.max()}")
+
+
+def soft_evidence_per_step(
+    histograms: dict[str, np.ndarray], scenario: str | SensorModel = "corr_corr"
+) -> np.ndarray:
+    """The DPN soft evidence ``z = P(Gas | readings)`` under reading B (SPEC.md sections 2-3).
+
+    Each step's readings of a sensor share a latent of their own, so a step with ``k`` true
+    readings contributes one factor ``sum_x P(x|g) P(S=T|x)^k P(S=F|x)^(n-k)`` (a `direct`
+    model: the i.i.d. product), and the per-step histograms are sufficient.
+
+    Args:
+        histograms: ``{"ion", "cond", "mems"} -> int array (n + 1, rows, cols)`` with n = 5,
+            3, 1: ``[k]`` the steps with ``k`` true readings (the env's
+            ``info["reading_histograms"]`` under ``latents="step"``).
+        scenario: the DPN's sensor model: a scenario name or a `SensorModel`.
+
+    Returns:
+        float64 (rows, cols).
+    """
+    model = resolve_scenario(scenario)
+    missing = [s for s in SENSORS if s not in histograms]
+    if missing:
+        raise ValueError(f"histograms lacks {missing}; it needs the keys {list(SENSORS)}")
+    arrays = [np.asarray(histograms[s]) for s in SENSORS]
+    grid = arrays[0].shape[1:]
+    for name, n, a in zip(SENSORS, READINGS_PER_STEP, arrays, strict=True):
+        if a.shape != (n + 1, *grid) or len(grid) != 2:
+            raise ValueError(f"histograms[{name!r}] must have shape ({n + 1}, rows, cols); got {a.shape}")
+        _check_whole(f"histograms[{name!r}]", a)
+    table = step_llr_table(sensor_params(model))
+    lam = sum(np.tensordot(table[s, : n + 1], a.astype(np.float64), axes=1)
+              for s, (n, a) in enumerate(zip(READINGS_PER_STEP, arrays, strict=True)))
+    return _expit(lam)
 
 
 def _expit(lam: np.ndarray) -> np.ndarray:

@@ -11,7 +11,7 @@ import numpy as np
 
 from leak_env import core
 from leak_env.actions import ACTION_NAMES, N_ACTIONS
-from leak_env.model import NATURE, SENSORS, ModelParams, resolve_scenario
+from leak_env.model import NATURE, READINGS_PER_STEP, SENSORS, ModelParams, resolve_scenario
 from leak_env.render import render_ansi, render_rgb
 from leak_env.representations import Representation, make_representation
 
@@ -68,13 +68,26 @@ def batch_info(tables: core.Tables, state: core.BatchState) -> dict[str, Any]:
     batch = state.t.shape[0]
     lam = core.logit_z(tables, state)
     counts = state.counts.reshape(batch, 3, 2, rows, cols).copy()
-    return {
+    info = {
         "leak_belief": state.belief.reshape(batch, rows, cols).copy(),
         "soft_evidence": (0.5 * (1.0 + np.tanh(0.5 * lam))).reshape(batch, rows, cols),
         "reading_counts": {s: counts[:, i] for i, s in enumerate(SENSORS)},
         "position": state.pos.copy(),
         "t": state.t.copy(),
     }
+    if tables.latents_per_step:
+        info["reading_histograms"] = reading_histograms(tables, state)
+    return info
+
+
+def reading_histograms(tables: core.Tables, state: core.BatchState) -> dict[str, np.ndarray]:
+    """Reading B's sufficient statistics, fresh arrays: sensor -> int (batch, n + 1, rows, cols).
+
+    ``[b, k]``: the steps of env ``b`` in which that sensor of a cell gave ``k`` true readings
+    (Ion k = 0..5, Cond 0..3, MEMS 0..1: one reading per sense).
+    """
+    hist = state.hist.reshape(state.t.shape[0], 3, -1, tables.rows, tables.cols)
+    return {s: hist[:, i, : n + 1].copy() for i, (s, n) in enumerate(zip(SENSORS, READINGS_PER_STEP, strict=True))}
 
 
 def end_info(tables: core.Tables, state: core.BatchState, index: int) -> dict[str, Any]:
@@ -149,7 +162,9 @@ class LeakDetectionEnv(gym.Env):
     With ``info="full"`` (the default), after every step (and reset): ``leak_belief`` and
     ``soft_evidence`` (float64, (rows, cols)), ``reading_counts`` (``"ion"``, ``"cond"``,
     ``"mems"`` -> int (2, rows, cols): [0] true, [1] false readings, cumulative), ``position``
-    (y, x) and ``t`` (actions taken). At the end also ``outcome`` ("correct", "wrong" or
+    (y, x) and ``t`` (actions taken); under ``latents="step"`` also ``reading_histograms``
+    (sensor -> int (n + 1, rows, cols): ``[k]`` the steps with ``k`` true readings of that
+    sensor, reading B's sufficient statistics). At the end also ``outcome`` ("correct", "wrong" or
     "abort"), ``declared`` ((y, x) or None) and ``leak``. With ``info="lean"`` (for learners,
     who read none of the rest) only the three end fields, at the end; ``{}`` before.
 
@@ -170,7 +185,10 @@ class LeakDetectionEnv(gym.Env):
     ``"full"`` or ``"lean"``, see Info. The other keywords are the fields of
     `leak_env.model.ModelParams`, with its defaults: max_steps (1000), p (1.0) and rho (0.2)
     (contamination, eq. 42), step_reward, wrong_report_reward, correct_report_reward,
-    abort_reward. render_mode: ``"ansi"`` or ``"rgb_array"``.
+    abort_reward, and latents: ``"episode"`` (reading A, default: Mother Nature's sensor
+    latents drawn once per episode) or ``"step"`` (reading B: drawn afresh every non-report
+    step, shared by that step's readings of a sensor in a cell; the DPN is then the exact
+    posterior of that network; SPEC.md section 2). render_mode: ``"ansi"`` or ``"rgb_array"``.
 
     ## Version History
     v0: the thesis's model as pinned down by SPEC.md.
@@ -209,6 +227,8 @@ class LeakDetectionEnv(gym.Env):
             "position": info_pos(state),
             "t": int(state.t[0]),
         }
+        if self.tables.latents_per_step:
+            out["reading_histograms"] = {s: h[0] for s, h in reading_histograms(self.tables, state).items()}
         if ended:
             out.update(end_info(self.tables, state, 0))
         return out

@@ -22,6 +22,7 @@ import numba as nb
 import numpy as np
 
 from leak_env import libm, simd
+from leak_env.actions import EAST, NORTH, REPORT, SENSE, SOUTH, WEST
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -33,9 +34,10 @@ _S11 = np.uint64(11)
 _TWO_M53 = 1.0 / 9007199254740992.0
 _TWO_GAMMA = np.uint64(2 * int(_GAMMA) % 2**64)
 
-WORLD, FIXED, MEMS, TIES = 0, 1, 2, 3
+WORLD, FIXED, MEMS, TIES, STEP_LATENTS, MEMS_LATENTS = 0, 1, 2, 3, 4, 5
 """Stream ids: the world (leak, start corner, gas, latents), fixed-sensor readings,
-MEMS readings, and report tie-breaks."""
+MEMS readings, report tie-breaks, and under reading B (``latents="step"``) the fixed sensors'
+per-step latents (counter as their readings') and the MEMS reading's latent (counter = step)."""
 
 # Outcome codes stored in the batch state.
 RUNNING, CORRECT, WRONG, ABORT = 0, 1, 2, 3
@@ -443,84 +445,62 @@ def _binomial(u: float, x: bool, t: tuple, f: tuple) -> int:
             + (u >= (t[3] if x else f[3])) + (u >= (t[4] if x else f[4])))
 
 
-def reset_batch(
-    mask: np.ndarray,
-    root_key: np.ndarray,
-    episode: np.ndarray,
-    ep_key: np.ndarray,
-    pos: np.ndarray,
-    t: np.ndarray,
-    leak: np.ndarray,
-    latent: np.ndarray,
-    counts: np.ndarray,
-    llr: np.ndarray,
-    belief: np.ndarray,
-    outcome: np.ndarray,
-    declared: np.ndarray,
-    rows: int,
-    cols: int,
-    p: float,
-    rho: float,
-    nature_latent: np.ndarray,
-) -> None:
-    """Start the next episode of every env where ``mask`` is set (SPEC.md sections 1-2).
+def reset_batch(mask: np.ndarray, state: NamedTuple, tables: NamedTuple) -> None:
+    """Start the next episode of every env where ``mask`` is set (`reset_env`).
+
+    ``state`` is a `leak_env.core.StateArrays`, ``tables`` a `leak_env.core.Tables`. The loop
+    body is a call: numba's parallel loops lose writes made through a named tuple's fields
+    in the loop itself, not those made in a function it calls.
+    """
+    for b in nb.prange(mask.shape[0]):
+        if mask[b]:
+            reset_env(b, state, tables)
+
+
+@no_refcount
+def reset_env(b: int, state: NamedTuple, tables: NamedTuple) -> None:
+    """Start env ``b``'s next episode (SPEC.md sections 1-2).
 
     The world stream gives, in this order of counters: the leak cell, the start corner, one
-    Gas draw per cell (eq. 42) and one latent per cell and sensor (Table 1).
+    Gas draw per cell (eq. 42) and one latent per cell and sensor (Table 1; under reading B
+    the steps draw their own, and these are overwritten by the first step's).
     """
-    batch = mask.shape[0]
+    rows, cols = tables.rows, tables.cols
     cells = rows * cols
-    for b in nb.prange(batch):
-        if not mask[b]:
-            continue
-        key = episode_key(root_key[b], episode[b])
-        ep_key[b] = key
-        episode[b] += 1
-        world = stream_key(key, WORLD)
-        leak_cell = min(int(uniform(world, 0) * cells), cells - 1)
-        corner = min(int(uniform(world, 1) * 4), 3)
-        pos[b, 0] = 0 if corner < 2 else rows - 1
-        pos[b, 1] = 0 if corner % 2 == 0 else cols - 1
-        leak[b] = leak_cell
-        ly, lx = leak_cell // cols, leak_cell % cols
-        for c in range(cells):
-            d = abs(c // cols - ly) + abs(c % cols - lx)
-            gas = uniform(world, 2 + c) < p * rho**d
-            for s in range(3):
-                prob = nature_latent[0] if gas else nature_latent[1]
-                latent[b, s, c] = uniform(world, 2 + cells + 3 * c + s) < prob
-                counts[b, s, 0, c] = 0
-                counts[b, s, 1, c] = 0
-                llr[b, s, c] = 0.0
-            belief[b, c] = 1.0 / cells
-        t[b] = 0
-        outcome[b] = RUNNING
-        declared[b] = -1
+    key = episode_key(state.root_key[b], state.episode[b])
+    state.ep_key[b] = key
+    state.episode[b] += 1
+    world = stream_key(key, WORLD)
+    leak_cell = min(int(uniform(world, 0) * cells), cells - 1)
+    corner = min(int(uniform(world, 1) * 4), 3)
+    state.pos[b, 0] = 0 if corner < 2 else rows - 1
+    state.pos[b, 1] = 0 if corner % 2 == 0 else cols - 1
+    state.leak[b] = leak_cell
+    ly, lx = leak_cell // cols, leak_cell % cols
+    for c in range(cells):
+        d = abs(c // cols - ly) + abs(c % cols - lx)
+        gas = uniform(world, 2 + c) < tables.p * tables.rho**d
+        state.gas[b, c] = gas
+        for s in range(3):
+            prob = tables.nature_latent[0] if gas else tables.nature_latent[1]
+            state.latent[b, s, c] = uniform(world, 2 + cells + 3 * c + s) < prob
+            state.counts[b, s, 0, c] = 0
+            state.counts[b, s, 1, c] = 0
+            state.llr[b, s, c] = 0.0
+            for k in range(HIST_BINS):
+                state.hist[b, s, k, c] = 0
+        state.belief[b, c] = 1.0 / cells
+    state.t[b] = 0
+    state.outcome[b] = RUNNING
+    state.declared[b] = -1
+
+
+HIST_BINS = 6
+"""Bins of a reading-B histogram: a step's true readings of one sensor, 0..5 (Ion 5, Cond 3, MEMS 1)."""
 
 
 @nb.njit(cache=True, inline="always")
-def step_env(
-    b: int,
-    a: int,
-    ep_key: np.ndarray,
-    pos: np.ndarray,
-    t: np.ndarray,
-    leak: np.ndarray,
-    latent: np.ndarray,
-    counts: np.ndarray,
-    llr: np.ndarray,
-    belief: np.ndarray,
-    outcome: np.ndarray,
-    declared: np.ndarray,
-    rows: int,
-    cols: int,
-    max_steps: int,
-    reward_table: np.ndarray,
-    nature_cdf: np.ndarray,
-    sensor_params: np.ndarray,
-    llr_lookup: np.ndarray,
-    lam: np.ndarray,
-) -> float:
+def step_env(b: int, a: int, state: NamedTuple, tables: NamedTuple, lam: np.ndarray) -> float:
     """Action ``a`` in env ``b`` of the batch (see `step_queued`) but the belief; returns its reward.
 
     Unless ``a`` is a report (which ends the episode), the env's belief is left to the caller:
@@ -528,10 +508,12 @@ def step_env(
     `flush_beliefs`), which must happen before the env's next step or observation. Compiled
     callers that own a `leak_env.core.BatchState` (the thesis learners' test loop) call this.
     """
+    rows, cols = tables.rows, tables.cols
     cells = rows * cols
-    step = t[b]
-    t[b] = step + 1
-    if a == 5:
+    belief, pos = state.belief, state.pos
+    step = state.t[b]
+    state.t[b] = step + 1
+    if a == REPORT:
         top = belief[b, 0]
         for c in range(1, cells):
             top = max(top, belief[b, c])
@@ -539,42 +521,64 @@ def step_env(
         for c in range(cells):
             if belief[b, c] == top:
                 ties += 1
-        pick = min(int(uniform(stream_key(ep_key[b], TIES), step) * ties), ties - 1)
+        pick = min(int(uniform(stream_key(state.ep_key[b], TIES), step) * ties), ties - 1)
         for c in range(cells):
             if belief[b, c] == top:
                 if pick == 0:
-                    declared[b] = c
+                    state.declared[b] = c
                     break
                 pick -= 1
-        if declared[b] == leak[b]:
-            outcome[b] = CORRECT
-            return reward_table[2]
-        outcome[b] = WRONG
-        return reward_table[1]
+        if state.declared[b] == state.leak[b]:
+            state.outcome[b] = CORRECT
+            return tables.reward_table[2]
+        state.outcome[b] = WRONG
+        return tables.reward_table[1]
     y, x = pos[b, 0], pos[b, 1]
-    if a == 0 and y > 0:
+    if a == NORTH and y > 0:
         pos[b, 0] = y - 1
-    elif a == 1 and y < rows - 1:
+    elif a == SOUTH and y < rows - 1:
         pos[b, 0] = y + 1
-    elif a == 2 and x < cols - 1:
+    elif a == EAST and x < cols - 1:
         pos[b, 1] = x + 1
-    elif a == 3 and x > 0:
+    elif a == WEST and x > 0:
         pos[b, 1] = x - 1
-    fixed = stream_key(ep_key[b], FIXED)
+    key = state.ep_key[b]
+    fixed = stream_key(key, FIXED)
+    per_step = tables.latents_per_step
+    llr_lookup, sensor_params = tables.llr_lookup, tables.sensor_params
     half = (llr_lookup.shape[1] - 1) // 2
+    p_true, p_false = tables.nature_latent[0], tables.nature_latent[1]
+    gas = state.gas[b]
     for s in range(2):
         size = 5 if s == 0 else 3
-        cdf = nature_cdf[s]
         table = llr_lookup[s]
         symmetric = sensor_params[s, 0] == -sensor_params[s, 1]  # see llr_table
-        lat, k_true, k_false, out = latent[b, s], counts[b, s, 0], counts[b, s, 1], llr[b, s]
-        # Two passes: the draws, which the compiler vectorises over cells (10x10 readings
-        # 1.2 -> 0.84 us per env-step), then the log-likelihood ratios, a table read in all
-        # but rare cases.
-        t, f = _thresholds(cdf)
+        lat, k_true, k_false, out = state.latent[b, s], state.counts[b, s, 0], state.counts[b, s, 1], state.llr[b, s]
+        t, f = _thresholds(tables.nature_cdf[s])
         # uniform(fixed, (step * cells + c) * 2 + s), its hash's argument advanced by
         # 2 * _GAMMA per cell (mod 2**64): an addition where the vectorised loop multiplied.
         z = fixed + (np.uint64((step * cells) * 2 + s) + np.uint64(1)) * _GAMMA
+        if per_step:
+            # Reading B: this step's latents, one per cell and sensor, shared by its readings;
+            # the DPN's evidence is the histogram of per-step true counts (SPEC.md section 3).
+            zl = stream_key(key, STEP_LATENTS) + (np.uint64((step * cells) * 2 + s) + np.uint64(1)) * _GAMMA
+            hist, step_llr = state.hist[b, s], tables.step_llr[s]
+            for c in range(cells):
+                lat[c] = _unit(mix64(zl)) < (p_true if gas[c] else p_false)
+                k = _binomial(_unit(mix64(z)), lat[c], t, f)
+                k_true[c] += k
+                k_false[c] += size - k
+                hist[k, c] += 1
+                z += _TWO_GAMMA
+                zl += _TWO_GAMMA
+            for c in range(cells):
+                acc = 0.0
+                for k in range(size + 1):
+                    acc += hist[k, c] * step_llr[k]
+                out[c] = acc
+            continue
+        # Reading A: two passes, the draws, which the compiler vectorises over cells, then the
+        # log-likelihood ratios, a table read in all but rare cases.
         for c in range(cells):
             k = _binomial(_unit(mix64(z)), lat[c], t, f)
             k_true[c] += k
@@ -586,19 +590,29 @@ def step_env(
                 out[c] = table[n + half]
             else:
                 out[c] = sensor_llr(k_true[c], k_false[c], sensor_params[s])
-    if a == 4:
+    llr, counts = state.llr, state.counts
+    if a == SENSE:
         here = pos[b, 0] * cols + pos[b, 1]
-        t, f = _thresholds(nature_cdf[2])
-        k = _binomial(uniform(stream_key(ep_key[b], MEMS), step), latent[b, 2, here], t, f)
+        t, f = _thresholds(tables.nature_cdf[2])
+        mems_latent = state.latent[b, 2, here]
+        if per_step:
+            mems_latent = uniform(stream_key(key, MEMS_LATENTS), step) < (p_true if gas[here] else p_false)
+            state.latent[b, 2, here] = mems_latent
+        k = _binomial(uniform(stream_key(key, MEMS), step), mems_latent, t, f)
         counts[b, 2, 0, here] += k
         counts[b, 2, 1, here] += 1 - k
-        llr[b, 2, here] = _cell_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], 2, sensor_params, llr_lookup)
+        if per_step:
+            hist = state.hist[b, 2]
+            hist[k, here] += 1
+            llr[b, 2, here] = hist[0, here] * tables.step_llr[2, 0] + hist[1, here] * tables.step_llr[2, 1]
+        else:
+            llr[b, 2, here] = _cell_llr(counts[b, 2, 0, here], counts[b, 2, 1, here], 2, sensor_params, llr_lookup)
     for c in range(cells):
         lam[c] = llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c]
-    if step + 1 >= max_steps:
-        outcome[b] = ABORT
-        return reward_table[0] + reward_table[3]
-    return reward_table[0]
+    if step + 1 >= tables.max_steps:
+        state.outcome[b] = ABORT
+        return tables.reward_table[0] + tables.reward_table[3]
+    return tables.reward_table[0]
 
 
 class BeliefQueue(NamedTuple):
@@ -701,30 +715,7 @@ def next_lam(queue: BeliefQueue) -> np.ndarray:
 
 
 def step_queued(
-    actions: np.ndarray,
-    ep_key: np.ndarray,
-    pos: np.ndarray,
-    t: np.ndarray,
-    leak: np.ndarray,
-    latent: np.ndarray,
-    counts: np.ndarray,
-    llr: np.ndarray,
-    belief: np.ndarray,
-    outcome: np.ndarray,
-    declared: np.ndarray,
-    rewards: np.ndarray,
-    rows: int,
-    cols: int,
-    max_steps: int,
-    reward_table: np.ndarray,
-    nature_cdf: np.ndarray,
-    sensor_params: np.ndarray,
-    llr_lookup: np.ndarray,
-    q: np.ndarray,
-    log_q: np.ndarray,
-    log_1mq: np.ndarray,
-    index: np.ndarray,
-    queues: BeliefQueue,
+    actions: np.ndarray, rewards: np.ndarray, state: NamedTuple, tables: NamedTuple, queues: BeliefQueue
 ) -> None:
     """One action in every env (SPEC.md sections 1-5); state arrays are updated in place.
 
@@ -733,46 +724,31 @@ def step_queued(
     `PARALLEL_MIN_BATCH` or more, `step_queued_parallel` with queues it keeps (`leak_env.core.step`).
 
     Args:
-        actions: (batch,) 0=N 1=S 2=E 3=W 4=sense 5=report.
-        reward_table: (step, wrong, correct, abort) rewards.
-        nature_cdf: (3, 2, 6) per sensor and latent (T, F), the CDF of the number of true
-            readings in one step (Binomial(5), Binomial(3), Binomial(1)), padded with 1.
-        llr_lookup: (3, 2L+1) `llr_table` of the DPN model: no exp or log per reading.
-        index: (cells, cells) `factor_index`.
+        actions: (batch,) `leak_env.model` action codes (0=N 1=S 2=E 3=W 4=sense 5=report).
+        rewards: (batch,) float64, written.
+        state: a `leak_env.core.StateArrays`.
+        tables: a `leak_env.core.Tables`.
         queues: `step_queues` of the batch (scratch, kept by the caller between steps).
-        Other arrays: see `leak_env.core.BatchState` and `leak_env.core.Tables`.
     """
     # One queue per chunk of envs (one chunk in the serial kernel's small batches). A chunk's
     # steps are a call, not inlined into the parallel loop: numba's parfor passes then hoist
     # nothing of them (hoisting parts of the inlined queue made beliefs depend on the threads).
     chunks = queues.lam.shape[0]
     for chunk in nb.prange(chunks):
-        _step_chunk(
-            chunk, chunks, queue_at(queues, chunk), actions, ep_key, pos, t, leak, latent, counts,
-            llr, belief, outcome, declared, rewards, rows, cols, max_steps, reward_table,
-            nature_cdf, sensor_params, llr_lookup, q, log_q, log_1mq, index,
-        )
+        _step_chunk(chunk, chunks, queue_at(queues, chunk), actions, rewards, state, tables)
 
 
 @no_refcount
 def _step_chunk(
-    chunk: int, chunks: int, queue: BeliefQueue, actions: np.ndarray, ep_key: np.ndarray,
-    pos: np.ndarray, t: np.ndarray, leak: np.ndarray, latent: np.ndarray, counts: np.ndarray,
-    llr: np.ndarray, belief: np.ndarray, outcome: np.ndarray, declared: np.ndarray,
-    rewards: np.ndarray, rows: int, cols: int, max_steps: int, reward_table: np.ndarray,
-    nature_cdf: np.ndarray, sensor_params: np.ndarray, llr_lookup: np.ndarray, q: np.ndarray,
-    log_q: np.ndarray, log_1mq: np.ndarray, index: np.ndarray,
+    chunk: int, chunks: int, queue: BeliefQueue, actions: np.ndarray, rewards: np.ndarray,
+    state: NamedTuple, tables: NamedTuple,
 ) -> None:
     """`step_queued` for envs ``chunk, chunk + chunks, ...``, their beliefs through ``queue``."""
     for b in range(chunk, actions.shape[0], chunks):
-        rewards[b] = step_env(
-            b, actions[b], ep_key, pos, t, leak, latent, counts, llr, belief, outcome,
-            declared, rows, cols, max_steps, reward_table, nature_cdf, sensor_params,
-            llr_lookup, next_lam(queue),
-        )
-        if actions[b] != 5:
-            queue_belief(b, queue, q, log_q, log_1mq, index, belief)
-    flush_beliefs(queue, q, log_q, log_1mq, index, belief)
+        rewards[b] = step_env(b, actions[b], state, tables, next_lam(queue))
+        if actions[b] != REPORT:
+            queue_belief(b, queue, tables.q, tables.log_q, tables.log_1mq, tables.index, state.belief)
+    flush_beliefs(queue, tables.q, tables.log_q, tables.log_1mq, tables.index, state.belief)
 
 
 def _compiled(func, parallel: bool, refcount: bool = True):  # noqa: ANN001, ANN202
@@ -799,39 +775,11 @@ step_queued_serial = _compiled(step_queued, False, refcount=False)
 
 
 @nb.njit(cache=True)
-def step_serial(
-    actions: np.ndarray,
-    ep_key: np.ndarray,
-    pos: np.ndarray,
-    t: np.ndarray,
-    leak: np.ndarray,
-    latent: np.ndarray,
-    counts: np.ndarray,
-    llr: np.ndarray,
-    belief: np.ndarray,
-    outcome: np.ndarray,
-    declared: np.ndarray,
-    rewards: np.ndarray,
-    rows: int,
-    cols: int,
-    max_steps: int,
-    reward_table: np.ndarray,
-    nature_cdf: np.ndarray,
-    sensor_params: np.ndarray,
-    llr_lookup: np.ndarray,
-    q: np.ndarray,
-    log_q: np.ndarray,
-    log_1mq: np.ndarray,
-    index: np.ndarray,
-) -> None:
+def step_serial(actions: np.ndarray, rewards: np.ndarray, state: NamedTuple, tables: NamedTuple) -> None:
     """`step_queued` (serial) with queues of its own: how Python steps a small batch.
 
     Made in compiled code per call (cheap there); handing queues in from Python costs more
     than a small batch's step.
     """
-    queues = step_queues(actions.shape[0], rows * cols, q.shape[0])
-    step_queued_serial(
-        actions, ep_key, pos, t, leak, latent, counts, llr, belief, outcome, declared, rewards,
-        rows, cols, max_steps, reward_table, nature_cdf, sensor_params, llr_lookup, q, log_q,
-        log_1mq, index, queues,
-    )
+    queues = step_queues(actions.shape[0], tables.rows * tables.cols, tables.q.shape[0])
+    step_queued_serial(actions, rewards, state, tables, queues)

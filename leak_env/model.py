@@ -120,6 +120,10 @@ def resolve_scenario(scenario: str | SensorModel) -> SensorModel:
     return SCENARIOS[scenario]
 
 
+LATENT_READINGS = ("episode", "step")
+"""The two readings of Mother Nature's latents: A (once per episode) and B (every step)."""
+
+
 @dataclass(frozen=True)
 class ModelParams:
     """Every number of the model (SPEC.md sections 2-5), validated.
@@ -134,6 +138,10 @@ class ModelParams:
         wrong_report_reward: reward of reporting a cell that is not the leak.
         correct_report_reward: reward of reporting the leak.
         abort_reward: extra reward on the step that hits ``max_steps``.
+        latents: when Mother Nature draws the sensor latents (SPEC.md section 2):
+            ``"episode"`` (reading A, the default) once per episode, or ``"step"`` (reading B)
+            afresh every non-report step, shared by that step's readings of a sensor in a cell.
+            The DPN is the exact posterior of the reading's network in both.
     """
 
     dpn: SensorModel = field(default_factory=lambda: SCENARIOS["corr_corr"])
@@ -145,8 +153,11 @@ class ModelParams:
     wrong_report_reward: float = -1000.0
     correct_report_reward: float = 0.0
     abort_reward: float = -2000.0
+    latents: str = "episode"
 
     def __post_init__(self) -> None:
+        if self.latents not in LATENT_READINGS:
+            raise ValueError(f"latents must be one of {list(LATENT_READINGS)}; got {self.latents!r}")
         if not isinstance(self.dpn, SensorModel) or not isinstance(self.nature, SensorModel):
             raise ValueError("dpn and nature must be leak_env.SensorModel instances")
         if self.nature.structure != "causal":

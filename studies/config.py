@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from leak_env import SCENARIOS, make_representation
+from leak_env.model import LATENT_READINGS
 
 BUDGETS = ("episodes", "steps")
 """What a study's learning budget counts (`StudyConfig.budget`)."""
@@ -47,6 +48,10 @@ class StudyConfig:
     """Test episodes per block, from the shared bank (thesis: 100)."""
     max_steps: int = 1000
     """Abort budget of every episode (thesis: 1000, Set C 2500)."""
+    latents: str = "episode"
+    """Mother Nature's reading (SPEC.md section 2): ``"episode"`` (A, sensor latents fixed per
+    episode) or ``"step"`` (B, drawn afresh every step). Recorded here and in the folder name
+    of the presets (``thesis_step_*``), not as a row column."""
     timesteps: int = 100_000
     """Env-step budget of the SB3 learners (their rows record episodes as well); with
     ``budget="steps"``, of every learner."""
@@ -97,6 +102,8 @@ class StudyConfig:
         bad = [s for s in self.scenarios if s not in SCENARIOS]
         if bad:
             raise ValueError(f"scenario(s) {bad} unknown; choose from {', '.join(SCENARIOS)}")
+        if self.latents not in LATENT_READINGS:
+            raise ValueError(f"latents must be one of {', '.join(LATENT_READINGS)}; got {self.latents!r}")
         if self.budget not in BUDGETS:
             raise ValueError(f"budget must be one of {', '.join(BUDGETS)}; got {self.budget!r}")
         for field_name in ("learning_episodes", "block_episodes", "test_episodes", "max_steps", "timesteps",
@@ -170,6 +177,7 @@ class StudyConfig:
                                     max_steps=self.max_steps, test_bank_start=self.test_bank_start,
                                     timesteps=self.timesteps if spec.learns else 0,
                                     budget=self.budget, block_steps=self.block_steps if steps else 0,
+                                    latents=self.latents,
                                     options=tuple(sorted(self.agent_options.get(agent, {}).items())),
                                 ))
         return out
@@ -247,16 +255,17 @@ class RunSpec:
     options: tuple[tuple[str, Any], ...] = ()
     budget: str = "episodes"
     block_steps: int = 0
+    latents: str = "episode"
 
     @property
     def run_id(self) -> str:
         """A readable, unique file name for the run.
 
-        Fields added after the first studies (``budget``, ``block_steps``) enter the digest
+        Fields added after the first studies (``budget``, ``block_steps``, ``latents``) enter the digest
         only when they differ from their defaults, so older study folders keep their ids.
         """
         data = dataclasses.asdict(self)
-        for name, default in (("budget", "episodes"), ("block_steps", 0)):
+        for name, default in (("budget", "episodes"), ("block_steps", 0), ("latents", "episode")):
             if data[name] == default:
                 del data[name]
         blob = json.dumps(data, sort_keys=True, default=str).encode()
@@ -283,7 +292,7 @@ class RunSpec:
     def env_kwargs(self) -> dict[str, Any]:
         """The env of this run's episodes."""
         return dict(rows=self.rows, cols=self.cols, scenario=self.scenario,
-                    representation=self.representation, max_steps=self.max_steps)
+                    representation=self.representation, max_steps=self.max_steps, latents=self.latents)
 
     @property
     def test_seeds(self) -> list[int]:

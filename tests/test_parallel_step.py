@@ -13,11 +13,14 @@ from leak_env.core import make_tables
 from leak_env.model import SCENARIOS, ModelParams
 
 
-@pytest.mark.parametrize(("side", "scenario"), [(5, "corr_corr"), (10, "wrong_soft")])
-def test_parallel_step_equals_serial_step_and_repeats(side, scenario):
+@pytest.mark.parametrize(
+    ("side", "scenario", "latents"),
+    [(5, "corr_corr", "episode"), (10, "wrong_soft", "episode"), (5, "corr_soft", "step")],
+)
+def test_parallel_step_equals_serial_step_and_repeats(side, scenario, latents):
     """A thread-dependent result (a race on per-chunk scratch) shows as a parallel step that
     differs from the serial one or from itself; reports, aborts and resets included."""
-    tables = make_tables(ModelParams(dpn=SCENARIOS[scenario], max_steps=30), side, side)
+    tables = make_tables(ModelParams(dpn=SCENARIOS[scenario], max_steps=30, latents=latents), side, side)
     batch = 256
     assert batch >= kernels.PARALLEL_MIN_BATCH
     state = core.BatchState.empty(batch, side, side)
@@ -28,13 +31,7 @@ def test_parallel_step_equals_serial_step_and_repeats(side, scenario):
         actions = rng.choice(6, size=batch, p=[0.19] * 5 + [0.05])
         serial = copy.deepcopy(state)
         want = np.empty(batch)
-        kernels.step_serial(
-            actions, serial.ep_key, serial.pos, serial.t, serial.leak, serial.latent,
-            serial.counts, serial.llr, serial.belief, serial.outcome, serial.declared, want,
-            tables.rows, tables.cols, tables.max_steps, tables.reward_table, tables.nature_cdf,
-            tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q, tables.log_1mq,
-            tables.index,
-        )
+        kernels.step_serial(actions, want, serial.arrays(), tables)
         for _repeat in range(3):
             parallel = copy.deepcopy(state)
             rewards = core.step(tables, parallel, actions)  # batch >= PARALLEL_MIN_BATCH
@@ -42,4 +39,9 @@ def test_parallel_step_equals_serial_step_and_repeats(side, scenario):
             for name in vars(state):
                 assert np.array_equal(getattr(parallel, name), getattr(serial, name), equal_nan=True), name
         state = serial
-        core.reset(tables, state, state.outcome != 0)
+        done = state.outcome != 0
+        expected = copy.deepcopy(state)
+        kernels.reset_serial(done, expected.arrays(), tables)
+        core.reset(tables, state, done)  # the parallel reset
+        for name in vars(state):
+            assert np.array_equal(getattr(state, name), getattr(expected, name)), name

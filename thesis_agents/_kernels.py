@@ -248,19 +248,10 @@ def lanes_step(
     ``queues`` the step's scratch (`leak_env.kernels.step_queues`).
     """
     s = state
-    kernels.step_queued_serial(
-        actions, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts, s.llr, s.belief, s.outcome,
-        s.declared, rewards, tables.rows, tables.cols, tables.max_steps, tables.reward_table,
-        tables.nature_cdf, tables.sensor_params, tables.llr_lookup, tables.q, tables.log_q,
-        tables.log_1mq, tables.index, queues,
-    )
+    kernels.step_queued_serial(actions, rewards, s, tables, queues)
     n_restart, n_next = episode_ends(rewards, s.outcome, act, episodes, step_quota, books)
     if n_restart:
-        kernels.reset_serial(
-            books.restart, s.root_key, s.episode, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts,
-            s.llr, s.belief, s.outcome, s.declared, tables.rows, tables.cols, tables.p, tables.rho,
-            tables.nature_latent,
-        )
+        kernels.reset_serial(books.restart, s, tables)
     return n_next
 
 
@@ -468,12 +459,7 @@ def _linear_test_steps(
             _q_row(weights[lane], x, q)
             action = _greedy(q, uniforms[lane, used[lane], 2])
             used[lane] += 1
-            ret[b] += kernels.step_env(
-                b, action, s.ep_key, s.pos, s.t, s.leak, s.latent, s.counts, s.llr, s.belief,
-                s.outcome, s.declared, tables.rows, tables.cols, tables.max_steps,
-                tables.reward_table, tables.nature_cdf, tables.sensor_params, tables.llr_lookup,
-                kernels.next_lam(queue),
-            )
+            ret[b] += kernels.step_env(b, action, s, tables, kernels.next_lam(queue))
             if action != 5:
                 kernels.queue_belief(b, queue, tables.q, tables.log_q, tables.log_1mq, tables.index, s.belief)
             length[b] += 1
