@@ -59,8 +59,10 @@ def _presets() -> dict[str, list[StudyConfig]]:
     p["thesis_c"] = [_thesis("thesis_c", (10, 10), ("ego_5", "ego_2", "ego_1"))]
     p["thesis"] = p["thesis_a1"] + p["thesis_a2"] + p["thesis_b"] + p["thesis_c"]
     # The same experiments under reading B of Mother Nature (SPEC.md section 2), folders thesis_step_*.
-    p["thesis_step"] = [c.replace(name=c.name.replace("thesis_", "thesis_step_", 1), latents="step")
-                        for c in p["thesis"]]
+    for part in ("a1", "a2", "b", "c"):
+        p[f"thesis_step_{part}"] = [c.replace(name=c.name.replace("thesis_", "thesis_step_", 1), latents="step")
+                                    for c in p[f"thesis_{part}"]]
+    p["thesis_step"] = p["thesis_step_a1"] + p["thesis_step_a2"] + p["thesis_step_b"] + p["thesis_step_c"]
     # Every learner gets the same env-step budget (rows record its episodes too) and
     # optimises the undiscounted return the test measures (gamma = 1).
     learners = ("dqn", "ppo", "recurrent_ppo", "qrdqn")
