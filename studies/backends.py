@@ -118,9 +118,9 @@ def _local(fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]], workers: int
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
-    """Cancel the queued jobs and stop the running ones now (a second Ctrl-C waits for this)."""
+    """Cancel the queued jobs and stop the running ones now (a second Ctrl-C or SIGTERM waits for this)."""
     main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    old = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)} if main else {}
     try:
         # The pool keeps its workers in a private dict; it offers no other handle on them,
         # and shutdown() alone would let every running job run to its end.
@@ -136,8 +136,8 @@ def _stop(pool: ProcessPoolExecutor) -> None:
                 worker.kill()
                 worker.join()
     finally:
-        if main:
-            signal.signal(signal.SIGINT, old)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def _host_port(address: str) -> tuple[str, int] | None:
