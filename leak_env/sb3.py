@@ -55,6 +55,8 @@ class LeakDetectionVecEnv(VecEnv):
         """Step every env; finished ones are reset in the same call."""
         obs, rewards, terminated, truncated, info = self.vector.step(self._actions)
         dones = terminated | truncated
+        if self.vector.info_mode == "lean":
+            return obs, rewards.astype(np.float32), dones, self._lean_infos(info, terminated, truncated)
         infos = _unbatch(info, self.num_envs, self.vector.cols)
         if dones.any():
             final = _unbatch(info["final_info"], self.num_envs, self.vector.cols)
@@ -64,6 +66,21 @@ class LeakDetectionVecEnv(VecEnv):
         for i in range(self.num_envs):
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, rewards.astype(np.float32), dones.astype(np.bool_), infos
+
+    def _lean_infos(self, info: dict[str, Any], terminated: np.ndarray, truncated: np.ndarray) -> list[dict[str, Any]]:
+        """The per-env infos of a lean step, built straight from the end fields (what `_unbatch` gives)."""
+        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
+        if "final_info" in info:
+            final, final_obs = info["final_info"], info["final_obs"]
+            for i in np.flatnonzero(info["_final_info"]):
+                (dy, dx), (ly, lx) = final["declared"][i].tolist(), final["leak"][i].tolist()
+                infos[i] = {
+                    "outcome": final["outcome"][i], "declared": None if dy < 0 else (dy, dx), "leak": (ly, lx),
+                    "terminal_observation": final_obs[i],
+                    "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
+                }
+                self.reset_infos[i] = {}
+        return infos
 
     def close(self) -> None:
         """Nothing to release."""

@@ -13,6 +13,9 @@ from leak_env import core
 from leak_env.actions import N_ACTIONS
 from leak_env.env import batch_info, setup_env
 
+_OUTCOMES = np.array([None, *core.OUTCOMES[1:]], dtype=object)
+"""Outcome names by code for the batched info, None for a running env."""
+
 
 def check_seeds(seed: int | list[int | None] | None, num_envs: int) -> list[int | None]:
     """Per-env seeds, Gymnasium's way: an int ``s`` seeds env ``i`` with ``s + i``."""
@@ -122,11 +125,12 @@ class LeakDetectionVectorEnv(gym.vector.VectorEnv):
                 out[key], out[f"_{key}"] = value, np.ones(self.num_envs, np.bool_)
         if done.any():
             state = self.state
-            outcome = np.array(core.OUTCOMES, dtype=object)[state.outcome]
-            outcome[~done] = None
-            declared = np.stack(np.divmod(state.declared, self.cols), axis=1)
+            outcome = _OUTCOMES[np.where(done, state.outcome, 0)]
+            declared = np.empty((self.num_envs, 2), np.int64)
+            np.divmod(state.declared, self.cols, out=(declared[:, 0], declared[:, 1]))
             declared[state.declared < 0] = -1
-            leak = np.stack(np.divmod(state.leak, self.cols), axis=1)
+            leak = np.empty((self.num_envs, 2), np.int64)
+            np.divmod(state.leak, self.cols, out=(leak[:, 0], leak[:, 1]))
             for key, value in (("outcome", outcome), ("declared", declared), ("leak", leak)):
                 out[key], out[f"_{key}"] = value, done.copy()
         return out

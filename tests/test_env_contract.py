@@ -50,10 +50,11 @@ def assert_same(a, b, path="") -> None:
 # ---------------------------------------------------------------- checkers
 
 
+@pytest.mark.parametrize("info", ["full", "lean"])
 @pytest.mark.parametrize("representation", REPRESENTATIONS)
-def test_gymnasium_env_checker(representation):
+def test_gymnasium_env_checker(representation, info):
     for render_mode in (None, "rgb_array"):
-        env = make(representation=representation, render_mode=render_mode)
+        env = make(representation=representation, render_mode=render_mode, info=info)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             gym_check_env(env.unwrapped)
@@ -66,9 +67,10 @@ def test_gymnasium_env_checker(representation):
         env.close()
 
 
+@pytest.mark.parametrize("info", ["full", "lean"])
 @pytest.mark.parametrize("representation", REPRESENTATIONS)
-def test_sb3_env_checker(representation):
-    env = make(representation=representation)
+def test_sb3_env_checker(representation, info):
+    env = make(representation=representation, info=info)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         sb3_check_env(env, warn=True)
