@@ -5,20 +5,24 @@ Writes, next to it:
 - ``curves.csv``: per run and test block, the learning curves;
 - ``summary.csv``: per agent x setting, last test block: mean return, chance of a correct
   report, abort rate, mean length and normalised score, each with a 95% bootstrap interval
-  over runs (over test episodes where a setting has a single run, or identical runs);
-- ``paired.csv``: differences between agents on the shared bank;
-- ``aggregate.csv``: IQM of normalised scores across settings with stratified-bootstrap
-  intervals, and probabilities of improvement.
+  over runs (over test episodes for a deterministic policy's identical runs; none, and
+  "runs < 5", for fewer than five runs);
+- ``paired.csv``: differences between agents on the shared bank, effect sizes, Holm-adjusted
+  p-values;
+- ``aggregate.csv``: median, IQM, mean and optimality gap of normalised scores across settings
+  and probabilities of improvement, with stratified-bootstrap intervals (`studies.stats`).
+
+`resummarise` rewrites the summaries of a committed folder, which has ``curves.csv`` but not
+``tests.csv``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 from itertools import combinations
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from studies import stats
@@ -28,6 +32,8 @@ SETTING = ["rows", "cols", "scenario"]
 AGENT = ["agent", "representation", "gamma"]
 CEILING_SAMPLES = 20_000
 CEILING_SEED = 20_240_601
+COMBINED_RUNS = "scores.csv"
+"""Per-run scores of a combined folder (`combine`)."""
 
 
 @lru_cache(maxsize=None)
@@ -93,6 +99,11 @@ def per_run(tests: pd.DataFrame) -> pd.DataFrame:
         mean_length=("length", "mean"),
         episodes=("return", "size"),
     ).reset_index()
+    return _with_normalised(runs)
+
+
+def _with_normalised(runs: pd.DataFrame) -> pd.DataFrame:
+    """``runs`` with each run's ``normalised_score`` (of its mean return)."""
     runs["normalised_score"] = [
         float(stats.normalised_score(r.mean_return, report_at_once_return(r.rows, r.cols),
                                      ceiling_return(r.rows, r.cols)))
@@ -101,73 +112,164 @@ def per_run(tests: pd.DataFrame) -> pd.DataFrame:
     return runs
 
 
-def summary_table(tests: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
-    """Per agent x setting: every metric with ``_mean``, ``_ci_low`` and ``_ci_high`` columns."""
+EPISODE_METRICS = ("mean_return", "correct_rate", "abort_rate", "mean_length")
+"""The metrics of `summary_table`; ``normalised_score`` follows from ``mean_return``."""
+
+
+def episode_values(tests: pd.DataFrame) -> pd.DataFrame:
+    """Per test episode, the values `EPISODE_METRICS` average (outcomes as 0/1)."""
+    return tests.assign(mean_return=tests["return"], correct_rate=(tests["outcome"] == "correct").astype(float),
+                        abort_rate=(tests["outcome"] == "abort").astype(float), mean_length=tests["length"])
+
+
+def _episode_intervals(tests: pd.DataFrame) -> Callable[[tuple], dict[str, stats.Interval]]:
+    """Per agent x setting key: bootstrap intervals of every metric over its test episodes."""
+    grouped = episode_values(tests).groupby(AGENT + SETTING, sort=True)
+
+    def intervals(key: tuple) -> dict[str, stats.Interval]:
+        group = grouped.get_group(key)
+        return {m: stats.bootstrap_mean(group[m].to_numpy()) for m in EPISODE_METRICS}
+
+    return intervals
+
+
+def summary_table(runs: pd.DataFrame, over_episodes: Callable[[tuple], dict[str, stats.Interval]]) -> pd.DataFrame:
+    """Per agent x setting: every metric with ``_mean``, ``_ci_low`` and ``_ci_high`` columns.
+
+    ``ci_over`` says what an interval is over: ``runs`` (at least `stats.MIN_RUNS` runs that
+    differ), ``episodes`` (the runs of a deterministic policy are identical, so their spread
+    says nothing; the interval is over its test episodes, from ``over_episodes(key)``), or
+    "runs < 5" (a learner with fewer runs: no interval, since that of two runs is their
+    minimum and maximum). The normalised score is an affine map of the mean return, and so
+    is its interval.
+    """
     out = []
-    episode_metrics = {
-        "mean_return": tests["return"], "correct_rate": (tests["outcome"] == "correct").astype(float),
-        "abort_rate": (tests["outcome"] == "abort").astype(float), "mean_length": tests["length"],
-    }
     for key, group in runs.groupby(AGENT + SETTING, sort=True):
         row = dict(zip(AGENT + SETTING, key, strict=True))
         row["runs"] = len(group)
-        # Runs of a deterministic policy are identical: their spread says nothing, use episodes.
-        over_runs = len(group) > 1 and group["mean_return"].nunique() > 1
-        row["ci_over"] = "runs" if over_runs else "episodes"
-        mask = np.ones(len(tests), bool)
-        for col, value in zip(AGENT + SETTING, key, strict=True):
-            mask &= (tests[col] == value).to_numpy()
-        for metric in ("mean_return", "correct_rate", "abort_rate", "mean_length", "normalised_score"):
-            if over_runs or metric == "normalised_score":
-                values = group[metric].to_numpy()
-            else:
-                values = episode_metrics[metric][mask].to_numpy()
-            interval = stats.bootstrap_mean(values)
+        identical = group["mean_return"].nunique() == 1 and (len(group) > 1 or row["gamma"] == "na")
+        if identical:
+            row["ci_over"], intervals = "episodes", over_episodes(key)
+        else:
+            row["ci_over"] = "runs" if len(group) >= stats.MIN_RUNS else stats.TOO_FEW_RUNS
+            intervals = {m: stats.mean_over_runs(group[m].to_numpy()) for m in EPISODE_METRICS}
+        for metric, interval in intervals.items():
             row[f"{metric}_mean"], row[f"{metric}_ci_low"], row[f"{metric}_ci_high"] = interval
+        low, high = report_at_once_return(row["rows"], row["cols"]), ceiling_return(row["rows"], row["cols"])
+        for part in ("mean", "ci_low", "ci_high"):
+            row[f"normalised_score_{part}"] = float(stats.normalised_score(row[f"mean_return_{part}"], low, high))
         out.append(row)
     return pd.DataFrame(out)
 
 
 def paired_table(tests: pd.DataFrame) -> pd.DataFrame:
-    """Per setting and pair of agents: mean paired difference of return on the shared bank."""
+    """Per setting and pair of agents: paired difference of return on the shared bank.
+
+    Each pair has the mean difference (a - b) with a bootstrap interval, Cohen's d_z with a
+    bootstrap interval, the two-sided paired t-test's p-value and its Holm-adjusted value over
+    every pair of the setting (``holm_family`` pairs): ``significant`` is the adjusted p < 0.05.
+    """
     out = []
     for key, group in tests.groupby(SETTING, sort=True):
         by_agent = group.groupby(AGENT + ["episode_seed"])["return"].mean().unstack(AGENT)
         by_agent = by_agent.dropna(axis=0)
+        rows = []
         for a, b in combinations(sorted(by_agent.columns, key=str), 2):
-            diff = stats.paired_difference(by_agent[a].to_numpy(), by_agent[b].to_numpy())
-            out.append({
+            x, y = by_agent[a].to_numpy(), by_agent[b].to_numpy()
+            diff, effect = stats.paired_difference(x, y), stats.paired_effect_size(x, y)
+            rows.append({
                 **dict(zip(SETTING, key, strict=True)),
                 "agent_a": "/".join(map(str, a)), "agent_b": "/".join(map(str, b)),
                 "episodes": len(by_agent), "diff_mean": diff.mean, "diff_ci_low": diff.ci_low,
-                "diff_ci_high": diff.ci_high,
-                "significant": bool(diff.ci_low > 0 or diff.ci_high < 0),
+                "diff_ci_high": diff.ci_high, "effect_size_dz": effect.mean, "effect_size_ci_low": effect.ci_low,
+                "effect_size_ci_high": effect.ci_high, "p_value": stats.paired_p_value(x, y),
             })
+        adjusted = stats.holm([r["p_value"] for r in rows])
+        for r, p in zip(rows, adjusted, strict=True):
+            r.update(p_holm=p, holm_family=len(rows), significant=bool(p < 0.05))
+        out.extend(rows)
     return pd.DataFrame(out)
 
 
 def aggregate_table(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per agent: IQM of normalised scores over settings, and P(improvement) over each other."""
+    """Across settings, per agent: rliable's aggregates and probabilities of improvement.
+
+    Long form, one row per agent and ``metric``: ``median``, ``iqm``, ``mean`` and
+    ``optimality_gap`` of normalised scores (``other`` empty), and ``p_improvement`` = P(agent
+    > ``other``), for every ordered pair; each with a stratified-bootstrap 95% interval, or
+    "runs < 5" in ``ci_over`` and no interval. Only agents run on every setting with the same
+    seeds enter (the scores form one (runs, tasks) array per agent).
+    """
     runs = runs.assign(task=runs[SETTING].astype(str).agg("-".join, axis=1))
     runs = runs.assign(label=runs[AGENT].astype(str).agg("/".join, axis=1))
+    tasks = sorted(set(runs["task"]))
     matrices = {}
     for label, group in runs.groupby("label", sort=True):
         table = group.pivot_table(index="run_seed", columns="task", values="normalised_score")
-        matrices[label] = table
+        if list(table.columns) == tasks and not table.isna().any().any():
+            matrices[label] = table.to_numpy()
     out = []
-    tasks = sorted(set(runs["task"]))
-    for label, table in matrices.items():
-        if list(table.columns) != tasks or table.isna().any().any():
-            continue  # IQM across settings only for agents run on every setting, every seed
-        interval = stats.stratified_bootstrap(table.to_numpy())
-        row = {"agent": label, "tasks": len(tasks), "runs": len(table), "iqm_mean": interval.mean,
-               "iqm_ci_low": interval.ci_low, "iqm_ci_high": interval.ci_high}
-        for other, other_table in matrices.items():
-            if other != label and list(other_table.columns) == tasks and not other_table.isna().any().any():
-                row[f"p_improve_over[{other}]"] = stats.probability_of_improvement(
-                    table.to_numpy(), other_table.to_numpy())
-        out.append(row)
+
+    def add(label: str, metric: str, other: str, runs_: int, interval: stats.Interval) -> None:
+        over = "runs" if runs_ >= stats.MIN_RUNS else stats.TOO_FEW_RUNS
+        out.append({"agent": label, "metric": metric, "other": other, "tasks": len(tasks), "runs": runs_,
+                    "ci_over": over, "estimate": interval.mean, "ci_low": interval.ci_low,
+                    "ci_high": interval.ci_high})
+
+    for label, scores in matrices.items():
+        for metric, statistic in stats.AGGREGATES.items():
+            add(label, metric, "", len(scores), stats.stratified_bootstrap(scores, statistic))
+    for label, scores in matrices.items():
+        for other, other_scores in matrices.items():
+            if other != label:
+                add(label, "p_improvement", other, min(len(scores), len(other_scores)),
+                    stats.probability_of_improvement_ci(scores, other_scores))
     return pd.DataFrame(out)
+
+
+def runs_from_curves(curves: pd.DataFrame) -> pd.DataFrame:
+    """`per_run`'s table from ``curves.csv`` (its last test block per run), for committed folders.
+
+    ``curves.csv`` holds each block's means to 6 significant digits, so these match `per_run`
+    of ``tests.csv`` to that precision.
+    """
+    last = curves[curves["block"] == curves.groupby(AGENT + SETTING + ["run_seed"])["block"].transform("max")]
+    runs = last[AGENT + SETTING + ["run_seed", "mean_return", "correct_rate", "abort_rate", "mean_length",
+                                   "episodes"]].copy()
+    runs["gamma"] = runs["gamma"].map(lambda g: "na" if pd.isna(g) or g == "na" else f"{float(g):g}")
+    return _with_normalised(runs.sort_values(AGENT + SETTING + ["run_seed"]).reset_index(drop=True))
+
+
+def _committed_episode_intervals(summary: pd.DataFrame) -> Callable[[tuple], dict[str, stats.Interval]]:
+    """`_episode_intervals` read back from a committed ``summary.csv`` (its ``episodes`` rows)."""
+    summary = summary.assign(gamma=summary["gamma"].map(lambda g: "na" if pd.isna(g) or g == "na"
+                                                        else f"{float(g):g}"))
+    table = summary.set_index(AGENT + SETTING)
+
+    def intervals(key: tuple) -> dict[str, stats.Interval]:
+        row = table.loc[key]
+        if row["ci_over"] != "episodes":
+            raise ValueError(f"{key}: the committed summary has no interval over episodes; re-run the study")
+        return {m: stats.Interval(row[f"{m}_mean"], row[f"{m}_ci_low"], row[f"{m}_ci_high"])
+                for m in EPISODE_METRICS}
+
+    return intervals
+
+
+def resummarise(folder: Path) -> list[str]:
+    """Rewrite a committed study's ``summary.csv`` and ``aggregate.csv`` from ``curves.csv``.
+
+    For folders without ``tests.csv`` (it is not committed): the intervals over runs come from
+    the curves' last blocks; those over episodes (deterministic policies) are read back from the
+    committed summary, which computed them the way `summary_table` does. ``paired.csv`` needs
+    the episodes and is left as it is. Returns the names of the files written.
+    """
+    folder = Path(folder)
+    runs = runs_from_curves(pd.read_csv(folder / "curves.csv"))
+    over_episodes = _committed_episode_intervals(pd.read_csv(folder / "summary.csv"))
+    for name, table in (("summary", summary_table(runs, over_episodes)), ("aggregate", aggregate_table(runs))):
+        atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
+    return ["summary.csv", "aggregate.csv"]
 
 
 def summarise(folder: Path) -> None:
@@ -175,7 +277,7 @@ def summarise(folder: Path) -> None:
     every = load_all_tests(folder)
     tests = last_block(every)
     runs = per_run(tests)
-    for name, table in (("summary", summary_table(tests, runs)), ("paired", paired_table(tests)),
+    for name, table in (("summary", summary_table(runs, _episode_intervals(tests))), ("paired", paired_table(tests)),
                         ("aggregate", aggregate_table(runs)), ("curves", curves_table(every))):
         atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
 
@@ -183,17 +285,27 @@ def summarise(folder: Path) -> None:
 def combine(folders: Sequence[Path], out: Path) -> None:
     """Write one ranking across the parts of a preset (e.g. the grids of ``compare``) into ``out``.
 
-    ``summary.csv`` stacks the parts' summaries; ``aggregate.csv`` is `aggregate_table` over
+    ``summary.csv`` stacks the parts' summaries; ``scores.csv`` holds every run's normalised
+    score (for the performance profiles); ``aggregate.csv`` is `aggregate_table` over
     every setting of every part, an agent counted as one whatever representation each part
     gave it (``representation`` reads "per part" where a part ran the agent on one only).
     """
     out.mkdir(parents=True, exist_ok=True)
     parts = []
-    for folder in folders:
-        runs = per_run(last_block(load_all_tests(Path(folder))))
+    for folder in map(Path, folders):
+        runs = per_run_of_folder(folder)
         single = runs.groupby("agent")["representation"].transform("nunique") == 1
         parts.append(runs.assign(representation=runs["representation"].where(~single, "per part")))
     runs = pd.concat(parts, ignore_index=True)
     summary = pd.concat([pd.read_csv(Path(f) / "summary.csv") for f in folders], ignore_index=True)
-    for name, table in (("summary", summary), ("aggregate", aggregate_table(runs))):
+    for name, table in (("summary", summary), ("aggregate", aggregate_table(runs)),
+                        (COMBINED_RUNS[:-4], runs)):
         atomic_write(out / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
+
+
+def per_run_of_folder(folder: Path) -> pd.DataFrame:
+    """`per_run` of a study folder: from ``tests.csv``, or from ``curves.csv`` where it is not committed."""
+    folder = Path(folder)
+    if (folder / "tests.csv").exists():
+        return per_run(last_block(load_all_tests(folder)))
+    return runs_from_curves(pd.read_csv(folder / "curves.csv"))

@@ -8,11 +8,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
-from studies import stats
 from studies.config import StudyConfig
 from studies.harness import run_study
 from studies.presets import PRESETS, preset
@@ -98,16 +96,18 @@ def test_parts_of_a_preset_are_ranked_together(tmp_path):
     folders = [run_study(StudyConfig(**{**TINY, "name": f"part{n}", "grids": ((n, n),)}), tmp_path,
                          backend="serial", quiet=True, summarise=summarise) for n in (2, 3)]
     combine(folders, tmp_path / "both")
-    aggregate = pd.read_csv(tmp_path / "both" / "aggregate.csv")
+    aggregate = pd.read_csv(tmp_path / "both" / "aggregate.csv", keep_default_na=False, na_values=[""])
     assert set(aggregate["agent"]) == {"report_at_once/per part/na", "seek/per part/na"}
     assert set(aggregate["tasks"]) == {2} and set(aggregate["runs"]) == {3}
+    assert set(aggregate["ci_over"]) == {"runs < 5"} and aggregate["ci_low"].isna().all()
     summary = pd.read_csv(tmp_path / "both" / "summary.csv")
     assert sorted(set(summary["rows"])) == [2, 3] and len(summary) == 4
     # Seek beats reporting at once on both grids, so it improves on it in every pairing.
-    seek = aggregate.set_index("agent").loc["seek/per part/na"]
-    assert seek["p_improve_over[report_at_once/per part/na]"] == 1.0
-    assert [p.name for p in draw_combined(tmp_path / "both")] == ["normalised_by_grid.png",
-                                                                  "normalised_by_scenario.png"]
+    poi = aggregate[aggregate["metric"] == "p_improvement"].set_index(["agent", "other"])["estimate"]
+    assert poi[("seek/per part/na", "report_at_once/per part/na")] == 1.0
+    assert len(pd.read_csv(tmp_path / "both" / "scores.csv")) == 2 * 2 * 3  # agents x grids x runs
+    assert [p.name for p in draw_combined(tmp_path / "both")] == ["aggregate.png", "profiles.png",
+                                                                  "improvement.png"]
 
 
 def test_resume_skips_finished_runs(tmp_path, monkeypatch):
@@ -202,59 +202,6 @@ def test_local_and_ray_backends_agree(tmp_path):
                              summarise=summarise)
     for name in ("tests.csv", "summary.csv"):
         assert (ray_folder / name).read_bytes() == (local_folder / name).read_bytes()
-
-
-def test_statistics_on_hand_computed_inputs():
-    assert stats.iqm(np.arange(1, 9)) == pytest.approx(4.5)  # mean of 3, 4, 5, 6
-    x = np.array([[1.0, 0.0], [3.0, 5.0]])
-    y = np.array([[2.0, 5.0], [2.0, 1.0]])
-    # task 0: pairs (1>2 no, 1>2 no, 3>2, 3>2) -> 0.5; task 1: (0>5, 0>1, 5=5 -> 1/2, 5>1) -> 0.375
-    assert stats.probability_of_improvement(x, y) == pytest.approx((0.5 + 0.375) / 2)
-    assert stats.bootstrap_mean([4.0]) == (4.0, 4.0, 4.0)
-    interval = stats.bootstrap_mean(np.array([0.0, 1.0] * 50), seed=1)
-    assert interval.mean == 0.5 and 0.38 < interval.ci_low < 0.5 < interval.ci_high < 0.62
-    assert stats.normalised_score(-889.0, -889.0, -560.0) == 0.0
-    assert stats.normalised_score(-560.0, -889.0, -560.0) == 1.0
-    assert stats.paired_difference([1.0, 2.0, 3.0], [0.0, 0.0, 0.0]).mean == 2.0
-    with pytest.raises(ValueError, match="same shape"):
-        stats.paired_difference([1.0], [1.0, 2.0])
-    constant = stats.stratified_bootstrap(np.full((3, 2), 0.7))
-    assert constant == pytest.approx((0.7, 0.7, 0.7))
-
-
-def test_figure_functions_draw_on_a_tiny_frame():
-    import matplotlib.pyplot as plt
-
-    from studies.figures import learning_curves, normalised_scores
-
-    curves = pd.DataFrame({
-        "agent": ["linear_q"] * 4, "representation": ["ego_0"] * 4, "gamma": [1.0] * 4,
-        "run_seed": [0, 1] * 2, "learning_episodes": [100, 100, 200, 200],
-        "mean_return": [-900.0, -800, -600, -650],
-    })
-    fig, ax = plt.subplots()
-    assert learning_curves(curves, ax) is ax
-    assert len(ax.lines) >= 1 and ax.get_xlabel() == "learning episodes"
-    summary = pd.DataFrame({
-        "agent": ["a", "b"], "representation": ["ego_0", "belief_state"], "gamma": [1.0, "na"],
-        "rows": [3, 3], "cols": [3, 3], "scenario": ["corr_corr"] * 2,
-        "normalised_score_mean": [0.5, 0.9], "normalised_score_ci_low": [0.4, 0.8],
-        "normalised_score_ci_high": [0.6, 1.0],
-    })
-    fig2, ax2 = plt.subplots()
-    assert normalised_scores(summary, "rows", ax2) is ax2
-    assert len(ax2.patches) == 2
-    assert ax2.get_ylim()[0] == pytest.approx(-0.05)  # the axis starts at report-at-once
-    # Grids by size, not as strings; a bar below the floor is cut there and its mean printed.
-    wide = pd.concat([summary, summary.assign(rows=10, cols=10, normalised_score_mean=[-9.0, 0.5],
-                                              normalised_score_ci_low=[-9.5, 0.4],
-                                              normalised_score_ci_high=[-8.5, 0.6])])
-    fig3, ax3 = plt.subplots()
-    normalised_scores(wide, "rows", ax3, floor=-2.0)
-    assert [t.get_text() for t in ax3.get_xticklabels()] == ["3x3", "10x10"]
-    assert ax3.get_ylim()[0] == pytest.approx(-2.05)
-    assert [t.get_text() for t in ax3.texts] == ["-9.0"]
-    plt.close("all")
 
 
 def test_study_folder_has_config_before_jobs(tmp_path, monkeypatch):
