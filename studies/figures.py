@@ -1,13 +1,33 @@
-"""Every figure of a study, drawn from its CSVs with seaborn.
+"""Every figure of a study, drawn from its CSVs with matplotlib.
 
-The plot functions are pure: they take a DataFrame (and an optional ``ax``), draw, and return
-the axes; only `draw_study` writes PNG files, under ``<study>/figures/``.
+The plot functions are pure: they take a DataFrame (and an optional ``ax`` or axes), draw and
+return the axes; only `draw_study`, `draw_combined` and `animate_episode` write files, under
+``<study>/figures/``. Colours live in one place, `style`: one hue per agent in every figure,
+a shade and marker per representation, a line style per gamma.
+
+Figures of a study folder:
+
+- ``curves_steps.png`` / ``curves_normalised.png``: test return (and normalised score) against
+  learning env steps, a facet per grid x scenario, mean over runs at aligned x with a 95%
+  bootstrap band (runs drawn one by one below 5 runs), with the reference policies,
+  report-at-once, the information ceiling and the abort level as labelled horizontal lines;
+  ``curves_episodes.png`` the same against learning episodes where the thesis learners learn a
+  number of episodes (the thesis's protocol);
+- ``aggregate.png``: rliable's interval estimates (median, IQM, mean, optimality gap) of
+  normalised scores across the study's settings; ``profiles.png``: performance profiles;
+  ``improvement.png``: probability of improvement of the best learner over every other agent;
+- ``episode.png``: one test episode of the best learner (belief on an absolute scale, path,
+  senses, leak and declared cell, caption); ``gallery.png``: a correct, a wrong and the
+  longest recorded learner episode (seek-and-sense's where no learner's is correct or wrong).
 """
 
 from __future__ import annotations
 
 import json
+import zlib
+from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib
 
@@ -16,199 +36,601 @@ matplotlib.use("Agg")  # figures are files; no display is needed or assumed
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-import seaborn as sns  # noqa: E402
+from matplotlib import patheffects  # noqa: E402
+from matplotlib.colors import to_rgb  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
-LABEL = ["agent", "representation", "gamma"]
+from studies import stats  # noqa: E402
+
+CURVE = ["agent", "representation", "gamma"]
+SETTING = ["rows", "cols", "scenario"]
+
+# --- one colour per agent, everywhere ------------------------------------------------------
+
+AGENT_COLOURS: dict[str, str] = {
+    "linear_q": "#1f77b4", "tabular_q": "#17becf",
+    "dqn": "#d62728", "qrdqn": "#ff7f0e", "ppo": "#2ca02c", "ppo_sampled": "#98df8a",
+    "recurrent_ppo": "#9467bd", "recurrent_ppo_sampled": "#c5b0d5",
+    "report_at_once": "#7f7f7f", "random": "#c7c7c7", "wait": "#bcbd22", "seek": "#8c564b",
+    "centre": "#e377c2", "infotaxis": "#000000",
+}
+"""Agent -> its colour in every figure (agents not listed get a fixed colour from their name)."""
+_SPARE = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d", "#31a354")
+REPRESENTATIONS = ("belief_state", "prob", "entropy", "ego_full", "ego_0", "ego_1", "ego_2", "ego_5",
+                   "bins_2", "bins_3", "bins_4", "bins_5", "bins_10")
+"""Fixed order giving each representation its shade and marker."""
+_SHADES = (0.0, -0.35, 0.4, -0.6, 0.65)  # < 0 towards black, > 0 towards white
+_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
-def _label(frame: pd.DataFrame) -> pd.Series:
-    gamma = frame["gamma"].map(lambda g: "" if pd.isna(g) or g == "na" else f", γ={float(g):g}")
-    rep = frame["representation"].where(frame["representation"] != "belief_state", "")
-    return frame["agent"] + rep.map(lambda r: f" {r}" if r else "") + gamma
+def agent_colour(agent: str) -> tuple[float, float, float]:
+    """The colour of ``agent`` (a ``_sampled`` PPO variant has its own)."""
+    if agent in AGENT_COLOURS:
+        return to_rgb(AGENT_COLOURS[agent])
+    return to_rgb(_SPARE[zlib.crc32(agent.encode()) % len(_SPARE)])
 
 
-def learning_curves(curves: pd.DataFrame, ax: plt.Axes | None = None) -> plt.Axes:
-    """Test return vs learning episodes (thesis Figs. 21-30): mean over runs, 95% band.
+def style(agent: str, representation: str = "belief_state", gamma: object = "na") -> dict:
+    """Line keywords of one curve.
 
-    ``curves`` holds one setting's rows of ``curves.csv``: one test-block mean per run.
+    The agent's hue, shaded and marked by representation, dashed for a discounted learner
+    (gamma < 1).
+    """
+    index = REPRESENTATIONS.index(representation) if representation in REPRESENTATIONS else (
+        zlib.crc32(str(representation).encode()) % 40)
+    base = np.array(agent_colour(agent))
+    shade = _SHADES[index % len(_SHADES)]
+    colour = base + (1.0 - base) * shade if shade > 0 else base * (1.0 + shade)
+    discounted = gamma not in ("na", None) and not pd.isna(gamma) and float(gamma) < 1.0
+    return {"color": tuple(float(c) for c in colour), "marker": _MARKERS[index % len(_MARKERS)],
+            "linestyle": "--" if discounted else "-"}
+
+
+def label(agent: str, representation: str = "belief_state", gamma: object = "na") -> str:
+    """Legend text of a curve: ``linear_q ego_2, γ=1``; a reference policy by its name."""
+    rep = "" if representation in ("belief_state", "", "per part") or pd.isna(representation) else f" {representation}"
+    gam = "" if gamma in ("na", None, "") or pd.isna(gamma) else f", γ={float(gamma):g}"
+    return f"{agent}{rep}{gam}"
+
+
+def _split(key: str) -> tuple[str, str, str]:
+    """``agent/representation/gamma`` of ``aggregate.csv`` -> its three parts."""
+    agent, representation, gamma = (key.split("/") + ["", ""])[:3]
+    return agent, representation, gamma
+
+
+# --- learning curves -----------------------------------------------------------------------
+
+def aligned_curves(curves: pd.DataFrame, x: str = "learning_steps", y: str = "mean_return",
+                   n_boot: int = 1000, seed: int = 0) -> pd.DataFrame:
+    """Per curve (agent x setting), the mean over runs at x shared by every run, with a band.
+
+    Each run's test points are interpolated linearly onto the union of all runs' x, kept where
+    every run has data (no extrapolation), so the mean and the band exist at every x. The band
+    is a 95% percentile bootstrap over runs (whole runs resampled); NaN below `stats.MIN_RUNS`.
+    Returns columns ``CURVE + SETTING + [x, "mean", "ci_low", "ci_high", "runs"]``.
+    """
+    out = []
+    rng = np.random.default_rng(seed)
+    for key, group in curves.groupby(CURVE + SETTING, sort=True, dropna=False):
+        runs = [r.sort_values(x) for _, r in group.groupby("run_seed")]
+        lo, hi = max(r[x].min() for r in runs), min(r[x].max() for r in runs)
+        grid = np.unique(np.concatenate([r[x].to_numpy(float) for r in runs]))
+        grid = grid[(grid >= lo) & (grid <= hi)]
+        values = np.array([np.interp(grid, r[x].to_numpy(float), r[y].to_numpy(float)) for r in runs])
+        mean = values.mean(axis=0)
+        if len(runs) >= stats.MIN_RUNS:
+            boots = values[rng.integers(0, len(runs), size=(n_boot, len(runs)))].mean(axis=1)
+            low, high = np.quantile(boots, [0.025, 0.975], axis=0)
+        else:
+            low = high = np.full_like(mean, np.nan)
+        out.append(pd.DataFrame({**dict(zip(CURVE + SETTING, key, strict=True)), x: grid, "mean": mean,
+                                 "ci_low": low, "ci_high": high, "runs": len(runs)}))
+    return pd.concat(out, ignore_index=True) if out else pd.DataFrame(columns=[*CURVE, *SETTING, x, "mean"])
+
+
+def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x: str = "learning_steps",
+                    y: str = "mean_return", ax: plt.Axes | None = None) -> plt.Axes:
+    """One setting's learning curves (thesis Figs. 21-30) with its reference levels.
+
+    Args:
+        curves: rows of ``curves.csv`` of learners in one setting: a test-block mean per run.
+        levels: horizontal lines, columns ``label``, ``kind`` (``reference``, ``report_at_once``,
+            ``ceiling``, ``abort``) and ``y``'s column (`reference_levels`).
+        x: ``learning_steps`` or ``learning_episodes``.
+        y: ``mean_return`` or ``normalised_score``.
+        ax: where to draw.
     """
     ax = ax or plt.gca()
-    learners = curves[curves["learning_episodes"].fillna(0) > 0]
-    sns.lineplot(data=learners.assign(curve=_label(learners)), x="learning_episodes", y="mean_return",
-                 hue="curve", errorbar=("ci", 95), n_boot=1000, seed=0, marker="o", ax=ax)
-    ax.set_xlabel("learning episodes")
-    ax.set_ylabel("mean test return")
+    for _, curve in aligned_curves(curves, x, y).groupby(CURVE, sort=True):
+        first = curve.iloc[0]
+        kw = style(first["agent"], first["representation"], first["gamma"])
+        name = label(first["agent"], first["representation"], first["gamma"])
+        few = first["runs"] < stats.MIN_RUNS
+        ax.plot(curve[x], curve["mean"], color=kw["color"], ls=kw["linestyle"], marker=kw["marker"],
+                markersize=3.5, markevery=max(1, len(curve) // 8), lw=1.6,
+                label=name + (f" ({first['runs']} runs: each shown)" if few else ""))
+        if few:
+            part = curves[(curves[CURVE] == first[CURVE]).all(axis=1)]
+            for _, run in part.groupby("run_seed"):
+                run = run.sort_values(x)
+                ax.plot(run[x], run[y], color=kw["color"], ls=kw["linestyle"], lw=0.7, alpha=0.45)
+        else:
+            ax.fill_between(curve[x], curve["ci_low"], curve["ci_high"], color=kw["color"], alpha=0.2, lw=0)
+    if levels is not None:
+        _draw_levels(levels, y, ax)
+    ax.set_xlabel("learning env steps" if x == "learning_steps" else "learning episodes")
+    ax.set_ylabel("mean test return" if y == "mean_return" else "normalised score (0 report at once, 1 ceiling)")
+    return ax
+
+
+_LEVEL_STYLE = {"report_at_once": ("#555555", ":"), "ceiling": ("#555555", "--"), "abort": ("#aa0000", "-.")}
+_LEVEL_TEXT = {"report_at_once": "report at once", "ceiling": "information ceiling", "abort": "abort (never reports)"}
+
+
+def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes) -> None:
+    """Reference policies as dotted lines in their colours (in the legend); the fixed levels labelled."""
+    text = blended_transform_factory(ax.transAxes, ax.transData)
+    for _, level in levels.iterrows():
+        if level["kind"] == "reference":
+            ax.axhline(level[y], color=agent_colour(level["label"]), ls=(0, (1, 1.5)), lw=1.2,
+                       label=f"{level['label']} (reference)")
+        else:
+            colour, ls = _LEVEL_STYLE[level["kind"]]
+            ax.axhline(level[y], color=colour, ls=ls, lw=1.0)
+            value = f"{level[y]:,.0f}" if y == "mean_return" else f"{level[y]:.2f}"
+            ax.text(0.01, level[y], f"{_LEVEL_TEXT[level['kind']]} {value}", transform=text,
+                    fontsize="x-small", color=colour, va="bottom", ha="left")
+
+
+def reference_levels(summary: pd.DataFrame, max_steps: int) -> pd.DataFrame:
+    """Per setting: each reference policy's mean test return, report-at-once, ceiling and abort.
+
+    Columns ``SETTING + [label, kind, mean_return, normalised_score]``.
+    """
+    from studies.summary import ceiling_return, report_at_once_return
+
+    out = []
+    refs = summary[summary["gamma"].astype(str).isin(["na", "nan"])]
+    for key in summary[SETTING].drop_duplicates().sort_values(SETTING).itertuples(index=False):
+        rows, cols, _ = key
+        low, high = report_at_once_return(rows, cols), ceiling_return(rows, cols)
+        found = refs[(refs[SETTING] == pd.Series(key, index=SETTING)).all(axis=1)]
+        entries = [(r["agent"], "reference", r["mean_return_mean"]) for _, r in found.iterrows()
+                   if r["agent"] != "report_at_once"]
+        entries += [("report at once", "report_at_once", low), ("ceiling", "ceiling", high),
+                    ("abort", "abort", -1.0 * max_steps - 2000.0)]  # max_steps steps of -1, then -2000
+        for name, kind, value in entries:
+            out.append({**dict(zip(SETTING, key, strict=True)), "label": name, "kind": kind, "mean_return": value,
+                        "normalised_score": float(stats.normalised_score(value, low, high))})
+    return pd.DataFrame(out)
+
+
+def curve_grid(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x: str = "learning_steps",
+               y: str = "mean_return", axes: np.ndarray | None = None) -> np.ndarray:
+    """`learning_curves` in a facet grid: a row per grid, a column per scenario.
+
+    ``axes`` (rows x cols of the grid) is made when not given; returns it.
+    """
+    grids = sorted({(int(r), int(c)) for r, c in zip(curves["rows"], curves["cols"], strict=True)})
+    scenarios = sorted(curves["scenario"].unique())
+    if axes is None:
+        _, axes = plt.subplots(len(grids), len(scenarios), squeeze=False, sharex=False, layout="constrained",
+                               figsize=(4.2 * len(scenarios) + 3.2, 3.3 * len(grids) + 0.5))
+    for i, (rows, cols) in enumerate(grids):
+        for j, scenario in enumerate(scenarios):
+            ax = axes[i, j]
+            part = curves[(curves["rows"] == rows) & (curves["cols"] == cols) & (curves["scenario"] == scenario)]
+            lv = None if levels is None else levels[(levels["rows"] == rows) & (levels["cols"] == cols)
+                                                     & (levels["scenario"] == scenario)]
+            if part.empty:
+                ax.set_axis_off()
+                continue
+            learning_curves(part, lv, x, y, ax)
+            ax.set_title(f"{rows}x{cols}, {scenario}", fontsize="medium")
+            if j:
+                ax.set_ylabel("")
+    handles: dict[str, object] = {}
+    for ax in axes.ravel():
+        for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(text, handle)
+    if handles:
+        axes[0, -1].figure.legend(handles.values(), handles.keys(), loc="outside right upper", fontsize="small",
+                                  frameon=False)
+    return axes
+
+
+# --- aggregates across settings (rliable's figures) ----------------------------------------
+
+_METRIC_TITLE = {"median": "Median", "iqm": "IQM", "mean": "Mean", "optimality_gap": "Optimality gap"}
+
+
+def interval_estimates(aggregate: pd.DataFrame, axes: Sequence[plt.Axes] | None = None) -> Sequence[plt.Axes]:
+    """The interval-estimate figure of rliable: per metric, each agent's estimate and 95% interval.
+
+    ``aggregate`` is ``aggregate.csv``; agents are ordered by IQM, best on top. An agent with
+    fewer than 5 runs shows its estimate alone (hollow marker, "runs < 5").
+    """
+    frame = aggregate[aggregate["other"].fillna("") == ""]
+    order = frame[frame["metric"] == "iqm"].sort_values("estimate")["agent"].tolist()
+    metrics = list(stats.AGGREGATES)
+    if axes is None:
+        _, axes = plt.subplots(1, len(metrics), sharey=True, figsize=(3.2 * len(metrics), 0.35 * len(order) + 1.6))
+    for ax, metric in zip(axes, metrics, strict=True):
+        part = frame[frame["metric"] == metric].set_index("agent").reindex(order)
+        for i, (key, row) in enumerate(part.iterrows()):
+            colour = style(*_split(key))["color"]
+            if np.isfinite(row["ci_low"]):
+                ax.barh(i, row["ci_high"] - row["ci_low"], left=row["ci_low"], height=0.6, color=colour, alpha=0.75)
+                ax.plot([row["estimate"]] * 2, [i - 0.3, i + 0.3], color="black", lw=1.5)
+            else:
+                ax.plot(row["estimate"], i, marker="o", mfc="white", mec=colour, mew=1.8, ls="none")
+        ax.set_title(_METRIC_TITLE[metric])
+        ax.set_xlabel("normalised score" if metric != "optimality_gap" else "gap to the ceiling (lower is better)")
+        ax.axvline(0.0 if metric != "optimality_gap" else 1.0, color="grey", lw=0.8, ls=":")
+        ax.set_yticks(range(len(order)), [label(*_split(k)) + ("" if frame[(frame.agent == k)]["ci_over"].iloc[0]
+                                                               == "runs" else " (runs < 5)") for k in order])
+    return axes
+
+
+def performance_profiles(runs: pd.DataFrame, ax: plt.Axes | None = None,
+                         thresholds: np.ndarray | None = None) -> plt.Axes:
+    """Fraction of runs (over every setting) whose normalised score exceeds tau, with 95% bands.
+
+    ``runs`` holds one row per run and setting with ``normalised_score`` (`studies.summary.per_run`).
+    Only agents with every setting and seed enter, as in ``aggregate.csv``.
+    """
+    ax = ax or plt.gca()
+    tau = np.linspace(-0.5, 1.0, 151) if thresholds is None else np.asarray(thresholds)
+    frame = runs.assign(task=runs[SETTING].astype(str).agg("-".join, axis=1))
+    tasks = sorted(frame["task"].unique())
+    for key, group in frame.groupby(CURVE, sort=True):
+        table = group.pivot_table(index="run_seed", columns="task", values="normalised_score")
+        if list(table.columns) != tasks or table.isna().any().any():
+            continue
+        fraction, low, high = stats.performance_profile(table.to_numpy(), tau)
+        kw = style(*key)
+        ax.plot(tau, fraction, color=kw["color"], ls=kw["linestyle"], lw=1.6,
+                label=label(*key) + ("" if np.isfinite(low).all() else " (runs < 5)"))
+        if np.isfinite(low).all():
+            ax.fill_between(tau, low, high, color=kw["color"], alpha=0.2, lw=0)
+    ax.axvline(0.0, color="grey", lw=0.8, ls=":")
+    ax.axvline(1.0, color="grey", lw=0.8, ls="--")
+    ax.set_xlabel("normalised score tau (0 report at once, 1 information ceiling)")
+    ax.set_ylabel("fraction of runs with score > tau")
+    ax.set_ylim(-0.02, 1.02)
     _legend_outside(ax)
+    return ax
+
+
+def improvement_probabilities(aggregate: pd.DataFrame, ax: plt.Axes | None = None,
+                              agent: str | None = None) -> plt.Axes:
+    """P(``agent`` > each other agent) with 95% intervals, from ``aggregate.csv``.
+
+    ``agent`` defaults to the learner (gamma given) with the best IQM, else the best agent.
+    """
+    ax = ax or plt.gca()
+    iqm = aggregate[aggregate["metric"] == "iqm"].sort_values("estimate", ascending=False)
+    if agent is None:
+        learners = iqm[~iqm["agent"].str.endswith("/na")]
+        agent = (learners if len(learners) else iqm)["agent"].iloc[0]
+    pairs = aggregate[(aggregate["metric"] == "p_improvement") & (aggregate["agent"] == agent)]
+    pairs = pairs.set_index("other").reindex([a for a in iqm["agent"] if a != agent]).dropna(subset=["estimate"])
+    for i, (other, row) in enumerate(pairs.iloc[::-1].iterrows()):
+        colour = style(*_split(other))["color"]
+        if np.isfinite(row["ci_low"]):
+            ax.barh(i, row["ci_high"] - row["ci_low"], left=row["ci_low"], height=0.6, color=colour, alpha=0.75)
+            ax.plot([row["estimate"]] * 2, [i - 0.3, i + 0.3], color="black", lw=1.5)
+        else:
+            ax.plot(row["estimate"], i, marker="o", mfc="white", mec=colour, mew=1.8, ls="none")
+    ax.set_yticks(range(len(pairs)), [label(*_split(o)) for o in pairs.index[::-1]])
+    ax.axvline(0.5, color="grey", lw=0.8, ls=":")
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_xlabel(f"P({label(*_split(agent))} > Y)")
+    ax.set_ylabel("Y")
     return ax
 
 
 def _legend_outside(ax: plt.Axes) -> None:
     """The legend right of the axes, where it hides no data."""
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False)
 
 
-def normalised_scores(
-    summary: pd.DataFrame, by: str = "rows", ax: plt.Axes | None = None, floor: float = -2.0,
-) -> plt.Axes:
-    """Normalised score (0 = report at once, 1 = information ceiling) per agent, by ``by``.
+# --- episodes ------------------------------------------------------------------------------
 
-    Grids are ordered by size. Scores reach -15 (a learner that aborts every test episode), which
-    would flatten every other bar, so the axis stops at ``floor``: a bar below it is cut there and
-    its mean is printed at its foot (the numbers are in ``summary.csv``).
-    """
-    ax = ax or plt.gca()
-    frame = summary.assign(curve=_label(summary))
-    frame = frame.assign(grid=frame["rows"].astype(str) + "x" + frame["cols"].astype(str))
-    x = "grid" if by == "rows" else by
-    if x == "grid":
-        order = list(frame.sort_values(["rows", "cols"])["grid"].drop_duplicates())
-    else:
-        order = sorted(frame[x].unique(), key=str)
-    hues = sorted(frame["curve"].unique())
-    colours = sns.color_palette("tab20" if len(hues) > 10 else "tab10", len(hues))
-    width = 0.8 / max(1, len(hues))
-    low, high = 0.0, 1.0  # the axis spans at least report-at-once to the ceiling
-    for i, hue in enumerate(hues):
-        part = frame[frame["curve"] == hue].groupby(x)[
-            ["normalised_score_mean", "normalised_score_ci_low", "normalised_score_ci_high"]].mean()
-        part = part.reindex(order)
-        pos = np.arange(len(order)) + (i - (len(hues) - 1) / 2) * width
-        mean = part["normalised_score_mean"].to_numpy()
-        err = np.vstack([mean - part["normalised_score_ci_low"].to_numpy(),
-                         part["normalised_score_ci_high"].to_numpy() - mean])
-        ax.bar(pos, mean, width, yerr=err, label=hue, capsize=2, color=colours[i])
-        if np.isfinite(mean).any():
-            low, high = min(low, np.nanmin(mean - err[0])), max(high, np.nanmax(mean + err[1]))
-        for p, m in zip(pos, mean, strict=True):
-            if m < floor:
-                ax.text(p, floor, f"{m:.1f}", rotation=90, ha="center", va="bottom", fontsize="x-small")
-    ax.set_xticks(np.arange(len(order)), order)
-    ax.axhline(0.0, color="grey", lw=0.8)
-    ax.axhline(1.0, color="grey", lw=0.8, ls="--")
-    ax.set_ylim(bottom=max(low, floor) - 0.05, top=high + 0.1)
-    ax.set_ylabel("normalised score")
-    ax.set_xlabel(x)
-    _legend_outside(ax)
-    return ax
+class EpisodeTrace(NamedTuple):
+    """One replayed episode, step by step (T actions)."""
+
+    beliefs: np.ndarray  # (T + 1, rows, cols) float64: leak belief after each step (0: at reset)
+    positions: np.ndarray  # (T + 1, 2) int: helicopter cell after each step
+    actions: np.ndarray  # (T,) int: the actions taken
+    leak: tuple[int, int]
+    declared: tuple[int, int] | None
+    outcome: str
+    total: float
 
 
-def episode_picture(image: np.ndarray, title: str, ax: plt.Axes | None = None) -> plt.Axes:
-    """An env's ``rgb_array`` frame: belief heatmap with the helicopter's path."""
-    ax = ax or plt.gca()
-    ax.imshow(image)
-    ax.set_title(title, fontsize="small")
-    ax.set_axis_off()
-    return ax
-
-
-def _replay(env_kwargs: dict, seed: int, actions: str) -> tuple[np.ndarray, str | None]:
-    """The last frame and the outcome of the episode of ``seed`` played by ``actions``.
-
-    The seed and the actions are the whole episode (`leak_env.evaluation.episode_trace`).
-    """
+def replay(env_kwargs: dict, seed: int, actions: Sequence[int]) -> EpisodeTrace:
+    """The episode of ``seed`` played by ``actions`` (the seed and actions are the whole episode)."""
     from leak_env import LeakDetectionEnv
 
-    env = LeakDetectionEnv(**env_kwargs, render_mode="rgb_array")
-    env.reset(seed=seed)
-    info: dict = {}
-    for action in actions.split():
-        _, _, terminated, _, info = env.step(int(action))
+    env = LeakDetectionEnv(**env_kwargs)
+    _, info = env.reset(seed=seed)
+    beliefs, positions, taken, total = [info["leak_belief"].copy()], [info["position"]], [], 0.0
+    for action in actions:
+        _, reward, terminated, _, info = env.step(int(action))
+        beliefs.append(info["leak_belief"].copy())
+        positions.append(info["position"])
+        taken.append(int(action))
+        total += reward
         if terminated:
             break
-    return env.render(), info.get("outcome")
+    return EpisodeTrace(np.array(beliefs), np.array(positions), np.array(taken, int),
+                        tuple(info.get("leak", (-1, -1))), info.get("declared"), info.get("outcome", "running"),
+                        total)
 
 
-def _replayed_frame(trace: pd.Series, max_steps: int) -> tuple[np.ndarray, str]:
-    """The last frame of a trained agent's episode, replayed from an ``episode.csv`` row."""
-    seed = int(trace["episode_seed"])
-    env_kwargs = {"rows": int(trace["rows"]), "cols": int(trace["cols"]), "scenario": str(trace["scenario"]),
-                  "max_steps": max_steps}
-    image, outcome = _replay(env_kwargs, seed, str(trace["actions"]))
-    label = trace["agent"] + (f" {trace['representation']}" if trace["representation"] != "belief_state" else "")
-    return image, (f"{label}, trained {int(trace['learning_steps']):,} env steps\n"
-                   f"{trace['rows']}x{trace['cols']} {trace['scenario']}, test seed {seed}: {outcome}")
+def episode_picture(trace: EpisodeTrace, caption: str = "", step: int | None = None, ax: plt.Axes | None = None,
+                    colorbar: bool = True) -> plt.Axes:
+    """The belief after ``step`` (default: the end) on a [0, 1] scale, with the path so far.
+
+    Start (circle) and current cell (square) of the helicopter's path, each sensing cell with
+    its count of senses, and at the end the leak (red frame) and the declared cell (dashed
+    cyan, inside: both show when they coincide). ``caption`` goes under the axes.
+    """
+    ax = ax or plt.gca()
+    t = len(trace.actions) if step is None else int(step)
+    belief = trace.beliefs[t]
+    rows, cols = belief.shape
+    image = ax.imshow(belief, cmap="viridis", vmin=0.0, vmax=1.0, origin="upper")
+    if colorbar:
+        ax.figure.colorbar(image, ax=ax, fraction=0.046, pad=0.04, label="leak belief")
+    path = trace.positions[: t + 1]
+    ax.plot(path[:, 1], path[:, 0], color="white", lw=1.5, alpha=0.9)
+    ax.plot(*path[0][::-1], marker="o", ms=10, mfc="none", mec="white", mew=2.5, ls="none", label="start",
+            path_effects=[patheffects.withStroke(linewidth=4, foreground="black")])
+    ax.plot(*path[-1][::-1], marker="s", ms=8, mfc="white", mec="black", ls="none", label="helicopter")
+    senses = trace.actions[:t] == 4
+    if senses.any():
+        cells, counts = np.unique(trace.positions[1 : t + 1][senses], axis=0, return_counts=True)
+        ax.plot(cells[:, 1], cells[:, 0] + 0.3, marker="^", ms=6, color="orange", ls="none", label="sensed")
+        for (y, x), n in zip(cells, counts, strict=True):
+            ax.text(x + 0.12, y + 0.33, f"{n}", color="orange", fontsize="x-small", va="center")
+    if t == len(trace.actions) and trace.outcome != "running":
+        ly, lx = trace.leak
+        ax.add_patch(Rectangle((lx - 0.5, ly - 0.5), 1, 1, fill=False, ec="red", lw=3, label="leak"))
+        if trace.declared is not None:
+            dy, dx = trace.declared
+            ax.add_patch(Rectangle((dx - 0.36, dy - 0.36), 0.72, 0.72, fill=False, ec="cyan", lw=2, ls="--",
+                                   label="declared"))
+    ax.set_xticks(range(cols))
+    ax.set_yticks(range(rows))
+    ax.set_xlim(-0.5, cols - 0.5)
+    ax.set_ylim(rows - 0.5, -0.5)
+    ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=5, frameon=False,
+              handlelength=1.2, columnspacing=0.8)
+    if caption:
+        ax.set_title(caption, fontsize="small")
+    return ax
 
 
-def _best_trace(folder: Path, summary: pd.DataFrame) -> pd.Series | None:
-    """The ``episode.csv`` row of the learner with the best mean test return, if any."""
-    path = folder / "episode.csv"
+def episode_caption(trace: EpisodeTrace, who: str, seed: int) -> str:
+    """Agent and budget (``who``), the episode's seed, outcome, return and steps."""
+    return f"{who}\ntest episode {seed}: {trace.outcome}, return {trace.total:.0f}, {len(trace.actions)} steps"
+
+
+def episode_gallery(traces: Sequence[tuple[EpisodeTrace, str]], axes: Sequence[plt.Axes] | None = None):
+    """`episode_picture` of each (trace, caption) side by side; returns the axes."""
+    if axes is None:
+        _, axes = plt.subplots(1, len(traces), figsize=(4.3 * len(traces), 4.8), squeeze=False)
+        axes = axes[0]
+    for (trace, caption), ax in zip(traces, axes, strict=True):
+        episode_picture(trace, caption, ax=ax, colorbar=ax is axes[-1])
+    return axes
+
+
+def animate_episode(trace: EpisodeTrace, path: Path, caption: str = "", fps: int = 4, max_frames: int = 300) -> int:
+    """Write a GIF of the episode, a frame per step (the belief evolving, the helicopter moving).
+
+    Episodes longer than ``max_frames`` steps show evenly spaced steps (first and last kept).
+    Returns the number of frames written.
+    """
+    import imageio.v2 as imageio
+
+    steps = np.unique(np.linspace(0, len(trace.actions), min(len(trace.actions) + 1, max_frames)).round().astype(int))
+    frames = []
+    for t in steps:
+        fig, ax = plt.subplots(figsize=(4.6, 4.8))
+        episode_picture(trace, f"{caption}\nstep {t} of {len(trace.actions)}" if caption else f"step {t}",
+                        step=int(t), ax=ax)
+        fig.tight_layout()
+        fig.canvas.draw()
+        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+        plt.close(fig)
+    imageio.mimsave(path, frames, duration=1000 / fps, loop=0)
+    return len(frames)
+
+
+# --- a study folder --------------------------------------------------------------------------
+
+def _who(trace: pd.Series) -> str:
+    budget = (f"{int(trace['learning_steps']):,} env steps" if "learning_steps" in trace
+              and str(trace["learning_steps"]) not in ("", "nan") else "")
+    return (f"{label(trace['agent'], trace['representation'], trace.get('gamma', 'na'))}, run {int(trace['run_seed'])},"
+            f" trained {budget}; {int(trace['rows'])}x{int(trace['cols'])} {trace['scenario']}")
+
+
+def recorded_episodes(folder: Path, summary: pd.DataFrame, max_steps: int,
+                      best_only: bool = False) -> list[tuple[EpisodeTrace, str, int]]:
+    """The learners' recorded test episodes, replayed, best learner first: (trace, caption, run seed)."""
+    path = Path(folder) / "episode.csv"
     if not path.exists():
-        return None
+        return []
     traces = pd.read_csv(path, keep_default_na=False)
-    best = None
-    for _, trace in traces.iterrows():
-        match = summary[(summary["agent"] == trace["agent"]) & (summary["representation"] == trace["representation"])
-                        & (summary["rows"] == trace["rows"]) & (summary["scenario"] == trace["scenario"])]
-        if match.empty:
-            continue
-        score = float(match["mean_return_mean"].max())
-        if best is None or score > best[0]:
-            best = (score, trace)
-    return None if best is None else best[1]
+    keys = ["agent", "representation", "rows", "cols", "scenario"]
+    score = summary.groupby(keys)["mean_return_mean"].max().rename("score").reset_index()
+    traces = traces.merge(score, on=keys, how="inner").sort_values(["score", "run_seed"], ascending=[False, True],
+                                                                   kind="stable")
+    if best_only and len(traces):
+        traces = traces[(traces[keys] == traces.iloc[0][keys]).all(axis=1)]
+    out = []
+    for _, row in traces.iterrows():
+        kwargs = {"rows": int(row["rows"]), "cols": int(row["cols"]), "scenario": str(row["scenario"]),
+                  "max_steps": max_steps}
+        trace = replay(kwargs, int(row["episode_seed"]), [int(a) for a in str(row["actions"]).split()])
+        out.append((trace, episode_caption(trace, _who(row), int(row["episode_seed"])), int(row["run_seed"])))
+    return out
 
 
-def _episode_frame(rows: int, cols: int, scenario: str, seed: int = 0) -> tuple[np.ndarray, str]:
-    from baselines import make_policy  # a reference policy, where a study has no trained agent's episode
+def reference_episodes(summary: pd.DataFrame, max_steps: int, bank_start: int,
+                       count: int = 12) -> list[tuple[EpisodeTrace, str, int]]:
+    """Seek-and-sense's first ``count`` test episodes of the summary's first setting (run seed = index in the bank)."""
+    from baselines import make_policy
     from baselines.reference_stats import env_params
     from leak_env.evaluation import episode_trace
 
-    env_kwargs = {"rows": rows, "cols": cols, "scenario": scenario, "representation": "belief_state"}
-    policy = make_policy("seek", rows, cols, env_params(env_kwargs))
-    image, outcome = _replay(env_kwargs, seed, episode_trace(policy, env_kwargs, seed)["actions"])
-    return image, f"seek-and-sense, {rows}x{cols} {scenario}, seed {seed}: {outcome}"
+    rows, cols, scenario = int(summary["rows"].iloc[0]), int(summary["cols"].iloc[0]), str(summary["scenario"].iloc[0])
+    kwargs = {"rows": rows, "cols": cols, "scenario": scenario, "representation": "belief_state",
+              "max_steps": max_steps}
+    policy = make_policy("seek", rows, cols, env_params(kwargs))
+    out = []
+    for n in range(count):
+        seed = bank_start + n
+        actions = [int(a) for a in episode_trace(policy, kwargs, seed)["actions"].split()]
+        trace = replay(kwargs, seed, actions)
+        who = f"seek-and-sense (reference policy); {rows}x{cols} {scenario}"
+        out.append((trace, episode_caption(trace, who, seed), n))
+    return out
+
+
+def gallery_choice(episodes: Sequence[tuple[EpisodeTrace, str, int]]) -> list[tuple[EpisodeTrace, str]]:
+    """The first correct, the first wrong and the longest of ``episodes`` (each once, those that exist)."""
+    chosen: list[int] = []
+    for outcome in ("correct", "wrong"):
+        found = [i for i, (t, _, _) in enumerate(episodes) if t.outcome == outcome]
+        if found:
+            chosen.append(found[0])
+    longest = max(range(len(episodes)), key=lambda i: len(episodes[i][0].actions))
+    if longest not in chosen:
+        chosen.append(longest)
+    return [episodes[i][:2] for i in chosen]
+
+
+def _study_numbers(folder: Path) -> tuple[dict, pd.DataFrame]:
+    config = json.loads((folder / "config.json").read_text())
+    return config, pd.read_csv(folder / "summary.csv")
 
 
 def draw_study(folder: Path) -> list[Path]:
-    """Draw every figure of a finished study into ``folder/figures``; return the paths."""
+    """Draw every figure of a finished study into ``folder/figures`` (its old PNGs removed); return the paths."""
+    from studies.summary import per_run_of_folder
+
     folder = Path(folder)
     out_dir = folder / "figures"
     out_dir.mkdir(exist_ok=True)
+    for old in out_dir.glob("*.png"):
+        old.unlink()
+    config, summary = _study_numbers(folder)
     curves = pd.read_csv(folder / "curves.csv")
-    summary = pd.read_csv(folder / "summary.csv")
+    runs = per_run_of_folder(folder)
+    levels = reference_levels(summary, int(config["max_steps"]))
     paths = []
-    sns.set_theme(style="whitegrid")
-    for (rows, cols, scenario), group in curves.groupby(["rows", "cols", "scenario"]):
-        if group["learning_episodes"].fillna(0).max() <= 0:
-            continue
-        fig, ax = plt.subplots(figsize=(9, 4.5))
-        learning_curves(group, ax)
-        ax.set_title(f"{rows}x{cols}, {scenario}")
-        paths.append(_save(fig, out_dir / f"curves_{rows}x{cols}_{scenario}.png"))
-    for by in ("rows", "scenario"):
-        fig, ax = plt.subplots(figsize=(9, 4.5))
-        normalised_scores(summary, by, ax)
-        paths.append(_save(fig, out_dir / f"normalised_by_{'grid' if by == 'rows' else by}.png"))
-    trace = _best_trace(folder, summary)
-    if trace is not None:
-        max_steps = int(json.loads((folder / "config.json").read_text())["max_steps"])
-        image, title = _replayed_frame(trace, max_steps)
-    else:
-        rows, cols = int(summary["rows"].iloc[0]), int(summary["cols"].iloc[0])
-        image, title = _episode_frame(rows, cols, str(summary["scenario"].iloc[0]))
-    fig, ax = plt.subplots(figsize=(4, 4))
-    episode_picture(image, title, ax)
+    learners = curves[curves["gamma"].astype(str) != "na"]
+    if not learners.empty:
+        normalised = with_normalised_score(learners)
+        by_episodes = config.get("budget", "episodes") == "episodes"
+        for name, x, y, frame in (("curves_steps", "learning_steps", "mean_return", learners),
+                                  ("curves_normalised", "learning_steps", "normalised_score", normalised),
+                                  ("curves_episodes", "learning_episodes", "mean_return", learners)):
+            if name == "curves_episodes" and not by_episodes:
+                continue
+            axes = curve_grid(frame, levels, x, y)
+            axes[0, 0].figure.suptitle(f"{folder.name}: test return over learning" if y == "mean_return" else
+                                       f"{folder.name}: normalised test score over learning", x=0.02, ha="left")
+            paths.append(_save(axes[0, 0].figure, out_dir / f"{name}.png"))
+    paths += _draw_aggregates(out_dir, pd.read_csv(folder / "aggregate.csv", keep_default_na=False,
+                                                   na_values=[""]), runs, folder.name)
+    max_steps, bank = int(config["max_steps"]), int(config.get("test_bank_start", 1_000_000))
+    learned = recorded_episodes(folder, summary, max_steps)
+    references = reference_episodes(summary, max_steps, bank)
+    fig, ax = plt.subplots(figsize=(5.2, 5.4))
+    episode_picture(*(learned or references)[0][:2], ax=ax)
     paths.append(_save(fig, out_dir / "episode.png"))
+    # The learners' episodes first; seek-and-sense's show a correct or wrong report none made.
+    choice = gallery_choice(learned) if learned else []
+    outcomes = {trace.outcome for trace, _ in choice}
+    for outcome in ("correct", "wrong"):
+        found = [r[:2] for r in references if r[0].outcome == outcome]
+        if outcome not in outcomes and found:
+            choice.append(found[0])
+    axes = episode_gallery(choice)
+    paths.append(_save(axes[0].figure, out_dir / "gallery.png"))
+    return paths
+
+
+def with_normalised_score(curves: pd.DataFrame) -> pd.DataFrame:
+    """``curves`` with each test block's ``normalised_score`` (of its mean return)."""
+    from studies.summary import ceiling_return, report_at_once_return
+
+    score = [float(stats.normalised_score(r.mean_return, report_at_once_return(r.rows, r.cols),
+                                          ceiling_return(r.rows, r.cols))) for r in curves.itertuples()]
+    return curves.assign(normalised_score=score)
+
+
+def _draw_aggregates(out_dir: Path, aggregate: pd.DataFrame, runs: pd.DataFrame, name: str) -> list[Path]:
+    aggregate = aggregate.assign(other=aggregate["other"].fillna(""))
+    tasks = int(aggregate["tasks"].iloc[0]) if len(aggregate) else 0
+    axes = interval_estimates(aggregate)
+    axes[0].figure.suptitle(f"{name}: normalised scores over {tasks} setting(s), 95% stratified-bootstrap intervals",
+                            x=0.02, ha="left")
+    paths = [_save(axes[0].figure, out_dir / "aggregate.png")]
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    performance_profiles(runs, ax)
+    ax.set_title(f"{name}: performance profiles over {tasks} setting(s)", fontsize="medium")
+    paths.append(_save(fig, out_dir / "profiles.png"))
+    pairs = aggregate[aggregate["metric"] == "p_improvement"]
+    if len(pairs):
+        n = pairs["agent"].nunique()
+        fig, ax = plt.subplots(figsize=(6.5, 0.35 * n + 1.6))
+        improvement_probabilities(aggregate, ax)
+        ax.set_title(f"{name}: probability of improvement, 95% intervals", fontsize="medium")
+        paths.append(_save(fig, out_dir / "improvement.png"))
     return paths
 
 
 def draw_combined(folder: Path) -> list[Path]:
-    """The normalised-score figures of a `studies.summary.combine` folder, by grid and by scenario."""
+    """The aggregate figures of a `studies.summary.combine` folder (every setting of every part)."""
+    from studies.summary import COMBINED_RUNS
+
     folder = Path(folder)
     out_dir = folder / "figures"
     out_dir.mkdir(exist_ok=True)
-    summary = pd.read_csv(folder / "summary.csv").assign(representation="")  # one per part
-    sns.set_theme(style="whitegrid")
-    paths = []
-    for by in ("rows", "scenario"):
-        fig, ax = plt.subplots(figsize=(10, 5))
-        normalised_scores(summary, by, ax)
-        paths.append(_save(fig, out_dir / f"normalised_by_{'grid' if by == 'rows' else by}.png"))
-    return paths
+    for old in out_dir.glob("*.png"):
+        old.unlink()
+    aggregate = pd.read_csv(folder / "aggregate.csv", keep_default_na=False, na_values=[""])
+    return _draw_aggregates(out_dir, aggregate, pd.read_csv(folder / COMBINED_RUNS), folder.name)
+
+
+def animate_study(folder: Path, seed: int, out: Path | None = None, fps: int = 4) -> tuple[Path, int]:
+    """The GIF of run ``seed``'s recorded episode of the study's best learner; (path, frames)."""
+    folder = Path(folder)
+    config, summary = _study_numbers(folder)
+    max_steps = int(config["max_steps"])
+    episodes = (recorded_episodes(folder, summary, max_steps, best_only=True)
+                or reference_episodes(summary, max_steps, int(config.get("test_bank_start", 1_000_000))))
+    found = [e for e in episodes if e[2] == seed]
+    if not found:
+        raise ValueError(f"{folder} has no recorded episode of run seed {seed}; choose one of "
+                         f"{', '.join(str(e[2]) for e in episodes)}")
+    trace, caption, _ = found[0]
+    path = Path(out) if out else folder / "figures" / f"episode_seed{seed}.gif"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path, animate_episode(trace, path, caption, fps)
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path

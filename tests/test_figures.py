@@ -1,0 +1,166 @@
+"""studies.figures: every figure function drawn headless from small synthetic frames."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+
+from studies import figures  # noqa: E402
+
+
+def _curves(runs: int = 5, agents=("linear_q", "dqn")) -> pd.DataFrame:
+    """Runs tested at different env steps (as SB3 runs are), on one setting."""
+    rng = np.random.default_rng(0)
+    out = []
+    for agent in agents:
+        for seed in range(runs):
+            steps = np.sort(rng.choice(np.arange(1_000, 9_000, 500), 3, replace=False)).tolist() + [10_000]
+            for block, x in enumerate([0, *steps]):
+                out.append(dict(agent=agent, representation="ego_0", gamma=1.0, rows=3, cols=3, scenario="corr_corr",
+                                run_seed=seed, block=block, learning_steps=x, learning_episodes=x // 20,
+                                mean_return=-900 + 0.03 * x + rng.normal(0, 20)))
+    return pd.DataFrame(out)
+
+
+LEVELS = pd.DataFrame([
+    dict(rows=3, cols=3, scenario="corr_corr", label="seek", kind="reference", mean_return=-620.0),
+    dict(rows=3, cols=3, scenario="corr_corr", label="report at once", kind="report_at_once", mean_return=-889.0),
+    dict(rows=3, cols=3, scenario="corr_corr", label="ceiling", kind="ceiling", mean_return=-571.0),
+    dict(rows=3, cols=3, scenario="corr_corr", label="abort", kind="abort", mean_return=-3000.0),
+])
+
+
+def test_curves_have_aligned_x_and_a_band_at_every_x():
+    curves = _curves()
+    aligned = figures.aligned_curves(curves)
+    for _, curve in aligned.groupby("agent"):
+        # Every x is one where all five runs are defined (the union of their test points).
+        assert curve["learning_steps"].is_monotonic_increasing and curve["learning_steps"].iloc[-1] == 10_000
+        assert len(curve) > 4 and curve[["ci_low", "ci_high"]].notna().all().all()
+        assert (curve["ci_low"] <= curve["mean"]).all() and (curve["mean"] <= curve["ci_high"]).all()
+    # At x = 0 and 10,000 every run was tested: the mean is the plain mean of the runs there.
+    at_end = curves[(curves.agent == "dqn") & (curves.learning_steps == 10_000)]["mean_return"].mean()
+    assert aligned[(aligned.agent == "dqn")]["mean"].iloc[-1] == pytest.approx(at_end)
+    fig, ax = plt.subplots()
+    assert figures.learning_curves(curves, LEVELS, ax=ax) is ax
+    assert ax.get_xlabel() == "learning env steps"
+    assert len(ax.collections) == 2  # one band per agent
+    labels = ax.get_legend_handles_labels()[1]
+    assert "seek (reference)" in labels and any(t.get_text().startswith("abort") for t in ax.texts)
+    plt.close(fig)
+
+
+def test_fewer_than_five_runs_draw_runs_not_a_band():
+    curves = _curves(runs=2, agents=("ppo",))
+    assert figures.aligned_curves(curves)["ci_low"].isna().all()
+    fig, ax = plt.subplots()
+    figures.learning_curves(curves, ax=ax)
+    assert len(ax.collections) == 0 and len(ax.lines) == 1 + 2  # the mean and each run
+    assert "2 runs" in ax.get_legend_handles_labels()[1][0]
+    plt.close(fig)
+
+
+def test_curve_grid_has_a_facet_per_grid_and_scenario():
+    curves = pd.concat([_curves(), _curves().assign(scenario="wrong_corr"), _curves().assign(rows=5, cols=5)])
+    axes = figures.curve_grid(curves, LEVELS)
+    assert axes.shape == (2, 2)
+    assert [a.get_title() for a in axes[0]] == ["3x3, corr_corr", "3x3, wrong_corr"]
+    assert not axes[1, 1].axison  # no 5x5 wrong_corr rows
+    plt.close(axes[0, 0].figure)
+
+
+def test_one_colour_per_agent_in_every_figure():
+    curves = _curves()
+    fig, ax = plt.subplots()
+    figures.learning_curves(curves, ax=ax)
+    by_label = {line.get_label(): line.get_color() for line in ax.lines}
+    assert by_label["dqn ego_0, γ=1"] == figures.style("dqn", "ego_0", 1.0)["color"]
+    runs = curves[curves.block == 4].assign(normalised_score=lambda f: (f.mean_return + 889) / 318)
+    fig2, ax2 = plt.subplots()
+    figures.performance_profiles(runs, ax2)
+    assert {line.get_label(): line.get_color() for line in ax2.lines if not line.get_label().startswith("_")} \
+        == by_label
+    # The base hue is the agent's, whatever figure; representations shade it, gamma < 1 dashes.
+    assert figures.style("infotaxis")["color"] == figures.agent_colour("infotaxis")
+    assert figures.style("linear_q", "ego_1")["color"] != figures.style("linear_q", "ego_2")["color"]
+    assert figures.style("linear_q", "ego_1", 0.99)["linestyle"] == "--"
+    assert len(set(figures.AGENT_COLOURS.values())) == len(figures.AGENT_COLOURS)
+    plt.close(fig)
+    plt.close(fig2)
+
+
+def _aggregate(runs_a: int = 6, runs_b: int = 2) -> pd.DataFrame:
+    rows = []
+    for agent, runs, shift in (("linear_q/ego_0/1", runs_a, 0.5), ("seek/belief_state/na", 6, 0.7),
+                               ("dqn/ego_0/1", runs_b, 0.2)):
+        over = "runs" if runs >= 5 else "runs < 5"
+        for metric in ("median", "iqm", "mean", "optimality_gap"):
+            est = shift if metric != "optimality_gap" else 1 - shift
+            low, high = (est - 0.1, est + 0.1) if runs >= 5 else (np.nan, np.nan)
+            rows.append(dict(agent=agent, metric=metric, other="", tasks=3, runs=runs, ci_over=over, estimate=est,
+                             ci_low=low, ci_high=high))
+    for a, b, p in (("linear_q/ego_0/1", "seek/belief_state/na", 0.3), ("linear_q/ego_0/1", "dqn/ego_0/1", 0.8)):
+        rows.append(dict(agent=a, metric="p_improvement", other=b, tasks=3, runs=2, ci_over="runs < 5", estimate=p,
+                         ci_low=np.nan, ci_high=np.nan))
+    return pd.DataFrame(rows)
+
+
+def test_interval_estimates_and_probability_of_improvement():
+    axes = figures.interval_estimates(_aggregate())
+    assert [a.get_title() for a in axes] == ["Median", "IQM", "Mean", "Optimality gap"]
+    ticks = [t.get_text() for t in axes[0].get_yticklabels()]
+    assert ticks == ["dqn ego_0, γ=1 (runs < 5)", "linear_q ego_0, γ=1", "seek"]  # by IQM, best on top
+    assert len(axes[1].patches) == 2  # interval bars for the agents with >= 5 runs only
+    plt.close(axes[0].figure)
+    fig, ax = plt.subplots()
+    figures.improvement_probabilities(_aggregate(), ax)
+    assert ax.get_xlabel() == "P(linear_q ego_0, γ=1 > Y)"
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["dqn ego_0, γ=1", "seek"]
+    plt.close(fig)
+
+
+def _trace():
+    # A 3x3 corr_corr episode: east, sense twice, report the cell it is in.
+    return figures.replay({"rows": 3, "cols": 3, "scenario": "corr_corr"}, 1_000_000, [2, 4, 4, 5])
+
+
+def test_episode_picture_shows_absolute_belief_path_senses_leak_and_declared():
+    trace = _trace()
+    assert len(trace.actions) == 4 and trace.beliefs.shape == (5, 3, 3) and trace.outcome in ("correct", "wrong")
+    fig, ax = plt.subplots()
+    figures.episode_picture(trace, "caption", ax=ax)
+    image = ax.images[0]
+    assert image.get_clim() == (0.0, 1.0)  # absolute scale, not the belief's own maximum
+    assert len(fig.axes) == 2 and fig.axes[1].get_ylabel() == "leak belief"  # the colorbar
+    labels = ax.get_legend_handles_labels()[1]
+    assert {"start", "helicopter", "sensed", "leak", "declared"} <= set(labels)
+    assert "2" in [t.get_text() for t in ax.texts]  # two senses in one cell
+    # The declared frame sits inside the leak's: both show when the report is correct.
+    leak, declared = (p for p in ax.patches if p.get_label() in ("leak", "declared"))
+    assert declared.get_width() < leak.get_width()
+    plt.close(fig)
+    axes = figures.episode_gallery([(trace, "a"), (trace, "b")])
+    assert len(axes) == 2 and [a.get_title() for a in axes] == ["a", "b"]
+    plt.close(axes[0].figure)
+
+
+def test_animation_has_a_frame_per_step(tmp_path):
+    imageio = pytest.importorskip("imageio.v2")
+    trace = _trace()
+    path = tmp_path / "episode.gif"
+    assert figures.animate_episode(trace, path, "caption") == len(trace.actions) + 1
+    assert len(imageio.mimread(path)) == len(trace.actions) + 1
+    assert figures.animate_episode(trace, tmp_path / "short.gif", max_frames=3) == 3
+
+
+def test_gallery_choice_takes_correct_wrong_and_longest():
+    trace = _trace()
+    wrong = trace._replace(outcome="wrong")
+    longest = trace._replace(outcome="abort", actions=np.zeros(9, int))
+    chosen = figures.gallery_choice([(trace._replace(outcome="correct"), "c", 0), (wrong, "w", 1),
+                                     (longest, "l", 2)])
+    assert [c for _, c in chosen] == ["c", "w", "l"]
