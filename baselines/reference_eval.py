@@ -12,10 +12,20 @@ paired bootstrap interval of the best policy's lead over the next. ``tune`` grid
 policy's parameters on the tuning bank (seeds ``TUNING_BANK_START + i``, disjoint from the
 test bank and from `thesis_agents`' bank at ``10**6``) and prints the table.
 
-Tuning record (``tune --bank 500 --max-steps 1000``, corr_corr, mean return on the tuning bank;
-the defaults of the config dataclasses are these choices):
+Tuning record (``tune --bank 1000 --max-steps 1000 --shapes 3x3 5x5``, corr_corr, 3x3 and 5x5
+tuned jointly, mean return on the tuning bank 3x3 / 5x5; the defaults of the config dataclasses
+in `baselines.reference` and `baselines.reference_infotaxis` are these choices)::
 
-TUNING_RECORD_PLACEHOLDER
+    wait       senses=10                  -683.0 / -829.0   (senses=20: -674.0 / -839.0, a tie)
+    seek       threshold=0.6 patience=6   -619.8 / -780.7   (thresholds 0.4-1.0 within a point;
+                                                             patience 8 and 4: mean -702.5 and
+                                                             -704.7 against -700.2, ties)
+    centre     threshold=0.4 budget=12    -657.1 / -838.0   (budget=8: -663.5 / -833.0)
+    infotaxis  horizon=3 step_cost=env    -624.3 / -762.0   (horizon 4: -623.4 / -761.2, a tie at
+               (1/1000)                                      14 belief evaluations per cell instead
+                                                             of 9; horizon 1: -655.1 / -796.5;
+                                                             cost 1/2000: -613.3 / -773.8, tied;
+                                                             1/4000 worse)
 """
 
 from __future__ import annotations
@@ -31,6 +41,7 @@ import numpy as np
 
 from baselines.ceiling import ceiling_return, exact_information_ceiling, information_ceiling
 from baselines.reference_stats import POLICY_NAMES, env_params, make_policy, paired_difference, summarise
+from leak_env.cli_help import HelpFormatter
 from leak_env.evaluation import TEST_BANK_START, TUNING_BANK_START, evaluate_many
 
 TUNING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
@@ -40,6 +51,10 @@ TUNING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
     "infotaxis": {"horizon": (1, 2, 3, 4), "step_cost": (1e-3, 5e-4, 2.5e-4)},
 }
 """The grid searched by ``tune`` for each tunable policy."""
+
+
+_COMMANDS = {"measure": "play every policy on the test bank", "tune": "grid-search policy parameters",
+             "ceiling": "the information ceiling"}
 
 
 def env_kwargs_of(rows: int, cols: int, scenario: str = "corr_corr", max_steps: int = 1000) -> dict[str, Any]:
@@ -184,22 +199,23 @@ def _cmd_ceiling(args: argparse.Namespace) -> None:
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     """The command line."""
     parser = argparse.ArgumentParser(prog="python -m baselines.reference_eval", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+                                     formatter_class=HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     for name in ("measure", "tune", "ceiling"):
-        p = sub.add_parser(name)
-        p.add_argument("--rows", type=int, default=3)
-        p.add_argument("--cols", type=int, default=3)
-        p.add_argument("--scenario", default="corr_corr")
+        p = sub.add_parser(name, formatter_class=HelpFormatter, help=_COMMANDS[name])
+        p.add_argument("--rows", type=int, default=3, help="grid rows")
+        p.add_argument("--cols", type=int, default=3, help="grid columns")
+        p.add_argument("--scenario", default="corr_corr", help="sensor model")
         p.add_argument("--samples", type=int, default=200_000, help="Monte Carlo worlds of the ceiling")
         if name == "ceiling":
-            p.add_argument("--seed", type=int, default=0)
+            p.add_argument("--seed", type=int, default=0, help="seed of the Monte Carlo worlds")
             continue
-        p.add_argument("--max-steps", type=int, default=1000)
+        p.add_argument("--max-steps", type=int, default=1000, help="abort budget of an episode")
         p.add_argument("--bank", type=int, default=500, help="episodes")
-        p.add_argument("--policies", nargs="+", choices=POLICY_NAMES, default=list(POLICY_NAMES))
+        p.add_argument("--policies", nargs="+", choices=POLICY_NAMES, default=list(POLICY_NAMES),
+                       help="policies to play")
         if name == "measure":
-            p.add_argument("--bank-start", type=int, default=TEST_BANK_START)
+            p.add_argument("--bank-start", type=int, default=TEST_BANK_START, help="seed of the bank's first episode")
         else:
             p.add_argument("--shapes", nargs="+", default=["3x3", "5x5"], help="grids tuned jointly, RxC")
             p.add_argument("--top", type=int, default=10, help="grid points printed, best first")

@@ -46,9 +46,12 @@ def ppo_rate(config: PPOConfig, env_kwargs: dict, vec_env: str, timesteps: int) 
 
 def main() -> None:
     """Print the benchmark figures."""
-    parser = argparse.ArgumentParser(description=__doc__)
+    from leak_env.cli_help import HelpFormatter
+
+    parser = argparse.ArgumentParser(prog="python -m baselines.sb3_benchmark", description=__doc__,
+                                     formatter_class=HelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
-    parser.add_argument("--representation", default="prob")
+    parser.add_argument("--representation", default="prob", help="observation of the envs stepped")
     args = parser.parse_args()
     single_thread()
     rep = args.representation

@@ -47,12 +47,15 @@ def vector_env_rate(rows: int, cols: int, batch: int, steps: int, representation
     return done / (time.perf_counter() - start), done / (time.process_time() - cpu)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     """Print the benchmark figures."""
-    parser = argparse.ArgumentParser(description=__doc__)
+    from leak_env.cli_help import HelpFormatter
+
+    parser = argparse.ArgumentParser(prog="python -m leak_env.benchmark", description=__doc__,
+                                     formatter_class=HelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
-    parser.add_argument("--representation", default="ego_2")
-    args = parser.parse_args()
+    parser.add_argument("--representation", default="ego_2", help="observation of the envs stepped")
+    args = parser.parse_args(argv)
     single_steps = 2_000 if args.quick else 20_000
     vec_steps = 20 if args.quick else 200
     rep = args.representation

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import argparse
+from collections.abc import Sequence
+
 import gymnasium as gym
 
 import leak_env  # noqa: F401  (registers LeakDetection-v0)
@@ -27,6 +30,19 @@ def show_episode(seed: int = 0) -> None:
     print(f"outcome {info['outcome']}: declared {info['declared']}, leak {info['leak']}, return {total:.0f}\n")
 
 
+def main(argv: Sequence[str] | None = None) -> None:
+    """Parse the command line, show the episode, then (unless ``--no-benchmark``) time the env."""
+    from leak_env.cli_help import HelpFormatter
+
+    parser = argparse.ArgumentParser(prog="python -m leak_env.demo", description=__doc__, formatter_class=HelpFormatter)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episode shown")
+    parser.add_argument("--quick", action="store_true", help="the benchmark's short form")
+    parser.add_argument("--no-benchmark", action="store_true", help="show the episode only")
+    args = parser.parse_args(argv)
+    show_episode(args.seed)
+    if not args.no_benchmark:
+        benchmark.main(["--quick"] if args.quick else [])
+
+
 if __name__ == "__main__":
-    show_episode()
-    benchmark.main()
+    main()

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-_SHADES = " .:-=+*#%@"
+_SHADES = " .:-=+o#%@"  # belief 0 .. the belief's maximum; no letter the marks use
+MARKS = {"H": "helicopter", "L": "leak", "D": "declared", "C": "declared = leak (correct report)"}
 _CELL = 32
 # Anchors of a perceptually ordered colour map (viridis), interpolated linearly.
 _VIRIDIS = np.array(
@@ -20,8 +21,9 @@ def render_ansi(
 ) -> str:
     """Text grid of the belief, the helicopter and, at the end, the leak and declared cell.
 
-    ``H`` helicopter, ``L`` leak, ``D`` declared cell, else a shade from `` `` (belief 0) to
-    ``@`` (the belief's maximum).
+    ``H`` helicopter, ``L`` leak, ``D`` declared cell, ``C`` declared cell that is the leak,
+    else a shade from `` `` (belief 0) to ``@`` (the belief's maximum, printed in the legend
+    under the grid with every mark's meaning).
     """
     top = belief.max()
     lines = []
@@ -33,11 +35,12 @@ def render_ansi(
             if leak is not None and (y, x) == tuple(leak):
                 mark = "L"
             if declared is not None and (y, x) == tuple(declared):
-                mark = "D" if mark != "L" else "*"
+                mark = "D" if mark != "L" else "C"
             row.append(mark)
         lines.append("|" + " ".join(row) + "|")
     border = "+" + "-" * (2 * belief.shape[1] - 1) + "+"
-    legend = f"max belief {top:.3f}; H helicopter, L leak, D declared, * declared = leak"
+    legend = (f"shades '{_SHADES}' = leak belief 0 .. {top:.3f} (its maximum); "
+              + ", ".join(f"{k} {v}" for k, v in MARKS.items()))
     return "\n".join([border, *lines, border, legend]) + "\n"
 
 

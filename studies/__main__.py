@@ -1,7 +1,9 @@
 """Command line: ``python -m studies run <preset> [--set field=value ...]``.
 
 ``python -m studies list`` lists the presets; ``python -m studies figures <folder>`` redraws
-the figures of a finished study from its CSVs.
+the figures of a finished study from its CSVs; ``python -m studies summarise <folder>`` rewrites
+its summaries (from ``tests.csv``, or from ``curves.csv`` where that is not committed);
+``python -m studies animate <folder> --seed N`` writes a GIF of run N's recorded episode.
 """
 
 from __future__ import annotations
@@ -12,9 +14,6 @@ import sys
 import time
 from pathlib import Path
 from typing import Any, NoReturn
-
-from studies.harness import BACKENDS, run_studies
-from studies.presets import COMBINED, PRESETS, preset
 
 
 def _override(text: str) -> tuple[str, object]:
@@ -45,36 +44,81 @@ def _refuse(message: str) -> NoReturn:
 
 def main(argv: list[str] | None = None) -> int:
     """Parse the command line and run it."""
-    parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["list"]:  # answered without importing the model (numba and SciPy take seconds)
+        from studies.catalogue import lines
+
+        print("\n".join(lines()))
+        return 0
+    from leak_env.cli_help import HelpFormatter as _HelpFormatter
+    from studies.harness import BACKENDS, run_studies
+    from studies.presets import COMBINED, PRESETS, preset
+
+    parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__, formatter_class=_HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="run (or resume) a preset or a study file")
+    run = sub.add_parser("run", help="run (or resume) a preset or a study file", formatter_class=_HelpFormatter)
     run.add_argument("preset", metavar="PRESET_OR_FILE",
                      help=f"a preset ({', '.join(PRESETS)}) or a .toml / .json study file")
     run.add_argument("--set", dest="overrides", type=_override, action="append", default=[],
                      metavar="FIELD=VALUE", help="override a config field (JSON value), e.g. seeds=[0,1]")
     run.add_argument("--name", help="study folder name (one-part presets only)")
     run.add_argument("--root", default="results", help="results folder")
-    run.add_argument("--backend", default="local", choices=BACKENDS)
-    run.add_argument("--workers", type=int, default=None, help="local processes (default: cores)")
+    run.add_argument("--backend", default="local", choices=BACKENDS, help="where the jobs run")
+    run.add_argument("--workers", type=int, default=None, help="local processes (None: one per core)")
     run.add_argument("--address", default=None, help="Ray cluster address (with --backend ray)")
     run.add_argument("--no-figures", action="store_true", help="skip drawing figures")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--allow-mixed", action="store_true",
                      help="resume even if finished runs came from other code (meta.json lists each run's)")
-    sub.add_parser("list", help="list the presets")
-    fig = sub.add_parser("figures", help="draw the figures of a finished study folder")
+    sub.add_parser("list", help="list the presets: purpose, budget, expected wall time")
+    fig = sub.add_parser("figures", help="draw the figures of a finished study folder", formatter_class=_HelpFormatter)
     fig.add_argument("folder")
+    summ = sub.add_parser("summarise", formatter_class=_HelpFormatter,
+                          help="rewrite summary.csv, paired.csv, aggregate.csv of study folders")
+    summ.add_argument("folders", nargs="+", help="study folders; a combined preset's folder (e.g. results/compare) "
+                      "is combined from its parts beside it")
+    anim = sub.add_parser("animate", help="GIF of one recorded test episode of a study's best learner",
+                          formatter_class=_HelpFormatter)
+    anim.add_argument("folder")
+    anim.add_argument("--seed", type=int, default=0, help="run seed of the recorded episode (a folder without "
+                      "episode.csv: index of seek-and-sense's test-bank episode)")
+    anim.add_argument("--out", default=None, help="GIF path (default: <folder>/figures/episode_seed<N>.gif)")
+    anim.add_argument("--fps", type=int, default=4, help="frames (steps) per second")
     args = parser.parse_args(argv)
 
     if args.command == "list":
-        for name, parts in PRESETS.items():
-            print(f"{name}: {', '.join(p.name for p in parts)}")
+        from studies.catalogue import lines
+
+        print("\n".join(lines()))
         return 0
     if args.command == "figures":
-        from studies.figures import draw_study
+        from studies.figures import draw_combined, draw_study
 
-        for path in draw_study(Path(args.folder)):
+        folder = Path(args.folder)
+        for path in (draw_combined(folder) if folder.name in COMBINED else draw_study(folder)):
             print(path)
+        return 0
+    if args.command == "summarise":
+        from studies.summary import combine, resummarise, summarise
+
+        for folder in map(Path, args.folders):
+            if folder.name in COMBINED:
+                combine([folder.parent / p.name for p in preset(folder.name)], folder)
+            elif (folder / "tests.csv").exists():
+                summarise(folder)
+            else:
+                print(f"{folder}: no tests.csv; summary.csv and aggregate.csv from curves.csv, paired.csv kept",
+                      file=sys.stderr)
+                resummarise(folder)
+        return 0
+    if args.command == "animate":
+        from studies.figures import animate_study
+
+        try:
+            path, frames = animate_study(Path(args.folder), args.seed, args.out, args.fps)
+        except ValueError as err:
+            parser.error(str(err))
+        print(f"{path} ({frames} frames)")
         return 0
     from studies.harness import StudyRefused
 

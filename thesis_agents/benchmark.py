@@ -55,7 +55,10 @@ def full_run(lanes: int) -> tuple[float, float, int]:
 
 def main() -> None:
     """Print the benchmark figures."""
-    parser = argparse.ArgumentParser(description=__doc__)
+    from leak_env.cli_help import HelpFormatter
+
+    parser = argparse.ArgumentParser(prog="python -m thesis_agents.benchmark", description=__doc__,
+                                     formatter_class=HelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer episodes (a smoke run)")
     parser.add_argument("--full", action="store_true", help="also time the full 5x5 ego_2 runs")
     args = parser.parse_args()

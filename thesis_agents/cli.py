@@ -23,6 +23,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from leak_env.cli_help import HelpFormatter
 from leak_env.evaluation import bootstrap_ci
 from thesis_agents.config import AgentConfig, Protocol
 from thesis_agents.runner import run_lanes
@@ -50,11 +51,11 @@ def report_at_once(rows: int, cols: int, wrong: float = -1000.0, correct: float 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     """The command line (defaults: thesis Sets A/B with 10 runs)."""
     parser = argparse.ArgumentParser(prog="python -m thesis_agents", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+                                     formatter_class=HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("run", help="run thesis learners and print a summary")
-    p.add_argument("--rows", type=int, default=3)
-    p.add_argument("--cols", type=int, default=3)
+    p = sub.add_parser("run", help="run thesis learners and print a summary", formatter_class=HelpFormatter)
+    p.add_argument("--rows", type=int, default=3, help="grid rows")
+    p.add_argument("--cols", type=int, default=3, help="grid columns")
     p.add_argument("--representation", default="ego_0", help="ego_<v>, ego_full, prob, entropy or bins_<k>")
     p.add_argument("--scenario", default="corr_corr", help="the DPN sensor model (SPEC.md section 3)")
     p.add_argument("--max-steps", type=int, default=1000, help="abort budget (Set C: 2500)")
@@ -62,12 +63,12 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="default: tabular for bins_<k>, linear otherwise")
     p.add_argument("--runs", type=int, default=10, help="independent runs, batched in lanes")
     p.add_argument("--first-seed", type=int, default=0, help="run seeds are first-seed .. first-seed+runs-1")
-    p.add_argument("--learning-episodes", type=int, default=50_000)
+    p.add_argument("--learning-episodes", type=int, default=50_000, help="learning episodes per run")
     p.add_argument("--block", type=int, default=5_000, help="learning episodes between test blocks")
-    p.add_argument("--test-episodes", type=int, default=100)
-    p.add_argument("--epsilon", type=float, default=0.05)
-    p.add_argument("--gamma", type=float, default=0.99)
-    p.add_argument("--alpha", type=float, default=0.01)
+    p.add_argument("--test-episodes", type=int, default=100, help="greedy test episodes per block")
+    p.add_argument("--epsilon", type=float, default=0.05, help="exploration rate")
+    p.add_argument("--gamma", type=float, default=0.99, help="discount factor")
+    p.add_argument("--alpha", type=float, default=0.01, help="learning rate")
     p.add_argument("--threads", type=int, default=1,
                    help="numba threads while learning (see thesis_agents.run_lanes)")
     p.add_argument("--out", default=None, help="write every row to this CSV file")

@@ -1,0 +1,73 @@
+"""What ``python -m studies list`` prints: each preset's purpose, budget and expected wall time.
+
+Kept apart from `studies.presets`, whose configs import the model (numba, SciPy: seconds), so
+that listing answers at once. ``tests/test_catalogue.py`` checks that every preset is here and
+that each budget line is the one `budget_line` computes from the preset's configs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+
+class Entry(NamedTuple):
+    """One preset's line."""
+
+    description: str
+    budget: str
+    wall: str
+    """Expected wall time on a 2-core machine."""
+
+
+CATALOGUE: dict[str, Entry] = {
+    "smoke": Entry("tiny end-to-end check of every stage (CI)",
+                   "2 seeds, 200 learning episodes", "about 20 s"),
+    "quick": Entry("a first look: thesis linear Q and DQN/PPO beside the reference policies on 3x3, 5x5",
+                   "2-3 seeds, 3,000 learning episodes / 30,000 env steps", "about 1.5 min"),
+    "thesis_a1": Entry("thesis Set A 7.1: tabular Q on discretised beliefs, 2x2 and 3x3",
+                       "10 seeds, 50,000 learning episodes", "about 4 min"),
+    "thesis_a2": Entry("thesis Set A 7.2: continuous representations with linear Q, 2x2 and 3x3",
+                       "10 seeds, 50,000 learning episodes", "about 6 min"),
+    "thesis_b": Entry("thesis Set B: egocentric views and the six sensor models on 5x5",
+                      "10 seeds, 50,000 learning episodes", "about 23 min"),
+    "thesis_c": Entry("thesis Set C: egocentric views on 10x10",
+                      "10 seeds, 100,000 learning episodes", "about 26 min"),
+    "thesis": Entry("all of the thesis's Sets A-C (the parts above) in one pool",
+                    "10 seeds, 50,000-100,000 learning episodes", "about 58 min"),
+    "thesis_step_a1": Entry("thesis Set A 7.1 under reading B (latents drawn every step)",
+                            "10 seeds, 50,000 learning episodes", "about 4 min (estimate: reading A's time)"),
+    "thesis_step_a2": Entry("thesis Set A 7.2 under reading B (latents drawn every step)",
+                            "10 seeds, 50,000 learning episodes", "about 6 min (estimate: reading A's time)"),
+    "thesis_step_b": Entry("thesis Set B under reading B (latents drawn every step)",
+                           "10 seeds, 50,000 learning episodes", "about 23 min (estimate: reading A's time)"),
+    "thesis_step_c": Entry("thesis Set C under reading B (latents drawn every step)",
+                           "10 seeds, 100,000 learning episodes", "about 26 min (estimate: reading A's time)"),
+    "thesis_step": Entry("all of Sets A-C under reading B of Mother Nature (latents drawn every step)",
+                         "10 seeds, 50,000-100,000 learning episodes", "about 1 h (estimate: reading A's time)"),
+    "compare": Entry("thesis linear Q vs DQN, QR-DQN, PPO, recurrent PPO at an equal env-step budget",
+                     "5 seeds, 200,000 env steps", "about 4 h (39 min measured at 30,000 steps)"),
+}
+"""Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
+
+
+def budget_line(parts: Sequence) -> str:
+    """``"<seeds> seeds, <budget>"`` of a preset's `studies.config.StudyConfig` parts."""
+    seeds = sorted({len(p.seeds) for p in parts})
+    thesis, sb3 = ("linear_q", "tabular_q"), ("dqn", "ppo", "qrdqn", "recurrent_ppo")
+    episodes = sorted({p.learning_episodes for p in parts
+                       if p.budget == "episodes" and any(a in p.agents for a in thesis)})
+    steps = sorted({p.timesteps for p in parts if p.budget == "steps" or any(a in p.agents for a in sb3)})
+    budget = []
+    if episodes:
+        budget.append(f"{episodes[0]:,}" + (f"-{episodes[-1]:,}" if len(episodes) > 1 else "") + " learning episodes")
+    if steps:
+        budget.append(f"{steps[0]:,}" + (f"-{steps[-1]:,}" if len(steps) > 1 else "") + " env steps")
+    count = f"{seeds[0]}" + (f"-{seeds[-1]}" if len(seeds) > 1 else "")
+    return f"{count} seeds, {' / '.join(budget)}"
+
+
+def lines() -> list[str]:
+    """The listing, one preset a line."""
+    width = max(map(len, CATALOGUE))
+    return [f"{name:<{width}}  {e.description}; {e.budget}; {e.wall} on 2 cores" for name, e in CATALOGUE.items()]

@@ -1,0 +1,62 @@
+"""Command lines: `studies list` answers at once and agrees with the presets; every --help shows defaults."""
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from leak_env.render import MARKS, render_ansi
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=120)
+
+
+def test_studies_list_is_fast_and_describes_every_preset():
+    _run("-m", "studies", "list")  # warm the file cache
+    start = time.perf_counter()
+    done = _run("-m", "studies", "list")
+    wall = time.perf_counter() - start
+    assert done.returncode == 0, done.stderr
+    assert wall < 1.0, f"studies list took {wall:.2f} s (it must not import the model)"
+    from studies.catalogue import CATALOGUE, budget_line
+    from studies.presets import PRESETS
+
+    assert list(CATALOGUE) == list(PRESETS)
+    for name, parts in PRESETS.items():
+        assert CATALOGUE[name].budget == budget_line(parts), name  # the listing's budget is the preset's
+        line = next(ln for ln in done.stdout.splitlines() if ln.split()[0] == name)
+        assert CATALOGUE[name].budget in line and "on 2 cores" in line
+
+
+@pytest.mark.parametrize("command", [
+    ("-m", "studies", "run", "--help"), ("-m", "studies", "animate", "--help"),
+    ("-m", "baselines.reference_eval", "measure", "--help"), ("-m", "leak_env.demo", "--help"),
+    ("-m", "thesis_agents", "run", "--help"),
+])
+def test_help_shows_defaults(command):
+    done = _run(*command)
+    assert done.returncode == 0, done.stderr
+    assert "(default:" in done.stdout
+    assert "start at" not in done.stdout  # the demo's episode does not run on --help
+
+
+def test_reference_eval_help_prints_the_tuning_record():
+    done = _run("-m", "baselines.reference_eval", "--help")
+    assert done.returncode == 0 and "PLACEHOLDER" not in done.stdout
+    assert "threshold=0.6 patience=6" in done.stdout
+
+
+def test_ansi_legend_gives_each_character_one_meaning():
+    belief = np.array([[0.1, 0.6], [0.2, 0.1]])
+    text = render_ansi(belief, (0, 0), leak=(0, 1), declared=(0, 1))
+    grid, legend = text.splitlines()[1:3], text.splitlines()[-1]
+    assert "C" in grid[0] and "L" not in grid[0] and "D" not in grid[0]  # correct report: one mark
+    shades = legend.split("'")[1]
+    assert not set(shades) & set(MARKS)  # no shade is also a mark
+    for mark, meaning in MARKS.items():
+        assert f"{mark} {meaning}" in legend
+    wrong = render_ansi(belief, (1, 1), leak=(0, 1), declared=(1, 0))
+    assert "L" in wrong and "D" in wrong and "C" not in wrong.splitlines()[1]
