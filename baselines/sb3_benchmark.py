@@ -1,10 +1,14 @@
-"""SB3 VecEnv speed: ``python -m baselines.sb3_benchmark [--quick]``.
+"""SB3 speed: ``python -m baselines.sb3_benchmark [--quick]``.
 
-Compares ``leak_env.sb3.LeakDetectionVecEnv`` (one batched call per step) with SB3's
-``DummyVecEnv`` of ``LeakDetectionEnv`` s (a Python loop over single envs), two ways:
-raw ``step`` throughput under random actions (1/6 reports, so resets are counted), and
-PPO's ``learn`` throughput (rollouts and updates) with `baselines.sb3_configs.PPOConfig`.
-One thread (`baselines.sb3_agents.single_thread`), CPU. Prints the figures; writes nothing.
+Two tables. Raw ``step`` throughput under random actions (1/6 reports, so resets are counted)
+of ``leak_env.sb3.LeakDetectionVecEnv`` (one batched call per step, lean info) against SB3's
+``DummyVecEnv`` of ``LeakDetectionEnv`` s (a Python loop over single envs). Then the
+learners' training throughput: PPO (16 envs, n_steps 256, batch 256, 4 epochs, 64x64) and DQN
+(1 env and 16 envs, `baselines.sb3_configs.DQNConfig` otherwise) learning on the env the SB3
+learners learn on (`baselines.sb3_agents.make_learning_env`, 5x5 ``ego_2``), against the same
+algorithm and config on CartPole-v1 in SB3's DummyVecEnv, measured in the same run; the goal is
+a ratio of at least 1. One thread (`baselines.sb3_agents.single_thread`), CPU. Prints the
+figures (best of ``--repeats`` alternated timings); writes nothing.
 """
 
 from __future__ import annotations
@@ -13,13 +17,17 @@ import argparse
 import time
 from dataclasses import replace
 
+import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
 
 from baselines.sb3_agents import make_learning_env, make_model, single_thread
-from baselines.sb3_configs import PPOConfig
+from baselines.sb3_configs import DQNConfig, PPOConfig, SB3Config
 from leak_env.env import LeakDetectionEnv
 from leak_env.sb3 import LeakDetectionVecEnv
+
+LEARNERS_ENV = dict(rows=5, cols=5, scenario="corr_corr", representation="ego_2")
+"""The task of the training table: the SB3 learners' 5x5 ``ego_2`` env."""
 
 
 def step_rate(venv: VecEnv, steps: int) -> float:
@@ -35,13 +43,19 @@ def step_rate(venv: VecEnv, steps: int) -> float:
     return venv.num_envs * steps / (time.perf_counter() - start)
 
 
-def ppo_rate(config: PPOConfig, env_kwargs: dict, vec_env: str, timesteps: int) -> float:
-    """Env-steps per second of ``PPO.learn`` (rollouts and updates together)."""
-    model = make_model(config, make_learning_env(config, env_kwargs, vec_env), seed=0)
-    model.learn(config.n_steps * config.n_envs)  # warm-up rollout
+def learn_rate(config: SB3Config, venv: VecEnv, timesteps: int) -> float:
+    """Env-steps per second of ``model.learn`` on ``venv`` (rollouts and updates together)."""
+    model = make_model(config, venv, seed=0)
+    warm = max(config.n_envs * getattr(config, "n_steps", 1), getattr(config, "learning_starts", 0) + 64)
+    model.learn(warm)  # compile, fill the replay buffer past learning_starts, first rollout
     start = time.perf_counter()
     model.learn(timesteps, reset_num_timesteps=False)
     return timesteps / (time.perf_counter() - start)
+
+
+def cartpole(n_envs: int) -> VecEnv:
+    """CartPole-v1 as SB3 learns on it by default: a monitored DummyVecEnv."""
+    return VecMonitor(DummyVecEnv([lambda: gym.make("CartPole-v1") for _ in range(n_envs)]))
 
 
 def main() -> None:
@@ -52,6 +66,7 @@ def main() -> None:
                                      formatter_class=HelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     parser.add_argument("--representation", default="prob", help="observation of the envs stepped")
+    parser.add_argument("--repeats", type=int, default=2, help="learn() timings per learner and env (best kept)")
     args = parser.parse_args()
     single_thread()
     rep = args.representation
@@ -62,18 +77,24 @@ def main() -> None:
         kw = dict(rows=size, cols=size, representation=rep, max_steps=200)
         for n in (1, 16, 64):
             steps = max(step_budget // n, 20)
-            dummy = step_rate(DummyVecEnv([lambda kw=kw: LeakDetectionEnv(**kw) for _ in range(n)]), steps)
+            dummy = step_rate(DummyVecEnv([lambda kw=kw: LeakDetectionEnv(**kw, info="lean") for _ in range(n)]), steps)
             ours = step_rate(LeakDetectionVecEnv(n, **kw), steps)
             print(f"{size}x{size:<3} {n:>6} {dummy:>12,.0f} {ours:>20,.0f} {ours / dummy:>8.1f}x")
-    timesteps = 8_192 if args.quick else 65_536
-    print(f"PPO.learn, {timesteps:,} env-steps, defaults of PPOConfig except n_envs")
-    for size in (3, 5):
-        kw = dict(rows=size, cols=size, representation=rep)
-        for n in (16, 64):
-            config = replace(PPOConfig(), n_envs=n, n_steps=max(4_096 // n, 16))
-            dummy = ppo_rate(config, kw, "dummy", timesteps)
-            ours = ppo_rate(config, kw, "batched", timesteps)
-            print(f"{size}x{size:<3} {n:>6} {dummy:>12,.0f} {ours:>20,.0f} {ours / dummy:>8.1f}x")
+    scale = 1 if args.quick else 4
+    learners = [
+        ("PPO", replace(PPOConfig(), n_envs=16, n_steps=256, batch_size=256, n_epochs=4), 16_384 * scale),
+        ("DQN", DQNConfig(), 2_000 * scale),
+        ("DQN", replace(DQNConfig(), n_envs=16), 8_000 * scale),
+    ]
+    print("learn() on the learners' 5x5 ego_2 env vs CartPole-v1, env-steps per second; goal ratio >= 1")
+    print(f"{'learner':>7} {'n_envs':>6} {'steps':>7} {'leak env':>9} {'CartPole':>9} {'ratio':>6}")
+    for name, config, timesteps in learners:
+        # Alternated, best of each: on a shared machine the load shifts within a minute.
+        ours = theirs = 0.0
+        for _ in range(args.repeats):
+            ours = max(ours, learn_rate(config, make_learning_env(config, LEARNERS_ENV), timesteps))
+            theirs = max(theirs, learn_rate(config, cartpole(config.n_envs), timesteps))
+        print(f"{name:>7} {config.n_envs:>6} {timesteps:>7,} {ours:>9,.0f} {theirs:>9,.0f} {ours / theirs:>6.2f}")
 
 
 if __name__ == "__main__":
