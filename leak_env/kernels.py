@@ -660,10 +660,8 @@ faster while numba counted references (the queue's views cost more than the grou
 and 4-5% faster since (`no_refcount`); 3x3 steps are no faster with them."""
 
 QUEUE_MIN = 2
-"""A shorter queue is flushed env by env (`_belief_one`). Longer ones go in lanes of 8, or of 4
-or 2 for four envs or fewer: a group's cost follows its width more than its number of envs
-(10x10, 10 lanes: a group of 8 and the other two in lanes of 2 measured 2.70-2.77 us per
-env-step against 2.85-2.87 with the two alone, and 2.75-2.78 for groups of 4, 4 and 2)."""
+"""A shorter queue is flushed env by env (`_belief_one`); a longer one goes in one group of
+`GROUP` lanes, the unused lanes multiplying factors of 1."""
 
 
 @nb.njit(cache=True, inline="always")
@@ -675,12 +673,7 @@ def flush_beliefs(
     count = queue.members[GROUP]
     if count >= QUEUE_MIN:
         scratch = simd.aligned(queue.group, group_scratch_size(queue.lam.shape[1], q.shape[0]))
-        if count > 4:
-            belief_group(queue.lam, queue.members, count, q, index, scratch, belief, simd.splat(1.0, 8))
-        elif count > 2:
-            belief_group(queue.lam, queue.members, count, q, index, scratch, belief, simd.splat(1.0, 4))
-        else:
-            belief_group(queue.lam, queue.members, count, q, index, scratch, belief, simd.splat(1.0, 2))
+        belief_group(queue.lam, queue.members, count, q, index, scratch, belief, simd.splat(1.0, GROUP))
     else:
         for r in range(count):
             _belief_one(queue.lam[r], q, log_q, log_1mq, index, queue.factor, belief[queue.members[r]])

@@ -24,8 +24,8 @@ from numba.extending import intrinsic, register_model
 WIDTH = 8
 """Lanes of the widest `Lanes` value (one AVX-512 register)."""
 
-WIDTHS = (2, 4, WIDTH)
-"""The widths a `Lanes` value can have."""
+WIDTHS = (WIDTH,)
+"""The widths a `Lanes` value can have (`leak_env.kernels.belief_group` is written for any)."""
 
 _ALIGN = 8 * WIDTH  # bytes: one widest vector, one cache line
 
