@@ -281,7 +281,7 @@ def belief_batch(
     return kernel(lam, q, log_q, log_1mq, kernels.factor_index(dist, q.shape[0]))
 
 
-def logit_z(tables: Tables, state: BatchState) -> np.ndarray:
+def logit_z(state: BatchState) -> np.ndarray:
     """(batch, cells) log-odds of the soft evidence ``z`` of every cell."""
     return state.llr.sum(axis=1)
 

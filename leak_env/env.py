@@ -66,7 +66,7 @@ def batch_info(tables: core.Tables, state: core.BatchState) -> dict[str, Any]:
     """The per-step info of every env of a batch, as fresh arrays with a leading batch axis."""
     rows, cols = tables.rows, tables.cols
     batch = state.t.shape[0]
-    lam = core.logit_z(tables, state)
+    lam = core.logit_z(state)
     counts = state.counts.reshape(batch, 3, 2, rows, cols).copy()
     info = {
         "leak_belief": state.belief.reshape(batch, rows, cols).copy(),

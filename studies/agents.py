@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from studies.config import RunSpec
+if TYPE_CHECKING:  # annotations only: studies.config imports this registry
+    from studies.config import RunSpec
 
 Rows = Iterator[dict[str, Any]]
 
@@ -168,4 +169,4 @@ AGENTS: dict[str, AgentSpec] = {
     **{algo: AgentSpec(_sb3(algo), options=_sb3_options(algo)) for algo in ("dqn", "qrdqn", "ppo", "recurrent_ppo")},
     **{name: _no_learning(name) for name in ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")},
 }
-"""Agent name -> `AgentSpec`; `studies.agents_baselines` adds the baselines."""
+"""Agent name -> `AgentSpec`: the thesis learners, the SB3 learners and the reference policies."""

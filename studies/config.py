@@ -17,6 +17,7 @@ from typing import Any
 
 from leak_env import SCENARIOS, make_representation
 from leak_env.model import LATENT_READINGS
+from studies.agents import AGENTS
 
 BUDGETS = ("episodes", "steps")
 """What a study's learning budget counts (`StudyConfig.budget`)."""
@@ -69,8 +70,6 @@ class StudyConfig:
     """Per agent, keyword overrides of its config (e.g. ``{"linear_q": {"alpha": 0.005}}``)."""
 
     def __post_init__(self) -> None:
-        from studies.agents import AGENTS  # the registry imports agents lazily
-
         if not isinstance(self.name, str) or self.name in ("", ".", "..") or any(c in self.name for c in "/\\\0"):
             raise ValueError(f"name must be a folder name (no /, not . or ..); got {self.name!r}")
         for field_name in ("agents", "representations", "grids", "scenarios", "gammas", "seeds"):
@@ -152,8 +151,6 @@ class StudyConfig:
 
     def runs(self) -> list[RunSpec]:
         """Every run of the study, in a fixed order."""
-        from studies.agents import AGENTS
-
         out = []
         for agent in self.agents:
             spec = AGENTS[agent]
