@@ -54,9 +54,8 @@ def no_refcount(func):  # noqa: ANN001, ANN201
     """``func`` compiled by numba without reference counting (numba's ``_nrt=False``).
 
     Numba counts the references to an array atomically: every view a counted function takes
-    (``belief[b]``, ``index[loc]``) costs a locked increment and a locked decrement, which was
-    40% of a 3x3 learning step on the 2-core machine (2x2 ``bins_3`` 0.65 -> 0.28 us per step
-    with the env's kernels uncounted). An uncounted function may take views of the arrays it
+    (``belief[b]``, ``index[loc]``) costs a locked increment and a locked decrement, a large
+    share of a small grid's step (docs/performance.md). An uncounted function may take views of the arrays it
     is given (its callers keep them alive), but may not allocate (numba refuses to compile
     it) nor call a counted function that returns a new array (it would never be freed); the
     hot loops get their scratch from a counted caller instead.
@@ -654,10 +653,8 @@ def step_queues(batch: int, cells: int, n_dist: int) -> BeliefQueue:
 
 
 GROUP_MIN_CELLS = 16
-"""Grids smaller than this compute every belief alone. Measured in the thesis learners' block
-loops (10 lanes, 2-core machine): groups make 10x10 steps ~17% faster; on 5x5 they were no
-faster while numba counted references (the queue's views cost more than the groups saved),
-and 4-5% faster since (`no_refcount`); 3x3 steps are no faster with them."""
+"""Grids smaller than this compute every belief alone: on 3x3 a group's plumbing costs what its
+shared table reads save (docs/performance.md has the measurements)."""
 
 QUEUE_MIN = 2
 """A shorter queue is flushed env by env (`_belief_one`); a longer one goes in one group of
