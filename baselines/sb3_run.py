@@ -21,12 +21,9 @@ import numpy as np
 
 from baselines.sb3_agents import TEST_BANK_START, train_and_evaluate
 from baselines.sb3_configs import CONFIGS, config_from_dict
+from leak_env.cli_help import HelpFormatter
 from leak_env.env import LeakDetectionEnv
 from leak_env.evaluation import REPORT, bootstrap_ci, evaluate
-
-
-class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The description as written, every option's default shown."""
 
 
 class ReportAtOnce:
@@ -66,7 +63,7 @@ def _fmt(name: str, ci: tuple[float, float, float], digits: int = 1) -> str:
 def main(argv: Sequence[str] | None = None) -> None:
     """Train, test, print."""
     parser = argparse.ArgumentParser(prog="python -m baselines.sb3_run", description=__doc__,
-                                     formatter_class=_HelpFormatter)
+                                     formatter_class=HelpFormatter)
     parser.add_argument("--algo", choices=sorted(CONFIGS), help="defaults of this algorithm (or --config)")
     parser.add_argument("--config", type=Path, help="a JSON config (baselines/configs/*.json)")
     parser.add_argument("--set", nargs="*", default=[], metavar="FIELD=JSON", help="override config fields")

@@ -25,6 +25,7 @@ import optuna
 
 from baselines.sb3_agents import train_and_evaluate
 from baselines.sb3_configs import CONFIGS, SB3Config
+from leak_env.cli_help import HelpFormatter
 from leak_env.env import LeakDetectionEnv
 from leak_env.evaluation import TUNING_BANK_START
 
@@ -34,10 +35,6 @@ RUN_SEED_START = 10_000
 """Run seed of trial 0; trial ``k`` uses ``RUN_SEED_START + 100 * k``."""
 
 NET_ARCHS = {"64": (64,), "64x64": (64, 64), "128x128": (128, 128)}
-
-
-class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
-    """The description as written, every option's default shown."""
 
 
 def sample_config(trial: optuna.Trial, base: SB3Config) -> SB3Config:
@@ -97,7 +94,7 @@ def objective_value(rows: list[dict[str, Any]], objective: str) -> float:
 def main(argv: Sequence[str] | None = None) -> None:
     """Run the study and write the best config."""
     parser = argparse.ArgumentParser(prog="python -m baselines.tune", description=__doc__,
-                                     formatter_class=_HelpFormatter)
+                                     formatter_class=HelpFormatter)
     parser.add_argument("--algo", choices=sorted(CONFIGS), required=True, help="the SB3 learner to tune")
     parser.add_argument("--rows", type=int, default=3, help="grid rows")
     parser.add_argument("--cols", type=int, default=3, help="grid columns")
