@@ -20,9 +20,9 @@ def test_benchmark_quick_prints_every_figure():
     out = subprocess.run(
         [sys.executable, "-m", "leak_env.benchmark", "--quick"], capture_output=True, text=True, check=True
     ).stdout
-    assert out.count("steps/s") == 6
-    assert out.count("batch 1024") == 3
-    assert "peak resident memory" in out
+    assert out.count("steps/s") == 12  # 3 grids x (single, vector) x (full, lean info)
+    assert out.count("batch 1024") == 6
+    assert out.count("goal: ") == 3 and "peak resident memory" in out
 
 
 def test_thesis_benchmark_quick_prints_every_configuration():
