@@ -39,6 +39,7 @@ import pandas as pd  # noqa: E402
 from matplotlib import patheffects  # noqa: E402
 from matplotlib.colors import to_rgb  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.ticker import FuncFormatter, MaxNLocator  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
 from studies import stats  # noqa: E402
@@ -59,8 +60,12 @@ AGENT_COLOURS: dict[str, str] = {
 _SPARE = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d", "#31a354")
 REPRESENTATIONS = ("belief_state", "prob", "entropy", "ego_full", "ego_0", "ego_1", "ego_2", "ego_5",
                    "bins_2", "bins_3", "bins_4", "bins_5", "bins_10")
-"""Fixed order giving each representation its shade and marker."""
-_SHADES = (0.0, -0.35, 0.4, -0.6, 0.65)  # < 0 towards black, > 0 towards white
+"""Fixed order giving each representation its marker."""
+_SHADE = {"belief_state": 0.0, "ego_0": 0.0, "ego_1": -0.3, "ego_2": 0.3, "ego_5": -0.55, "ego_full": 0.5,
+          "prob": -0.15, "entropy": 0.15, "bins_2": 0.0, "bins_3": -0.3, "bins_4": 0.3, "bins_5": -0.55,
+          "bins_10": 0.5}
+"""Representation -> shade of its agent's hue (< 0 towards black, > 0 towards white): the
+representations one study sets side by side differ."""
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
@@ -80,7 +85,7 @@ def style(agent: str, representation: str = "belief_state", gamma: object = "na"
     index = REPRESENTATIONS.index(representation) if representation in REPRESENTATIONS else (
         zlib.crc32(str(representation).encode()) % 40)
     base = np.array(agent_colour(agent))
-    shade = _SHADES[index % len(_SHADES)]
+    shade = _SHADE.get(representation, 0.0)
     colour = base + (1.0 - base) * shade if shade > 0 else base * (1.0 + shade)
     discounted = gamma not in ("na", None) and not pd.isna(gamma) and float(gamma) < 1.0
     return {"color": tuple(float(c) for c in colour), "marker": _MARKERS[index % len(_MARKERS)],
@@ -160,6 +165,8 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
             ax.fill_between(curve[x], curve["ci_low"], curve["ci_high"], color=kw["color"], alpha=0.2, lw=0)
     if levels is not None:
         _draw_levels(levels, y, ax)
+    ax.xaxis.set_major_locator(MaxNLocator(5))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:g}k" if abs(v) >= 1000 else f"{v:g}"))
     ax.set_xlabel("learning env steps" if x == "learning_steps" else "learning episodes")
     ax.set_ylabel("mean test return" if y == "mean_return" else "normalised score (0 report at once, 1 ceiling)")
     return ax
@@ -211,26 +218,31 @@ def curve_grid(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x: str 
                y: str = "mean_return", axes: np.ndarray | None = None) -> np.ndarray:
     """`learning_curves` in a facet grid: a row per grid, a column per scenario.
 
-    ``axes`` (rows x cols of the grid) is made when not given; returns it.
+    One grid with more than three scenarios wraps them, three to a row. ``axes`` (2-D) is made
+    when not given; returns it.
     """
     grids = sorted({(int(r), int(c)) for r, c in zip(curves["rows"], curves["cols"], strict=True)})
     scenarios = sorted(curves["scenario"].unique())
+    panels = [(g, s) for g in grids for s in scenarios]
+    shape = (len(grids), len(scenarios)) if len(grids) > 1 or len(scenarios) <= 3 else (-(-len(scenarios) // 3), 3)
     if axes is None:
-        _, axes = plt.subplots(len(grids), len(scenarios), squeeze=False, sharex=False, layout="constrained",
-                               figsize=(4.2 * len(scenarios) + 3.2, 3.3 * len(grids) + 0.5))
-    for i, (rows, cols) in enumerate(grids):
-        for j, scenario in enumerate(scenarios):
-            ax = axes[i, j]
-            part = curves[(curves["rows"] == rows) & (curves["cols"] == cols) & (curves["scenario"] == scenario)]
-            lv = None if levels is None else levels[(levels["rows"] == rows) & (levels["cols"] == cols)
-                                                     & (levels["scenario"] == scenario)]
-            if part.empty:
-                ax.set_axis_off()
-                continue
-            learning_curves(part, lv, x, y, ax)
-            ax.set_title(f"{rows}x{cols}, {scenario}", fontsize="medium")
-            if j:
-                ax.set_ylabel("")
+        _, axes = plt.subplots(*shape, squeeze=False, sharex=False, layout="constrained",
+                               figsize=(4.2 * shape[1] + 3.2, 3.3 * shape[0] + 0.5))
+    for n, ((rows, cols), scenario) in enumerate(panels):
+        i, j = divmod(n, axes.shape[1])
+        ax = axes[i, j]
+        part = curves[(curves["rows"] == rows) & (curves["cols"] == cols) & (curves["scenario"] == scenario)]
+        lv = None if levels is None else levels[(levels["rows"] == rows) & (levels["cols"] == cols)
+                                                 & (levels["scenario"] == scenario)]
+        if part.empty:
+            ax.set_axis_off()
+            continue
+        learning_curves(part, lv, x, y, ax)
+        ax.set_title(f"{rows}x{cols}, {scenario}", fontsize="medium")
+        if j:
+            ax.set_ylabel("")
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_axis_off()
     handles: dict[str, object] = {}
     for ax in axes.ravel():
         for handle, text in zip(*ax.get_legend_handles_labels(), strict=True):
@@ -254,18 +266,29 @@ def interval_estimates(aggregate: pd.DataFrame, axes: Sequence[plt.Axes] | None 
     """
     frame = aggregate[aggregate["other"].fillna("") == ""]
     order = frame[frame["metric"] == "iqm"].sort_values("estimate")["agent"].tolist()
+    # Scores of agents that abort run to -15 and would squash the axis where the others differ:
+    # the axis stops at -1 and such an agent gets an arrow with its value.
+    floor = -1.0
     metrics = list(stats.AGGREGATES)
     if axes is None:
         _, axes = plt.subplots(1, len(metrics), sharey=True, figsize=(3.2 * len(metrics), 0.35 * len(order) + 1.6))
     for ax, metric in zip(axes, metrics, strict=True):
         part = frame[frame["metric"] == metric].set_index("agent").reindex(order)
+        gap = metric == "optimality_gap"
         for i, (key, row) in enumerate(part.iterrows()):
             colour = style(*_split(key))["color"]
-            if np.isfinite(row["ci_low"]):
+            off = row["estimate"] > 1 - floor if gap else row["estimate"] < floor
+            if off:
+                edge = 1 - floor if gap else floor
+                ax.plot(edge, i, marker=">" if gap else "<", color=colour, ms=9, ls="none")
+                ax.text(edge + (-0.12 if gap else 0.12), i, f"{row['estimate']:.2f}", va="center",
+                        ha="right" if gap else "left", fontsize="x-small")
+            elif np.isfinite(row["ci_low"]):
                 ax.barh(i, row["ci_high"] - row["ci_low"], left=row["ci_low"], height=0.6, color=colour, alpha=0.75)
                 ax.plot([row["estimate"]] * 2, [i - 0.3, i + 0.3], color="black", lw=1.5)
             else:
                 ax.plot(row["estimate"], i, marker="o", mfc="white", mec=colour, mew=1.8, ls="none")
+        ax.set_xlim(*((-0.05, 1.05 - floor) if gap else (floor - 0.05, 1.05)))
         ax.set_title(_METRIC_TITLE[metric])
         ax.set_xlabel("normalised score" if metric != "optimality_gap" else "gap to the ceiling (lower is better)")
         ax.axvline(0.0 if metric != "optimality_gap" else 1.0, color="grey", lw=0.8, ls=":")
