@@ -143,10 +143,13 @@ def test_killed_study_resumes_to_the_same_bytes(tmp_path):
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    finished = len(list(runs.glob("*.csv")))
-    assert 2 <= finished < 24, "the kill must land mid-study"
+    assert 2 <= len(list(runs.glob("*.csv"))) < 24, "the kill must land mid-study"
     for csv_file in runs.glob("*.csv"):  # every file that exists is complete
         assert csv_file.read_text().endswith("\n") and csv_file.read_text().count("\n") == 41
+    # A CSV whose meta the kill prevented does not count as finished: it runs again.
+    from studies.harness import run_problem
+
+    finished = sum(run_problem(runs.parent, csv_file.stem) is None for csv_file in runs.glob("*.csv"))
     resumed = subprocess.run(_study_cli(tmp_path / "killed", *over), capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     for name in ("tests.csv", "summary.csv", "paired.csv"):
