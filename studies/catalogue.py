@@ -45,6 +45,8 @@ CATALOGUE: dict[str, Entry] = {
                            "10 seeds, 100,000 learning episodes", "about 26 min (estimate: reading A's time)"),
     "thesis_step": Entry("all of Sets A-C under reading B of Mother Nature (latents drawn every step)",
                          "10 seeds, 50,000-100,000 learning episodes", "about 1 h (estimate: reading A's time)"),
+    "references": Entry("the non-learning policies on 2x2 to 10x10 under both readings of Mother Nature",
+                        "1 seeds, 1,000 test episodes", "a few minutes"),
     "compare": Entry("thesis linear Q vs DQN, QR-DQN, PPO, recurrent PPO at an equal env-step budget",
                      "5 seeds, 200,000 env steps", "about 4 h (39 min measured at 30,000 steps)"),
 }
@@ -63,6 +65,9 @@ def budget_line(parts: Sequence) -> str:
         budget.append(f"{episodes[0]:,}" + (f"-{episodes[-1]:,}" if len(episodes) > 1 else "") + " learning episodes")
     if steps:
         budget.append(f"{steps[0]:,}" + (f"-{steps[-1]:,}" if len(steps) > 1 else "") + " env steps")
+    if not budget:  # no learner: the test bank is the budget
+        tests = sorted({p.test_episodes for p in parts})
+        budget.append(f"{tests[0]:,}" + (f"-{tests[-1]:,}" if len(tests) > 1 else "") + " test episodes")
     count = f"{seeds[0]}" + (f"-{seeds[-1]}" if len(seeds) > 1 else "")
     return f"{count} seeds, {' / '.join(budget)}"
 

@@ -63,6 +63,14 @@ def _presets() -> dict[str, list[StudyConfig]]:
         p[f"thesis_step_{part}"] = [c.replace(name=c.name.replace("thesis_", "thesis_step_", 1), latents="step")
                                     for c in p[f"thesis_{part}"]]
     p["thesis_step"] = p["thesis_step_a1"] + p["thesis_step_a2"] + p["thesis_step_b"] + p["thesis_step_c"]
+    # The non-learning policies on every thesis grid under both readings, on a 1,000-episode bank:
+    # the context of the thesis tables (results/README.md).
+    p["references"] = [
+        StudyConfig(name=f"references_{latents}", agents=("random", "report_at_once", "wait", "seek", "centre"),
+                    grids=((2, 2), (3, 3), (5, 5), (10, 10)), seeds=(0,), test_episodes=1000, max_steps=1000,
+                    latents=latents)
+        for latents in ("episode", "step")
+    ]
     # Every learner gets the same env-step budget (rows record its episodes too) and
     # optimises the undiscounted return the test measures (gamma = 1).
     learners = ("dqn", "ppo", "recurrent_ppo", "qrdqn")

@@ -58,10 +58,14 @@ def _cpu() -> dict[str, str]:
     return found
 
 
+_NOT_CODE = ":(exclude)results"
+"""Studies write their own outputs under results/: they are not the code that made them."""
+
+
 def _changes_sha256() -> str | None:
-    """sha256 of ``git diff HEAD`` and of every untracked, not ignored file (None when clean)."""
-    diff = _git("diff", "HEAD", "--binary")
-    untracked = _git("ls-files", "--others", "--exclude-standard", "-z")
+    """sha256 of ``git diff HEAD`` and of every untracked, not ignored file outside results/ (None when clean)."""
+    diff = _git("diff", "HEAD", "--binary", "--", ".", _NOT_CODE)
+    untracked = _git("ls-files", "--others", "--exclude-standard", "-z", "--", ".", _NOT_CODE)
     if diff is None or untracked is None or (not diff and not untracked):
         return None
     digest = hashlib.sha256(diff)

@@ -265,3 +265,21 @@ def test_workers_die_with_a_killed_study(tmp_path):
     proc.wait(timeout=30)
     assert _wait_gone(workers, 10) == set(), "a worker outlived the study"
     _check_stopped(tmp_path)  # the stopped workers removed their partial files
+
+
+def test_study_outputs_under_results_are_not_code_changes():
+    """A study's own files under results/ (untracked until committed) must not make the next
+    invocation's code look changed: resuming a study would otherwise be refused as mixing."""
+    import uuid
+
+    from studies import provenance
+
+    before = provenance._changes_sha256()
+    folder = provenance._REPO / "results" / f"_probe_{uuid.uuid4().hex[:8]}"
+    folder.mkdir()
+    try:
+        (folder / "config.json").write_text("{}\n")
+        assert provenance._changes_sha256() == before
+    finally:
+        (folder / "config.json").unlink()
+        folder.rmdir()
