@@ -19,10 +19,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from leak_env.actions import EAST, NORTH, REPORT, SENSE, SOUTH, WEST
 from leak_env.core import check_grid, distance_matrix
 from leak_env.model import ModelParams
-
-NORTH, SOUTH, EAST, WEST, SENSE, REPORT = range(6)
 
 
 class BeliefView(NamedTuple):

@@ -19,10 +19,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from leak_env import core
+from leak_env.actions import REPORT, SENSE
 from leak_env.env import LeakDetectionEnv
-
-SENSE = 4
-REPORT = 5
 
 TEST_BANK_START = 1_000_000
 """Seed of test episode 0 of the project's shared test bank: test episode ``j`` is an env reset

@@ -12,7 +12,7 @@ import numba as nb
 import numpy as np
 
 from leak_env import kernels
-from leak_env.actions import N_ACTIONS, REPORT
+from leak_env.actions import N_ACTIONS, REPORT, SENSE
 from leak_env.kernels import no_refcount
 from leak_env.observations import VECTOR_ENTROPY_CELLS, features  # noqa: F401  (tests and runner read them here)
 from leak_env.observations import entropies as _entropies  # noqa: F401
@@ -460,11 +460,11 @@ def _linear_test_steps(
             action = _greedy(q, uniforms[lane, used[lane], 2])
             used[lane] += 1
             ret[b] += kernels.step_env(b, action, s, tables, kernels.next_lam(queue))
-            if action != 5:
+            if action != REPORT:
                 kernels.queue_belief(b, queue, tables.q, tables.log_q, tables.log_1mq, tables.index, s.belief)
             length[b] += 1
-            sense[b] += action == 4
-            move[b] += action < 4
+            sense[b] += action == SENSE
+            move[b] += action < SENSE  # the four moves come first
             if s.outcome[b] != 0:
                 running[b] = False
                 n_running -= 1
