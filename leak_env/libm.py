@@ -8,7 +8,7 @@ multiply-adds (``__exp_fma``, ``__log2_fma``). `exp` and `log2` repeat those bui
 paths operation for operation: the same tables and polynomial coefficients (glibc's
 ``e_exp_data.c``, ``e_log2_data.c``), the same operations in the same order, a fused
 multiply-add exactly where the compiled code has one. Their results are the library's bit for
-bit (``tests/test_libm.py`` compares them on millions of inputs of every path), so every
+bit (``tests/leak_env/test_libm.py`` compares them on millions of inputs of every path), so every
 number the project computes stays what it was; inlined, a loop's calls overlap instead of
 waiting for one another. Inputs outside the main paths (exp: ``|x| < 2**-54`` or
 ``|x| >= 512``; log2: ``x`` subnormal, ``<= 0``, inf or NaN) go to the library itself.
@@ -101,7 +101,7 @@ def _exp_table() -> np.ndarray:
 
     ``H_k`` is ``2**(k/128)`` rounded to float64 and ``tail_k`` that rounding's relative error
     ``(2**(k/128) - H_k) / H_k``, rounded: glibc's table, computed here to 60 digits rather than
-    copied (``tests/test_libm.py`` checks the function against the library, so also the table).
+    copied (``tests/leak_env/test_libm.py`` checks the function against the library, so also the table).
     """
     table = np.empty(256, dtype=np.uint64)
     with localcontext() as ctx:

@@ -8,7 +8,7 @@ policies read).
 The continuous ones are computed by compiled code from their tables (`tables`, evaluated by
 `leak_env.observations.features`, the same code the thesis learners inline). ``rep(belief,
 pos)`` is the readable NumPy definition, kept as the test oracle: the compiled observations
-equal it to within one float32 ulp (tests/test_observations.py says why not always exactly).
+equal it to within one float32 ulp (tests/leak_env/test_observations.py says why not always exactly).
 """
 
 from __future__ import annotations

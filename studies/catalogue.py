@@ -1,7 +1,7 @@
 """What ``python -m studies list`` prints: each preset's purpose, budget and expected wall time.
 
 Kept apart from `studies.presets`, whose configs import the model (numba, SciPy: seconds), so
-that listing answers at once. ``tests/test_catalogue.py`` checks that every preset is here and
+that listing answers at once. ``tests/test_cli.py`` checks that every preset is here and
 that each budget line is the one `budget_line` computes from the preset's configs.
 """
 

@@ -239,7 +239,7 @@ def test_config_validation_names_the_field():
 
 
 def test_committed_configs_load():
-    paths = sorted((Path(__file__).parents[1] / "baselines" / "configs").glob("*.json"))
+    paths = sorted((Path(__file__).parents[2] / "baselines" / "configs").glob("*.json"))
     assert paths
     for path in paths:
         assert load_config(path).algo in CONFIGS

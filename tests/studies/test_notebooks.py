@@ -7,8 +7,8 @@ import pytest
 nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
-NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "studies" / "notebooks").glob("*.ipynb"))
-RESULTS = Path(__file__).resolve().parent.parent / "results"
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "studies" / "notebooks").glob("*.ipynb"))
+RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 
 @pytest.mark.skipif(not list(RESULTS.glob("*/summary.csv")), reason="no committed results yet")

@@ -1,10 +1,14 @@
 """The SB3 VecEnv over the batched core behaves exactly as SB3's DummyVecEnv of single envs."""
 
+import warnings
+
+import gymnasium as gym
 import numpy as np
 import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
 from leak_env import LeakDetectionEnv  # noqa: E402
@@ -65,3 +69,15 @@ def test_terminal_observation_is_a_fresh_array():
     assert done.all()
     term = info[0]["terminal_observation"]
     assert term is not obs and not np.shares_memory(term, obs)
+
+
+
+@pytest.mark.parametrize("info", ["full", "lean"])
+@pytest.mark.parametrize("representation", ["prob", "entropy", "ego_full", "ego_0", "ego_2", "bins_3"])
+def test_sb3_env_checker(representation, info):
+    """SB3's own env checker on the single env (its contract for learners), both info modes."""
+    env = gym.make("LeakDetection-v0", rows=3, cols=3, representation=representation, info=info)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_check_env(env, warn=True)
+        sb3_check_env(env.unwrapped, warn=True)

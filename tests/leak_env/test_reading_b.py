@@ -23,7 +23,7 @@ import pytest
 import leak_env
 from leak_env import core
 from leak_env.model import ModelParams, resolve_scenario
-from tests.test_inference_exact import LATENT, SENSORS, bernoulli_cpd, spec_model
+from tests.leak_env.test_inference_exact import LATENT, SENSORS, bernoulli_cpd, spec_model
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")

@@ -19,7 +19,7 @@ import pytest
 from studies.config import StudyConfig
 from studies.harness import read_csv, run_study
 
-RESULTS = Path(__file__).resolve().parent.parent / "results"
+RESULTS = Path(__file__).resolve().parents[2] / "results"
 
 
 @pytest.mark.parametrize(("part", "changes"), [

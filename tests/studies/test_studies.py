@@ -26,7 +26,7 @@ TINY = dict(
 def one_code_version(monkeypatch):
     """The code's provenance, taken once per test: these tests resume what the same code wrote, and
     edits others save to a shared working tree meanwhile would make their resumes "mixed"
-    (tests/test_study_faults.py tests the refusal itself)."""
+    (tests/studies/test_study_faults.py tests the refusal itself)."""
     from studies import provenance
 
     once = provenance.code_provenance()
@@ -294,3 +294,16 @@ def test_a_setting_two_studies_share_runs_once_and_both_write_what_they_write_al
     harness.run_studies(parts, tmp_path / "together", backend="serial", quiet=True)
     assert calls == []
     assert (together[1] / "tests.csv").read_bytes() == (alone[1] / "tests.csv").read_bytes()
+
+
+def test_normalised_scores_use_the_ceiling_of_the_studys_reading(tmp_path):
+    """Under reading B (latents="step") Gas becomes known: its ceiling is higher (about 79% right on
+    3x3 against 43%), and a study's normalised scores must use its own reading's ceiling, else
+    good reading-B policies score above 1."""
+    from studies.summary import ceiling_return, study_latents
+
+    assert ceiling_return(3, 3, "step") == pytest.approx(-1000 * (1 - 0.79), abs=10)
+    assert ceiling_return(3, 3) == pytest.approx(-1000 * (1 - 0.427), abs=10)
+    (tmp_path / "config.json").write_text(StudyConfig(name="b", agents=("seek",), latents="step").to_json())
+    assert study_latents(tmp_path) == "step"
+    assert study_latents(tmp_path / "missing") == "episode"
