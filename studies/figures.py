@@ -191,7 +191,7 @@ def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes) -> None:
                     fontsize="x-small", color=colour, va="bottom", ha="left")
 
 
-def reference_levels(summary: pd.DataFrame, max_steps: int) -> pd.DataFrame:
+def reference_levels(summary: pd.DataFrame, max_steps: int, latents: str = "episode") -> pd.DataFrame:
     """Per setting: each reference policy's mean test return, report-at-once, ceiling and abort.
 
     Columns ``SETTING + [label, kind, mean_return, normalised_score]``.
@@ -202,7 +202,7 @@ def reference_levels(summary: pd.DataFrame, max_steps: int) -> pd.DataFrame:
     refs = summary[summary["gamma"].astype(str).isin(["na", "nan"])]
     for key in summary[SETTING].drop_duplicates().sort_values(SETTING).itertuples(index=False):
         rows, cols, _ = key
-        low, high = report_at_once_return(rows, cols), ceiling_return(rows, cols)
+        low, high = report_at_once_return(rows, cols), ceiling_return(rows, cols, latents)
         found = refs[(refs[SETTING] == pd.Series(key, index=SETTING)).all(axis=1)]
         entries = [(r["agent"], "reference", r["mean_return_mean"]) for _, r in found.iterrows()
                    if r["agent"] != "report_at_once"]
@@ -485,8 +485,8 @@ def _who(trace: pd.Series) -> str:
             f" trained {budget}; {int(trace['rows'])}x{int(trace['cols'])} {trace['scenario']}")
 
 
-def recorded_episodes(folder: Path, summary: pd.DataFrame, max_steps: int,
-                      best_only: bool = False) -> list[tuple[EpisodeTrace, str, int]]:
+def recorded_episodes(folder: Path, summary: pd.DataFrame, max_steps: int, best_only: bool = False,
+                      latents: str = "episode") -> list[tuple[EpisodeTrace, str, int]]:
     """The learners' recorded test episodes, replayed, best learner first: (trace, caption, run seed)."""
     path = Path(folder) / "episode.csv"
     if not path.exists():
@@ -501,14 +501,14 @@ def recorded_episodes(folder: Path, summary: pd.DataFrame, max_steps: int,
     out = []
     for _, row in traces.iterrows():
         kwargs = {"rows": int(row["rows"]), "cols": int(row["cols"]), "scenario": str(row["scenario"]),
-                  "max_steps": max_steps}
+                  "max_steps": max_steps, "latents": latents}
         trace = replay(kwargs, int(row["episode_seed"]), [int(a) for a in str(row["actions"]).split()])
         out.append((trace, episode_caption(trace, _who(row), int(row["episode_seed"])), int(row["run_seed"])))
     return out
 
 
-def reference_episodes(summary: pd.DataFrame, max_steps: int, bank_start: int,
-                       count: int = 12) -> list[tuple[EpisodeTrace, str, int]]:
+def reference_episodes(summary: pd.DataFrame, max_steps: int, bank_start: int, count: int = 12,
+                       latents: str = "episode") -> list[tuple[EpisodeTrace, str, int]]:
     """Seek-and-sense's first ``count`` test episodes of the summary's first setting (run seed = index in the bank)."""
     from baselines import make_policy
     from baselines.reference_stats import env_params
@@ -516,7 +516,7 @@ def reference_episodes(summary: pd.DataFrame, max_steps: int, bank_start: int,
 
     rows, cols, scenario = int(summary["rows"].iloc[0]), int(summary["cols"].iloc[0]), str(summary["scenario"].iloc[0])
     kwargs = {"rows": rows, "cols": cols, "scenario": scenario, "representation": "belief_state",
-              "max_steps": max_steps}
+              "max_steps": max_steps, "latents": latents}
     policy = make_policy("seek", rows, cols, env_params(kwargs))
     out = []
     for n in range(count):
@@ -558,11 +558,12 @@ def draw_study(folder: Path) -> list[Path]:
     config, summary = _study_numbers(folder)
     curves = pd.read_csv(folder / "curves.csv")
     runs = per_run_of_folder(folder)
-    levels = reference_levels(summary, int(config["max_steps"]))
+    latents = config.get("latents", "episode")
+    levels = reference_levels(summary, int(config["max_steps"]), latents)
     paths = []
     learners = curves[curves["gamma"].astype(str) != "na"]
     if not learners.empty:
-        normalised = with_normalised_score(learners)
+        normalised = with_normalised_score(learners, latents)
         by_episodes = config.get("budget", "episodes") == "episodes"
         for name, x, y, frame in (("curves_steps", "learning_steps", "mean_return", learners),
                                   ("curves_normalised", "learning_steps", "normalised_score", normalised),
@@ -576,8 +577,8 @@ def draw_study(folder: Path) -> list[Path]:
     paths += _draw_aggregates(out_dir, pd.read_csv(folder / "aggregate.csv", keep_default_na=False,
                                                    na_values=[""]), runs, folder.name)
     max_steps, bank = int(config["max_steps"]), int(config.get("test_bank_start", 1_000_000))
-    learned = recorded_episodes(folder, summary, max_steps)
-    references = reference_episodes(summary, max_steps, bank)
+    learned = recorded_episodes(folder, summary, max_steps, latents=latents)
+    references = reference_episodes(summary, max_steps, bank, latents=latents)
     fig, ax = plt.subplots(figsize=(5.2, 5.4))
     episode_picture(*(learned or references)[0][:2], ax=ax)
     paths.append(_save(fig, out_dir / "episode.png"))
@@ -593,12 +594,12 @@ def draw_study(folder: Path) -> list[Path]:
     return paths
 
 
-def with_normalised_score(curves: pd.DataFrame) -> pd.DataFrame:
+def with_normalised_score(curves: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
     """``curves`` with each test block's ``normalised_score`` (of its mean return)."""
     from studies.summary import ceiling_return, report_at_once_return
 
     score = [float(stats.normalised_score(r.mean_return, report_at_once_return(r.rows, r.cols),
-                                          ceiling_return(r.rows, r.cols))) for r in curves.itertuples()]
+                                          ceiling_return(r.rows, r.cols, latents))) for r in curves.itertuples()]
     return curves.assign(normalised_score=score)
 
 
@@ -640,9 +641,10 @@ def animate_study(folder: Path, seed: int, out: Path | None = None, fps: int = 4
     """The GIF of run ``seed``'s recorded episode of the study's best learner; (path, frames)."""
     folder = Path(folder)
     config, summary = _study_numbers(folder)
-    max_steps = int(config["max_steps"])
-    episodes = (recorded_episodes(folder, summary, max_steps, best_only=True)
-                or reference_episodes(summary, max_steps, int(config.get("test_bank_start", 1_000_000))))
+    max_steps, latents = int(config["max_steps"]), config.get("latents", "episode")
+    episodes = (recorded_episodes(folder, summary, max_steps, best_only=True, latents=latents)
+                or reference_episodes(summary, max_steps, int(config.get("test_bank_start", 1_000_000)),
+                                      latents=latents))
     found = [e for e in episodes if e[2] == seed]
     if not found:
         raise ValueError(f"{folder} has no recorded episode of run seed {seed}; choose one of "

@@ -18,6 +18,7 @@ Writes, next to it:
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Sequence
 from functools import lru_cache
 from itertools import combinations
@@ -37,12 +38,24 @@ COMBINED_RUNS = "scores.csv"
 
 
 @lru_cache(maxsize=None)
-def ceiling_return(rows: int, cols: int) -> float:
-    """``-1000 * (1 - accuracy)`` of the information ceiling (Monte Carlo, fixed seed)."""
+def ceiling_return(rows: int, cols: int, latents: str = "episode") -> float:
+    """``-1000 * (1 - accuracy)`` of the information ceiling (Monte Carlo, fixed seed).
+
+    ``latents`` is the study's reading of Mother Nature: under reading B (``"step"``) Gas
+    itself becomes known, a higher ceiling (`baselines.information_ceiling`).
+    """
     from baselines import information_ceiling
 
-    accuracy = information_ceiling(rows, cols, CEILING_SAMPLES, CEILING_SEED)[0]
+    accuracy = information_ceiling(rows, cols, CEILING_SAMPLES, CEILING_SEED, latents=latents)[0]
     return -1000.0 * (1.0 - accuracy)
+
+
+def study_latents(folder: Path) -> str:
+    """The reading of Mother Nature a study folder ran under (its ``config.json``; A if absent)."""
+    path = Path(folder) / "config.json"
+    if not path.exists():
+        return "episode"
+    return json.loads(path.read_text()).get("latents", "episode")
 
 
 def report_at_once_return(rows: int, cols: int) -> float:
@@ -89,7 +102,7 @@ def curves_table(frame: pd.DataFrame) -> pd.DataFrame:
     ).reset_index()
 
 
-def per_run(tests: pd.DataFrame) -> pd.DataFrame:
+def per_run(tests: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
     """One row per run: its mean return, correct rate, abort rate and length, normalised score."""
     grouped = tests.groupby(AGENT + SETTING + ["run_seed"], sort=True)
     runs = grouped.agg(
@@ -99,14 +112,14 @@ def per_run(tests: pd.DataFrame) -> pd.DataFrame:
         mean_length=("length", "mean"),
         episodes=("return", "size"),
     ).reset_index()
-    return _with_normalised(runs)
+    return _with_normalised(runs, latents)
 
 
-def _with_normalised(runs: pd.DataFrame) -> pd.DataFrame:
+def _with_normalised(runs: pd.DataFrame, latents: str) -> pd.DataFrame:
     """``runs`` with each run's ``normalised_score`` (of its mean return)."""
     runs["normalised_score"] = [
         float(stats.normalised_score(r.mean_return, report_at_once_return(r.rows, r.cols),
-                                     ceiling_return(r.rows, r.cols)))
+                                     ceiling_return(r.rows, r.cols, latents)))
         for r in runs.itertuples()
     ]
     return runs
@@ -133,7 +146,9 @@ def _episode_intervals(tests: pd.DataFrame) -> Callable[[tuple], dict[str, stats
     return intervals
 
 
-def summary_table(runs: pd.DataFrame, over_episodes: Callable[[tuple], dict[str, stats.Interval]]) -> pd.DataFrame:
+def summary_table(
+    runs: pd.DataFrame, over_episodes: Callable[[tuple], dict[str, stats.Interval]], latents: str = "episode"
+) -> pd.DataFrame:
     """Per agent x setting: every metric with ``_mean``, ``_ci_low`` and ``_ci_high`` columns.
 
     ``ci_over`` says what an interval is over: ``runs`` (at least `stats.MIN_RUNS` runs that
@@ -155,7 +170,7 @@ def summary_table(runs: pd.DataFrame, over_episodes: Callable[[tuple], dict[str,
             intervals = {m: stats.mean_over_runs(group[m].to_numpy()) for m in EPISODE_METRICS}
         for metric, interval in intervals.items():
             row[f"{metric}_mean"], row[f"{metric}_ci_low"], row[f"{metric}_ci_high"] = interval
-        low, high = report_at_once_return(row["rows"], row["cols"]), ceiling_return(row["rows"], row["cols"])
+        low, high = report_at_once_return(row["rows"], row["cols"]), ceiling_return(row["rows"], row["cols"], latents)
         for part in ("mean", "ci_low", "ci_high"):
             row[f"normalised_score_{part}"] = float(stats.normalised_score(row[f"mean_return_{part}"], low, high))
         out.append(row)
@@ -227,7 +242,7 @@ def aggregate_table(runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
-def runs_from_curves(curves: pd.DataFrame) -> pd.DataFrame:
+def runs_from_curves(curves: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
     """`per_run`'s table from ``curves.csv`` (its last test block per run), for committed folders.
 
     ``curves.csv`` holds each block's means to 6 significant digits, so these match `per_run`
@@ -237,7 +252,7 @@ def runs_from_curves(curves: pd.DataFrame) -> pd.DataFrame:
     runs = last[AGENT + SETTING + ["run_seed", "mean_return", "correct_rate", "abort_rate", "mean_length",
                                    "episodes"]].copy()
     runs["gamma"] = runs["gamma"].map(lambda g: "na" if pd.isna(g) or g == "na" else f"{float(g):g}")
-    return _with_normalised(runs.sort_values(AGENT + SETTING + ["run_seed"]).reset_index(drop=True))
+    return _with_normalised(runs.sort_values(AGENT + SETTING + ["run_seed"]).reset_index(drop=True), latents)
 
 
 def _committed_episode_intervals(summary: pd.DataFrame) -> Callable[[tuple], dict[str, stats.Interval]]:
@@ -265,9 +280,10 @@ def resummarise(folder: Path) -> list[str]:
     the episodes and is left as it is. Returns the names of the files written.
     """
     folder = Path(folder)
-    runs = runs_from_curves(pd.read_csv(folder / "curves.csv"))
+    latents = study_latents(folder)
+    runs = runs_from_curves(pd.read_csv(folder / "curves.csv"), latents)
     over_episodes = _committed_episode_intervals(pd.read_csv(folder / "summary.csv"))
-    for name, table in (("summary", summary_table(runs, over_episodes)), ("aggregate", aggregate_table(runs))):
+    for name, table in (("summary", summary_table(runs, over_episodes, latents)), ("aggregate", aggregate_table(runs))):
         atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
     return ["summary.csv", "aggregate.csv"]
 
@@ -276,8 +292,10 @@ def summarise(folder: Path) -> None:
     """Write ``summary.csv``, ``paired.csv`` and ``aggregate.csv`` of a finished study."""
     every = load_all_tests(folder)
     tests = last_block(every)
-    runs = per_run(tests)
-    for name, table in (("summary", summary_table(runs, _episode_intervals(tests))), ("paired", paired_table(tests)),
+    latents = study_latents(folder)
+    runs = per_run(tests, latents)
+    for name, table in (("summary", summary_table(runs, _episode_intervals(tests), latents)),
+                        ("paired", paired_table(tests)),
                         ("aggregate", aggregate_table(runs)), ("curves", curves_table(every))):
         atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
 
@@ -306,6 +324,7 @@ def combine(folders: Sequence[Path], out: Path) -> None:
 def per_run_of_folder(folder: Path) -> pd.DataFrame:
     """`per_run` of a study folder: from ``tests.csv``, or from ``curves.csv`` where it is not committed."""
     folder = Path(folder)
+    latents = study_latents(folder)
     if (folder / "tests.csv").exists():
-        return per_run(last_block(load_all_tests(folder)))
-    return runs_from_curves(pd.read_csv(folder / "curves.csv"))
+        return per_run(last_block(load_all_tests(folder)), latents)
+    return runs_from_curves(pd.read_csv(folder / "curves.csv"), latents)
