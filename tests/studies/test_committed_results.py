@@ -39,3 +39,23 @@ def test_a_committed_linear_q_run_regenerates(tmp_path, part, changes):
     assert len(ours) == len(theirs) >= 2
     for a, b in zip(ours, theirs, strict=True):
         assert {k: v for k, v in a.items() if k in b} == {k: b[k] for k in a if k in b}
+
+
+@pytest.mark.parametrize(("part", "representation", "gamma"), [
+    ("thesis_a2_2x2", "ego_0", 1.0),
+    ("thesis_a2_3x3", "prob", 0.99),
+    ("thesis_step_a2_2x2", "ego_0", 0.99),  # reading B
+    ("thesis_step_a2_3x3", "entropy", 1.0),
+])
+def test_block_1_of_a_committed_thesis_configuration_regenerates(tmp_path, part, representation, gamma):
+    """The first learning block (5,000 episodes) of run seed 0 gives the committed row exactly:
+    cheap enough to cover both readings and both gammas."""
+    committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
+    config = committed.replace(agents=("linear_q",), representations=(representation,), gammas=(gamma,),
+                               seeds=(0,), learning_episodes=committed.block_episodes)
+    ours = read_csv(run_study(config, tmp_path, backend="serial", quiet=True) / "learning.csv")
+    theirs = [r for r in read_csv(RESULTS / part / "learning.csv")
+              if r["agent"] == "linear_q" and r["run_seed"] == "0" and r["representation"] == representation
+              and float(r["gamma"]) == gamma and r["block"] == "1"]
+    assert len(ours) == len(theirs) == 1
+    assert {k: v for k, v in ours[0].items() if k in theirs[0]} == {k: theirs[0][k] for k in ours[0] if k in theirs[0]}
