@@ -298,10 +298,7 @@ def soft_evidence(counts: dict[str, np.ndarray], scenario: str | SensorModel = "
         float64 (rows, cols).
     """
     model = resolve_scenario(scenario)
-    missing = [s for s in SENSORS if s not in counts]
-    if missing:
-        raise ValueError(f"counts lacks {missing}; it needs the keys {list(SENSORS)}")
-    arrays = [np.asarray(counts[s]) for s in SENSORS]
+    arrays = _per_sensor("counts", counts)
     shape = arrays[0].shape
     if len(shape) != 3 or shape[0] != 2 or any(a.shape != shape for a in arrays):
         raise ValueError("counts must map every sensor to an array of shape (2, rows, cols)")
@@ -310,6 +307,14 @@ def soft_evidence(counts: dict[str, np.ndarray], scenario: str | SensorModel = "
     stacked = np.stack(arrays).reshape(1, 3, 2, -1).astype(np.float64)
     lam = kernels.logit_soft_evidence(stacked, sensor_params(model))
     return _expit(lam[0]).reshape(shape[1:])
+
+
+def _per_sensor(name: str, mapping: dict[str, np.ndarray]) -> list[np.ndarray]:
+    """``mapping``'s arrays in `SENSORS` order; a ValueError names the missing keys."""
+    missing = [s for s in SENSORS if s not in mapping]
+    if missing:
+        raise ValueError(f"{name} lacks {missing}; it needs the keys {list(SENSORS)}")
+    return [np.asarray(mapping[s]) for s in SENSORS]
 
 
 def _check_whole(name: str, a: np.ndarray) -> None:
@@ -342,10 +347,7 @@ def soft_evidence_per_step(
         float64 (rows, cols).
     """
     model = resolve_scenario(scenario)
-    missing = [s for s in SENSORS if s not in histograms]
-    if missing:
-        raise ValueError(f"histograms lacks {missing}; it needs the keys {list(SENSORS)}")
-    arrays = [np.asarray(histograms[s]) for s in SENSORS]
+    arrays = _per_sensor("histograms", histograms)
     grid = arrays[0].shape[1:]
     for name, n, a in zip(SENSORS, READINGS_PER_STEP, arrays, strict=True):
         if a.shape != (n + 1, *grid) or len(grid) != 2:

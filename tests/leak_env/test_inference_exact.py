@@ -72,18 +72,27 @@ def add_readings(edges, cpds, evidence, parent, prefix, cpt, k_true, k_false):
         evidence[node] = 1 if j < k_true else 0
 
 
+def leak_and_gas(rows, cols, p, rho) -> tuple[list, list]:
+    """Edges and CPDs of ``L`` (uniform) and every ``Gas_c`` (eq. 42, ``P(T | L=l) = p rho**d``)."""
+    cells = rows * cols
+    edges, cpds = [], [TabularCPD("L", cells, [[1.0 / cells]] * cells)]
+    for c in range(cells):
+        cy, cx = divmod(c, cols)
+        edges.append(("L", f"G{c}"))
+        q = [p * rho ** (abs(cy - ly) + abs(cx - lx)) for ly, lx in (divmod(loc, cols) for loc in range(cells))]
+        cpds.append(TabularCPD(f"G{c}", 2, [[1 - v for v in q], q], evidence=["L"], evidence_card=[cells]))
+    return edges, cpds
+
+
 def pgmpy_leak_posterior(counts, structure, cpts, p, rho, latent=LATENT) -> np.ndarray:
     """P(L | every individual reading) in the monolithic network, by variable elimination."""
     rows, cols = counts["ion"].shape[1:]
     cells = rows * cols
-    edges, evidence = [], {}
-    cpds = [TabularCPD("L", cells, [[1.0 / cells]] * cells)]
+    edges, cpds = leak_and_gas(rows, cols, p, rho)
+    evidence = {}
     for c in range(cells):
         cy, cx = divmod(c, cols)
         gas = f"G{c}"
-        edges.append(("L", gas))
-        q = [p * rho ** (abs(cy - ly) + abs(cx - lx)) for ly, lx in (divmod(loc, cols) for loc in range(cells))]
-        cpds.append(TabularCPD(gas, 2, [[1 - v for v in q], q], evidence=["L"], evidence_card=[cells]))
         for s in SENSORS:
             parent = gas
             if structure == "causal":

@@ -23,11 +23,10 @@ import pytest
 import leak_env
 from leak_env import core
 from leak_env.model import ModelParams, resolve_scenario
-from tests.leak_env.test_inference_exact import LATENT, SENSORS, bernoulli_cpd, spec_model
+from tests.leak_env.test_inference_exact import LATENT, SENSORS, bernoulli_cpd, leak_and_gas, spec_model
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")
-    from pgmpy.factors.discrete import TabularCPD
     from pgmpy.inference import VariableElimination
     from pgmpy.models import DiscreteBayesianNetwork
 
@@ -40,14 +39,11 @@ def unrolled_leak_posterior(steps, rows, cols, structure, cpts, p=1.0, rho=0.2) 
     ``steps``: a list of ``{sensor: (rows, cols) true readings this step, or -1 for none}``.
     """
     cells = rows * cols
-    edges, evidence = [], {}
-    cpds = [TabularCPD("L", cells, [[1.0 / cells]] * cells)]
+    edges, cpds = leak_and_gas(rows, cols, p, rho)
+    evidence = {}
     for c in range(cells):
         cy, cx = divmod(c, cols)
         gas = f"G{c}"
-        edges.append(("L", gas))
-        q = [p * rho ** (abs(cy - ly) + abs(cx - lx)) for ly, lx in (divmod(loc, cols) for loc in range(cells))]
-        cpds.append(TabularCPD(gas, 2, [[1 - v for v in q], q], evidence=["L"], evidence_card=[cells]))
         for t, step in enumerate(steps):
             for s in SENSORS:
                 k = int(step[s][cy, cx])
