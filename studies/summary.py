@@ -115,7 +115,7 @@ def per_run(tests: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
     return _with_normalised(runs, latents)
 
 
-def _with_normalised(runs: pd.DataFrame, latents: str) -> pd.DataFrame:
+def _with_normalised(runs: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
     """``runs`` with each run's ``normalised_score`` (of its mean return)."""
     runs["normalised_score"] = [
         float(stats.normalised_score(r.mean_return, report_at_once_return(r.rows, r.cols),
