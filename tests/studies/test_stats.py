@@ -94,7 +94,8 @@ def test_paired_effect_size_p_value_and_runs_rule():
 @pytest.fixture
 def runs(monkeypatch):
     """Per-run rows of a learner (6 runs, or 2) and a deterministic reference on two 2x2 settings."""
-    monkeypatch.setattr(summary, "ceiling_return", lambda rows, cols, latents="episode": -400.0)  # 2x2 report at once: -750
+    # 2x2 report at once: -750
+    monkeypatch.setattr(summary, "ceiling_return", lambda rows, cols, latents="episode": -400.0)
     rng = np.random.default_rng(0)
     out = []
     for _ in ("corr_corr", "corr_soft"):
