@@ -118,12 +118,21 @@ def linear_q(weights: np.ndarray, x: np.ndarray) -> np.ndarray:
 def linear_td(
     weights: np.ndarray, x: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
     terminal: np.ndarray, x_next: np.ndarray, learn: np.ndarray, gamma: float, alpha: float,
+    halves: np.ndarray, updates: np.ndarray,
 ) -> None:
     """Semi-gradient Q-learning step (eqs. 29, 30, 59) of the lanes in ``learn``, in place.
 
     ``theta_a += alpha * (v - theta_a . phi(B)) * phi(B)`` for the taken action ``a`` only, with
     ``v = r`` on a terminal step (report or abort) and ``r + gamma * max_a' Q(B', a')`` otherwise.
+
+    With double Q-learning (``halves`` of shape (2, lanes, 6, F); else (0, ...)), a lane's
+    step updates half ``h = updates[i] % 2`` of its two weight sets, with the target's action
+    chosen by that half and valued by the other, and ``weights`` (what acts) is kept the mean
+    of the halves (`linear_double_td`).
     """
+    if halves.shape[0]:
+        linear_double_td(weights, x, actions, rewards, terminal, x_next, learn, gamma, alpha, halves, updates)
+        return
     lanes, n_feat = weights.shape[0], weights.shape[2]
     for i in range(lanes):
         if not learn[i]:
@@ -141,6 +150,48 @@ def linear_td(
         step = alpha * (target - q_sa)
         for f in range(n_feat):
             weights[i, a, f] += step * x[i, f]
+
+
+@no_refcount
+def linear_double_td(
+    weights: np.ndarray, x: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
+    terminal: np.ndarray, x_next: np.ndarray, learn: np.ndarray, gamma: float, alpha: float,
+    halves: np.ndarray, updates: np.ndarray,
+) -> None:
+    """Double Q-learning (van Hasselt 2010) with linear halves ``theta^0``, ``theta^1``.
+
+    Lane ``i``'s n-th update moves half ``h = n % 2`` (the halves alternate, so no random
+    stream is drawn; each still learns from half the steps with a target it did not choose):
+    ``theta^h_a += alpha * (v - theta^h_a . phi(B)) * phi(B)``, ``v = r`` on a terminal step,
+    else ``r + gamma * theta^(1-h)_b . phi(B')`` with ``b = argmax_b' theta^h_b' . phi(B')``
+    (the lowest action on a tie). ``weights[i, a] = (theta^0_a + theta^1_a) / 2`` after.
+    """
+    n_feat = weights.shape[2]
+    for i in range(weights.shape[0]):
+        if not learn[i]:
+            continue
+        a, h = actions[i], updates[i] % 2
+        updates[i] += 1
+        q_sa = 0.0
+        for f in range(n_feat):
+            q_sa += halves[h, i, a, f] * x[i, f]
+        target = rewards[i]
+        if not terminal[i]:
+            best, b = -np.inf, 0
+            for c in range(N_ACTIONS):
+                q_c = 0.0
+                for f in range(n_feat):
+                    q_c += halves[h, i, c, f] * x_next[i, f]
+                if q_c > best:
+                    best, b = q_c, c
+            q_b = 0.0
+            for f in range(n_feat):
+                q_b += halves[1 - h, i, b, f] * x_next[i, f]
+            target += gamma * q_b
+        step = alpha * (target - q_sa)
+        for f in range(n_feat):
+            halves[h, i, a, f] += step * x[i, f]
+            weights[i, a, f] = 0.5 * (halves[0, i, a, f] + halves[1, i, a, f])
 
 
 @nb.njit(cache=True)
@@ -220,13 +271,13 @@ def linear_lockstep(
     weights: np.ndarray, x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
     terminal: np.ndarray, act: np.ndarray, next_act: np.ndarray, belief: np.ndarray, pos: np.ndarray,
     feats: tuple, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
-    g: np.ndarray, q: np.ndarray,
+    g: np.ndarray, q: np.ndarray, halves: np.ndarray, updates: np.ndarray,
 ) -> bool:
     """After a step: next features, the TD update of ``act`` lanes, next actions of ``next_act``
     lanes; returns `select_actions`'s flag. ``g`` (cells + 1,) zeros and ``q`` (lanes, 6) are
-    scratch (`features`, `linear_q`)."""
+    scratch (`features`, `linear_q`); ``halves``, ``updates``: see `linear_td`."""
     _features_rows(belief, pos, feats, g, x_next)
-    linear_td(weights, x, actions, rewards, terminal, x_next, act, gamma, alpha)
+    linear_td(weights, x, actions, rewards, terminal, x_next, act, gamma, alpha, halves, updates)
     _q_rows(weights, x_next, q)
     return select_actions(q, uniforms, cursor, epsilon, next_act, actions)
 
@@ -260,6 +311,7 @@ def linear_block_loop(
     tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, weights: np.ndarray,
     x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, act: np.ndarray, feats: tuple,
     uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
+    halves: np.ndarray, updates: np.ndarray,
 ) -> int:
     """The time steps of a linear learning block, until it is over or a lane needs uniforms.
 
@@ -280,7 +332,7 @@ def linear_block_loop(
     return _linear_steps(
         tables, state, books, episodes, step_quota, weights, x, x_next, actions, act, feats, uniforms,
         cursor, epsilon, gamma, alpha, np.empty(lanes), kernels.step_queues(lanes, cells, tables.q.shape[0]),
-        np.zeros(cells + 1), np.empty((lanes, N_ACTIONS)),
+        np.zeros(cells + 1), np.empty((lanes, N_ACTIONS)), halves, updates,
     )
 
 
@@ -289,14 +341,15 @@ def _linear_steps(
     tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, weights: np.ndarray,
     x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, act: np.ndarray, feats: tuple,
     uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
-    rewards: np.ndarray, queues: tuple, g: np.ndarray, q: np.ndarray,
+    rewards: np.ndarray, queues: tuple, g: np.ndarray, q: np.ndarray, halves: np.ndarray,
+    updates: np.ndarray,
 ) -> int:
     """`linear_block_loop`'s steps, uncounted, with the scratch it allocates."""
     while True:
         n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards, queues)
         spent = linear_lockstep(
             weights, x, x_next, actions, rewards, books.terminal, act, books.next_act, state.belief,
-            state.pos, feats, uniforms, cursor, epsilon, gamma, alpha, g, q,
+            state.pos, feats, uniforms, cursor, epsilon, gamma, alpha, g, q, halves, updates,
         )
         for i in range(x.shape[0]):  # x[:] = x_next; act[:] = next_act (slice copies allocate)
             act[i] = books.next_act[i]

@@ -48,6 +48,12 @@ class AgentConfig:
     """Discount factor; SPEC.md section 9: 0.99 makes never reporting optimal, 1 does not."""
     alpha: float = 0.01
     """Constant step size of the TD update."""
+    learning_max_steps: int = 0
+    """Beyond the thesis: if positive, a deadline of the learning phase only: learning episodes
+    abort (terminal, with the env's abort penalty) after this many steps; test episodes keep the
+    env's ``max_steps``. 0: learning episodes end at the env's ``max_steps`` (the thesis)."""
+    double_q: bool = False
+    """Beyond the thesis, linear learner only: double Q-learning (`thesis_agents.linear`)."""
 
     def __post_init__(self) -> None:
         if self.learner not in LEARNERS:
@@ -55,6 +61,11 @@ class AgentConfig:
         object.__setattr__(self, "epsilon", _check_fraction("epsilon", self.epsilon, low_open=False))
         object.__setattr__(self, "gamma", _check_fraction("gamma", self.gamma, low_open=False))
         object.__setattr__(self, "alpha", _check_fraction("alpha", self.alpha, low_open=True))
+        _check_count("learning_max_steps", self.learning_max_steps, 0)
+        if not isinstance(self.double_q, bool):
+            raise ValueError(f"double_q must be a bool; got {self.double_q!r}")
+        if self.double_q and self.learner != "linear":
+            raise ValueError(f"double_q is for the linear learner only; got learner {self.learner!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """The config as a JSON-ready dict."""

@@ -3,7 +3,8 @@
 One weight vector per action, ``Q(B, a) = theta_a . phi(B)`` with ``phi`` the chosen continuous
 representation (so 6 x 18 = 108 weights for ``ego_0``); the gradient of ``Q(B, a)`` with respect
 to ``theta_a`` is ``phi(B)`` (eq. 59), so a TD step moves the taken action's weights only.
-Weights start at 0.
+Weights start at 0. ``AgentConfig.double_q`` (beyond the thesis) learns two weight sets by
+double Q-learning and acts on their mean (`_kernels.linear_double_td`).
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ class LinearQ:
     def __init__(self, n_features: int, lanes: int, config: AgentConfig, representation: str) -> None:
         self.config, self.representation = config, representation
         self.weights = np.zeros((lanes, N_ACTIONS, n_features))  # (lanes, 6, F) theta per action
+        # Double Q-learning's two weight sets (2, lanes, 6, F), ``weights`` their mean; (0, ...) without
+        self.halves = np.zeros((2 if config.double_q else 0, lanes, N_ACTIONS, n_features))
+        self.updates = np.zeros(lanes, np.int64)  # (lanes,) TD updates so far (double Q's alternation)
 
     def encode(self, obs: np.ndarray, insert: np.ndarray | None = None) -> np.ndarray:
         """Features ``phi(B)`` of a (lanes, F) batch of observations, as float64."""
@@ -48,7 +52,7 @@ class LinearQ:
         """One semi-gradient TD step per lane in ``learn`` (see `_kernels.linear_td`)."""
         _kernels.linear_td(
             self.weights, x, actions, rewards, terminal, x_next, learn, self.config.gamma,
-            self.config.alpha,
+            self.config.alpha, self.halves, self.updates,
         )
 
     def size(self) -> np.ndarray:

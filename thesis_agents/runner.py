@@ -20,6 +20,9 @@ Learning episodes use the same env as test episodes, so they too end by the abor
 ``max_steps`` (a terminal step: no bootstrapping through it, SPEC.md section 5). With
 ``epsilon = 0.05`` a random report comes every ~120 steps, so learning episodes almost never
 reach ``max_steps = 1000`` and the abort penalty is almost never seen while learning.
+``AgentConfig.learning_max_steps`` (beyond the thesis) gives the learning episodes a deadline
+of their own: they abort after that many steps, with the same penalty, so that waiting is
+punished where it is learned; test episodes keep ``max_steps``.
 
 Nothing here writes files: the generators yield rows (dicts), the study layer stores them.
 """
@@ -148,7 +151,8 @@ def linear_block(
     while True:
         flags = _kernels.linear_block_loop(
             tables, state.arrays(), books, episodes, step_quota, values.weights, x, x_next, actions,
-            act, feats, explore.uniforms, explore.cursor, cfg.epsilon, cfg.gamma, cfg.alpha,
+            act, feats, explore.uniforms, explore.cursor, cfg.epsilon, cfg.gamma, cfg.alpha, values.halves,
+            values.updates,
         )
         if flags & _kernels.SPENT:
             explore.refill()
@@ -280,6 +284,12 @@ def run_lanes(
         ``learning_steps`` (totals so far).
     """
     env = LeakDetectionEnv(**env_kwargs)
+    learn_env = env
+    if config.learning_max_steps:
+        if config.learning_max_steps > env.params.max_steps:
+            raise ValueError(f"learning_max_steps must lie in [1, max_steps = {env.params.max_steps}] (0: none); "
+                             f"got {config.learning_max_steps}")
+        learn_env = LeakDetectionEnv(**{**env_kwargs, "max_steps": config.learning_max_steps})
     seeds = [int(s) for s in seeds]
     lanes = len(seeds)
     values = make_values(config, env, lanes)
@@ -322,7 +332,7 @@ def run_lanes(
     for block, (episodes, step_quota) in enumerate(protocol.quotas, start=1):
         start = time.perf_counter()
         with _numba_threads(threads):
-            books = learn_block(env, values, state, explore, episodes, step_quota)
+            books = learn_block(learn_env, values, state, explore, episodes, step_quota)
         wall = time.perf_counter() - start
         total_eps += books.played
         total_steps += books.steps
