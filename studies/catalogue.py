@@ -47,6 +47,8 @@ CATALOGUE: dict[str, Entry] = {
                          "10 seeds, 50,000-100,000 learning episodes", "about 1 h (estimate: reading A's time)"),
     "references": Entry("the non-learning policies on 2x2 to 10x10 under both readings of Mother Nature",
                         "1 seeds, 1,000 test episodes", "a few minutes"),
+    "ablation": Entry("beyond the thesis: linear Q, 2x2/3x3 ego_0, with a learning deadline or double Q, both readings",
+                      "10 seeds, 50,000 learning episodes", "about 30 min"),
     "compare": Entry("thesis linear Q vs DQN, QR-DQN, PPO, recurrent PPO at an equal env-step budget",
                      "5 seeds, 200,000 env steps", "about 4 h (39 min measured at 30,000 steps)"),
 }

@@ -71,6 +71,17 @@ def _presets() -> dict[str, list[StudyConfig]]:
                     latents=latents)
         for latents in ("episode", "step")
     ]
+    # Beyond the thesis: the linear learner's failure on 2x2 and 3x3 ego_0 under both readings and
+    # both gammas, with one change each to the thesis protocol (SPEC.md section 9; the protocol's
+    # own numbers are thesis_a2_* and thesis_step_a2_*): a 30-step deadline on the learning
+    # episodes, or double Q-learning.
+    variants = {"deadline": {"learning_max_steps": 30}, "double_q": {"double_q": True}}
+    p["ablation"] = [
+        StudyConfig(name=f"ablation_{variant}_{latents}", agents=("linear_q",), representations=("ego_0",),
+                    grids=((2, 2), (3, 3)), gammas=THESIS_GAMMAS, seeds=TEN_SEEDS, latents=latents,
+                    agent_options={"linear_q": options}, **SET_AB)
+        for variant, options in variants.items() for latents in ("episode", "step")
+    ]
     # Every learner gets the same env-step budget (rows record its episodes too) and
     # optimises the undiscounted return the test measures (gamma = 1).
     learners = ("dqn", "ppo", "recurrent_ppo", "qrdqn")
