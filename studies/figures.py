@@ -492,7 +492,9 @@ def recorded_episodes(folder: Path, summary: pd.DataFrame, max_steps: int, best_
     if not path.exists():
         return []
     traces = pd.read_csv(path, keep_default_na=False)
-    keys = ["agent", "representation", "rows", "cols", "scenario"]
+    # gamma is part of a setting: two gammas of one learner are two settings, each with its own score
+    keys = [k for k in ("agent", "representation", "gamma", "rows", "cols", "scenario")
+            if k in traces.columns and k in summary.columns]
     score = summary.groupby(keys)["mean_return_mean"].max().rename("score").reset_index()
     traces = traces.merge(score, on=keys, how="inner").sort_values(["score", "run_seed"], ascending=[False, True],
                                                                    kind="stable")

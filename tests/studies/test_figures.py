@@ -164,3 +164,23 @@ def test_gallery_choice_takes_correct_wrong_and_longest():
     chosen = figures.gallery_choice([(trace._replace(outcome="correct"), "c", 0), (wrong, "w", 1),
                                      (longest, "l", 2)])
     assert [c for _, c in chosen] == ["c", "w", "l"]
+
+
+def test_recorded_episodes_rank_each_gamma_as_its_own_setting():
+    """thesis_step_a2_2x2 records linear_q at gamma 0.99 and 1: the best setting is one gamma only."""
+    import json
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[2] / "results" / "thesis_step_a2_2x2"
+    summary = pd.read_csv(folder / "summary.csv")
+    episodes = pd.read_csv(folder / "episode.csv", keep_default_na=False)
+    assert episodes["gamma"].nunique() == 2
+    learners = summary[summary["agent"] == "linear_q"]
+    best = learners.loc[learners["mean_return_mean"].idxmax()]
+    expected = episodes[(episodes["representation"] == best["representation"])
+                        & (episodes["gamma"] == best["gamma"])]
+    max_steps = json.loads((folder / "config.json").read_text())["max_steps"]
+    found = figures.recorded_episodes(folder, summary, max_steps, best_only=True, latents="step")
+    assert len(found) == len(expected) > 0
+    assert {caption.split(",")[1].strip() for _, caption, _ in found} == {f"γ={float(best['gamma']):g}"}
+    assert sorted(seed for _, _, seed in found) == sorted(expected["run_seed"].tolist())
