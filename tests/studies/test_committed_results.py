@@ -16,10 +16,21 @@ from pathlib import Path
 
 import pytest
 
+from leak_env.core import contamination_tables
 from studies.config import StudyConfig
 from studies.harness import read_csv, run_study
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
+
+# The results were committed on an AVX-512 machine, whose NumPy computes the contamination
+# table's 0.2 ** 2 one ulp below the correctly rounded value. Where NumPy computes it otherwise
+# (an AVX2 CPU), the beliefs differ in their last bit, a rare learning decision flips, and the
+# guarantee is the same numbers within the committed intervals, not the same bytes
+# (docs/developing.md): the byte-for-byte checks apply to machines of the committing type only.
+SAME_ARITHMETIC = contamination_tables(1.0, 0.2, 3)[0][2] != 0.2**2
+same_machine_type = pytest.mark.skipif(
+    not SAME_ARITHMETIC, reason="NumPy on this CPU builds the tables in another last bit than the committing "
+    "machine (AVX-512); byte identity is guaranteed on that machine type only (docs/developing.md)")
 
 
 @pytest.mark.parametrize(("part", "changes"), [
@@ -27,6 +38,7 @@ RESULTS = Path(__file__).resolve().parents[2] / "results"
     # A wrong sensor model: its beliefs go through the log-space path within tens of steps.
     ("compare_5x5", dict(scenarios=("wrong_corr",))),
 ])
+@same_machine_type
 def test_a_committed_linear_q_run_regenerates(tmp_path, part, changes):
     committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
     config = committed.replace(agents=("linear_q",), seeds=(0,), **changes)
@@ -41,21 +53,46 @@ def test_a_committed_linear_q_run_regenerates(tmp_path, part, changes):
         assert {k: v for k, v in a.items() if k in b} == {k: b[k] for k in a if k in b}
 
 
-@pytest.mark.parametrize(("part", "representation", "gamma"), [
-    ("thesis_a2_2x2", "ego_0", 1.0),
-    ("thesis_a2_3x3", "prob", 0.99),
-    ("thesis_step_a2_2x2", "ego_0", 0.99),  # reading B
-    ("thesis_step_a2_3x3", "entropy", 1.0),
+def _thesis_configurations() -> list[tuple[str, str, str, str, float]]:
+    """Every committed thesis configuration (part, agent, representation, scenario, gamma), from
+    the parts' learning.csv: each is a setting of 10 runs whose run seed 0 block 1 is re-run."""
+    found = set()
+    for path in sorted(RESULTS.glob("thesis_*/learning.csv")):
+        for r in read_csv(path):
+            if r["run_seed"] == "0" and r["block"] == "1":
+                found.add((path.parent.name, r["agent"], r["representation"], r["scenario"], float(r["gamma"])))
+    return sorted(found)
+
+
+CONFIGURATIONS = _thesis_configurations()
+
+
+def test_every_committed_thesis_part_has_both_gammas():
+    parts = {c[0] for c in CONFIGURATIONS}
+    assert len(parts) >= 9
+    for part in parts:
+        settings = {c[1:4] for c in CONFIGURATIONS if c[0] == part}
+        for setting in settings:
+            assert {c[4] for c in CONFIGURATIONS if c[0] == part and c[1:4] == setting} == {0.99, 1.0}, (part, setting)
+
+
+@pytest.mark.parametrize(("part", "agent", "representation", "scenario", "gamma"), [
+    pytest.param(*c, id="-".join(map(str, c))) for c in CONFIGURATIONS
 ])
-def test_block_1_of_a_committed_thesis_configuration_regenerates(tmp_path, part, representation, gamma):
-    """The first learning block (5,000 episodes) of run seed 0 gives the committed row exactly:
-    cheap enough to cover both readings and both gammas."""
+@same_machine_type
+def test_block_1_of_every_committed_thesis_configuration_regenerates(tmp_path, part, agent, representation,
+                                                                      scenario, gamma):
+    """The first learning block (5,000 or 10,000 episodes) of run seed 0 gives the committed row
+    exactly, for every committed configuration, both readings and both gammas: a drift of the
+    code (or a CPU that computes differently, docs/developing.md) cannot pass unseen. One test
+    episode per block keeps it cheap: the learning row does not depend on the test block."""
     committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
-    config = committed.replace(agents=("linear_q",), representations=(representation,), gammas=(gamma,),
-                               seeds=(0,), learning_episodes=committed.block_episodes)
+    config = committed.replace(agents=(agent,), representations=(representation,), scenarios=(scenario,),
+                               gammas=(gamma,), seeds=(0,), learning_episodes=committed.block_episodes,
+                               test_episodes=1)
     ours = read_csv(run_study(config, tmp_path, backend="serial", quiet=True) / "learning.csv")
     theirs = [r for r in read_csv(RESULTS / part / "learning.csv")
-              if r["agent"] == "linear_q" and r["run_seed"] == "0" and r["representation"] == representation
-              and float(r["gamma"]) == gamma and r["block"] == "1"]
+              if r["agent"] == agent and r["run_seed"] == "0" and r["representation"] == representation
+              and r["scenario"] == scenario and float(r["gamma"]) == gamma and r["block"] == "1"]
     assert len(ours) == len(theirs) == 1
     assert {k: v for k, v in ours[0].items() if k in theirs[0]} == {k: theirs[0][k] for k in ours[0] if k in theirs[0]}
