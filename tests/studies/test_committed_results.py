@@ -65,6 +65,21 @@ def _thesis_configurations() -> list[tuple[str, str, str, str, float]]:
 
 
 CONFIGURATIONS = _thesis_configurations()
+# The 5x5 parts cost 5-9 s a configuration and the 10x10 ones about 50: CI re-runs one setting of
+# each 5x5 part (at both gammas), chosen for the code path it takes (a wrong sensor model: the
+# log-space belief; ego_full: the widest 5x5 features); ``--runslow`` re-runs every configuration
+# (about 11 minutes on 2 cores).
+LARGE_IN_CI = {
+    ("thesis_b_models", "linear_q", "ego_2", "wrong_corr"), ("thesis_b_reps", "linear_q", "ego_full", "corr_corr"),
+    ("thesis_step_b_models", "linear_q", "ego_2", "wrong_corr"),
+    ("thesis_step_b_reps", "linear_q", "ego_full", "corr_corr"),
+}
+
+
+def _is_slow(part: str, setting: tuple) -> bool:
+    config = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
+    large = any(rows * cols > 9 for rows, cols in config.grids)
+    return large and (part, *setting) not in LARGE_IN_CI
 
 
 def test_every_committed_thesis_part_has_both_gammas():
@@ -77,7 +92,8 @@ def test_every_committed_thesis_part_has_both_gammas():
 
 
 @pytest.mark.parametrize(("part", "agent", "representation", "scenario", "gamma"), [
-    pytest.param(*c, id="-".join(map(str, c))) for c in CONFIGURATIONS
+    pytest.param(*c, id="-".join(map(str, c)), marks=[pytest.mark.slow] if _is_slow(c[0], c[1:4]) else [])
+    for c in CONFIGURATIONS
 ])
 @same_machine_type
 def test_block_1_of_every_committed_thesis_configuration_regenerates(tmp_path, part, agent, representation,
