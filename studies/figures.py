@@ -24,6 +24,7 @@ Figures of a study folder:
 from __future__ import annotations
 
 import json
+import textwrap
 import zlib
 from collections.abc import Sequence
 from pathlib import Path
@@ -434,8 +435,8 @@ def episode_picture(trace: EpisodeTrace, caption: str = "", step: int | None = N
     ax.set_ylim(rows - 0.5, -0.5)
     ax.legend(fontsize="x-small", loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=5, frameon=False,
               handlelength=1.2, columnspacing=0.8)
-    if caption:
-        ax.set_title(caption, fontsize="small")
+    if caption:  # wrapped to the axes' width, so that side-by-side captions do not overlap
+        ax.set_title("\n".join(textwrap.fill(line, 52) for line in caption.split("\n")), fontsize="small")
     return ax
 
 
