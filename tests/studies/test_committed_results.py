@@ -112,3 +112,30 @@ def test_block_1_of_every_committed_thesis_configuration_regenerates(tmp_path, p
               and r["scenario"] == scenario and float(r["gamma"]) == gamma and r["block"] == "1"]
     assert len(ours) == len(theirs) == 1
     assert {k: v for k, v in ours[0].items() if k in theirs[0]} == {k: theirs[0][k] for k in ours[0] if k in theirs[0]}
+
+
+def test_a_committed_sb3_job_regenerates_on_the_recorded_cpu(tmp_path):
+    """SB3 rows depend on torch's CPU kernels as well: on a CPU of the model and flags that
+    ``quick_sb3/meta.json`` records, its PPO job on 3x3 gives the committed learning rows and
+    curves byte for byte. (Elsewhere torch may compute differently; README, Reproducibility.)"""
+    import json
+
+    from studies.provenance import code_provenance
+    from studies.summary import curves_table, load_all_tests
+
+    recorded = json.loads((RESULTS / "quick_sb3" / "meta.json").read_text())["provenance"]
+    here = code_provenance()
+    if (here["cpu_model"], here["cpu_flags"]) != (recorded["cpu_model"], recorded["cpu_flags"]):
+        pytest.skip(f"quick_sb3 was committed on {recorded['cpu_model']!r} with other CPU flags")
+    committed = StudyConfig.from_json((RESULTS / "quick_sb3" / "config.json").read_text())
+    config = committed.replace(agents=("ppo",), grids=((3, 3),), seeds=(0,))  # the job's first run
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    ours = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g").splitlines()
+    theirs = (RESULTS / "quick_sb3" / "curves.csv").read_text().splitlines()
+    mine = [line for line in theirs[1:]  # greedy and sampled test actions (README, Baselines)
+            if line.split(",")[0] in ("ppo", "ppo_sampled") and line.split(",")[3:7] == ["3", "3", "corr_corr", "0"]]
+    assert ours[0] == theirs[0] and len(ours) - 1 == len(mine) >= 4
+    assert ours[1:] == mine
+    learning = [r for r in read_csv(RESULTS / "quick_sb3" / "learning.csv")
+                if r["agent"] == "ppo" and r["rows"] == "3" and r["run_seed"] == "0"]
+    assert read_csv(folder / "learning.csv") == learning
