@@ -36,7 +36,7 @@ CATALOGUE: dict[str, Entry] = {
     "thesis": Entry("all of the thesis's Sets A-C (the parts above) in one pool",
                     "10 seeds, 50,000-100,000 learning episodes", "about 58 min"),
     "thesis_step_a1": Entry("thesis Set A 7.1 under reading B (latents drawn every step)",
-                            "10 seeds, 50,000 learning episodes", "about 4 min (estimate: reading A's time)"),
+                            "10 seeds, 50,000 learning episodes", "about 15 min (1,683 job-seconds measured)"),
     "thesis_step_a2": Entry("thesis Set A 7.2 under reading B (latents drawn every step)",
                             "10 seeds, 50,000 learning episodes", "about 6 min (estimate: reading A's time)"),
     "thesis_step_b": Entry("thesis Set B under reading B (latents drawn every step)",
@@ -48,7 +48,7 @@ CATALOGUE: dict[str, Entry] = {
     "references": Entry("the non-learning policies on 2x2 to 10x10 under both readings of Mother Nature",
                         "1 seeds, 1,000 test episodes", "a few minutes"),
     "ablation": Entry("beyond the thesis: linear Q, 2x2/3x3 ego_0, with a learning deadline or double Q, both readings",
-                      "10 seeds, 50,000 learning episodes", "about 30 min"),
+                      "10 seeds, 50,000 learning episodes", "about 6 min (724 job-seconds measured)"),
     "compare": Entry("thesis linear Q vs DQN, QR-DQN, PPO, recurrent PPO at an equal env-step budget",
                      "5 seeds, 200,000 env steps", "about 4 h (39 min measured at 30,000 steps)"),
 }
