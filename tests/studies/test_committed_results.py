@@ -37,6 +37,9 @@ same_machine_type = pytest.mark.skipif(
     ("quick_thesis", dict(representations=("ego_2",), grids=((5, 5),))),
     # A wrong sensor model: its beliefs go through the log-space path within tens of steps.
     ("compare_5x5", dict(scenarios=("wrong_corr",))),
+    # The learners' options beyond the thesis (the ablation), one reading each.
+    ("ablation_deadline_step", dict(grids=((3, 3),), gammas=(1.0,))),
+    ("ablation_double_q_episode", dict(grids=((2, 2),), gammas=(1.0,))),
 ])
 @same_machine_type
 def test_a_committed_linear_q_run_regenerates(tmp_path, part, changes):
@@ -47,7 +50,8 @@ def test_a_committed_linear_q_run_regenerates(tmp_path, part, changes):
     spec = config.runs()[0]
     theirs = [r for r in read_csv(RESULTS / part / "learning.csv")
               if r["agent"] == "linear_q" and r["run_seed"] == "0" and r["scenario"] == spec.scenario
-              and r["representation"] == spec.representation and r["rows"] == str(spec.rows)]
+              and r["representation"] == spec.representation and r["rows"] == str(spec.rows)
+              and float(r["gamma"]) == spec.gamma]
     assert len(ours) == len(theirs) >= 2
     for a, b in zip(ours, theirs, strict=True):
         assert {k: v for k, v in a.items() if k in b} == {k: b[k] for k in a if k in b}
