@@ -486,6 +486,11 @@ def _who(trace: pd.Series) -> str:
             f" trained {budget}; {int(trace['rows'])}x{int(trace['cols'])} {trace['scenario']}")
 
 
+def _gamma_text(gamma: object) -> str:
+    """A gamma cell as one text whichever way its CSV column was read: ``"na"``, ``"0.99"``, ``"1"``."""
+    return "na" if gamma in ("na", "", None) or pd.isna(gamma) else f"{float(gamma):g}"
+
+
 def recorded_episodes(folder: Path, summary: pd.DataFrame, max_steps: int, best_only: bool = False,
                       latents: str = "episode") -> list[tuple[EpisodeTrace, str, int]]:
     """The learners' recorded test episodes, replayed, best learner first: (trace, caption, run seed)."""
@@ -496,6 +501,8 @@ def recorded_episodes(folder: Path, summary: pd.DataFrame, max_steps: int, best_
     # gamma is part of a setting: two gammas of one learner are two settings, each with its own score
     keys = [k for k in ("agent", "representation", "gamma", "rows", "cols", "scenario")
             if k in traces.columns and k in summary.columns]
+    if "gamma" in keys:  # read as float in one frame and as text ("na" rows) in the other
+        traces, summary = (f.assign(gamma=f["gamma"].map(_gamma_text)) for f in (traces, summary))
     score = summary.groupby(keys)["mean_return_mean"].max().rename("score").reset_index()
     traces = traces.merge(score, on=keys, how="inner").sort_values(["score", "run_seed"], ascending=[False, True],
                                                                    kind="stable")
