@@ -47,8 +47,8 @@ from leak_env.sb3 import LeakDetectionVecEnv
 ALGORITHM_NAMES = ("dqn", "qrdqn", "ppo", "recurrent_ppo")
 __all__ = [
     "ALGORITHM_NAMES", "TEST_BANK_START", "DoubleDQN", "EpisodeAdapter", "ScaleReward", "VecTimeFeature",
-    "evaluate_model", "make_learning_env", "make_model", "single_thread", "test_predictor", "time_feature",
-    "train_and_evaluate",
+    "evaluate_model", "load_model", "make_learning_env", "make_model", "single_thread", "test_predictor",
+    "time_feature", "train_and_evaluate",
 ]
 
 
@@ -209,6 +209,15 @@ def make_model(
     return model
 
 
+def load_model(config: SB3Config, path: str | Path) -> BaseAlgorithm:
+    """A model saved by `train_and_evaluate` (``save_path``), on the CPU; ``config`` is the one it learnt with."""
+    classes = {"dqn": DoubleDQN if getattr(config, "double_q", False) else DQN, "qrdqn": QRDQN, "ppo": PPO,
+               "recurrent_ppo": RecurrentPPO}
+    if config.algo not in classes:
+        raise ValueError(f"algo {config.algo!r} is unknown; choose one of {', '.join(ALGORITHM_NAMES)}")
+    return classes[config.algo].load(path, device="cpu")
+
+
 class EpisodeAdapter:
     """A predictor for `leak_env.evaluation.evaluate` that keeps per-episode memory.
 
@@ -353,6 +362,8 @@ def train_and_evaluate(
     vec_env: str = "auto",
     trace_seed: int | None = None,
     block_steps: int | None = None,
+    final_seeds: Sequence[int] = (),
+    save_path: str | Path | None = None,
 ) -> Iterator[dict[str, Any]]:
     """Train one SB3 learner for ``total_timesteps`` env steps, testing it in blocks.
 
@@ -378,6 +389,10 @@ def train_and_evaluate(
         trace_seed: also yield, last, one ``kind="episode"`` row: the trained model's greedy
             episode on this seed, its evaluation row and its ``actions`` (space separated,
             `leak_env.evaluation.episode_trace`), enough to replay and draw it.
+        final_seeds: after learning, also test the trained model on this bank (the final bank
+            of a study, greedy and, where ``stochastic_eval``, sampled): rows with
+            ``bank="final"`` and the last block's fields.
+        save_path: save the trained model there (SB3's ``model.save``, a ``.zip``).
 
     Yields:
         Per block, one ``kind="learning"`` row (``episodes``, ``steps``, ``mean_return``
@@ -415,7 +430,7 @@ def train_and_evaluate(
     rows: list[dict[str, Any]] = []
     totals = {"block": 0, "learning_episodes": 0, "learning_steps": 0, "test_wall": 0.0}
 
-    def test(learning: dict[str, Any] | None) -> None:
+    def test(learning: dict[str, Any] | None, bank: Sequence[int] = test_seeds, final: bool = False) -> None:
         tick = time.perf_counter()
         if learning is not None:
             totals["block"] += 1
@@ -425,12 +440,15 @@ def train_and_evaluate(
             **common, "block": totals["block"], "learning_episodes": totals["learning_episodes"],
             "learning_steps": totals["learning_steps"],
             "train_wall_s": tick - start - totals["test_wall"], "wall_s": tick - start,
+            **({"bank": "final"} if final else {}),
         }
         if learning is not None:
             rows.append({"kind": "learning", **info, **learning})
-        torch_seed = int(np.random.SeedSequence([seed, totals["block"]]).generate_state(1)[0])
+        # The final bank samples from its own stream: the last block's rows stay as they were.
+        torch_seed = int(np.random.SeedSequence([seed, totals["block"], *([1] if final else [])])
+                         .generate_state(1)[0])
         for deterministic in (True, False) if stochastic_eval else (True,):
-            for row in evaluate_model(model, config, env_kwargs, test_seeds, deterministic, torch_seed):
+            for row in evaluate_model(model, config, env_kwargs, bank, deterministic, torch_seed):
                 rows.append({"kind": "test", **info, "deterministic": deterministic, **row})
         totals["test_wall"] += time.perf_counter() - tick
 
@@ -439,6 +457,10 @@ def train_and_evaluate(
     blocks = _Blocks(eval_every_episodes, test, block_steps, total_timesteps)
     model.learn(total_timesteps=total_timesteps, callback=blocks)
     blocks.finish()
+    if final_seeds:
+        test(None, final_seeds, final=True)
+    if save_path is not None:
+        model.save(save_path)
     if trace_seed is not None:
         with torch.random.fork_rng(devices=[]):  # greedy, but leave torch's generator untouched anyway
             trace = episode_trace(test_predictor(model, config, env_kwargs), env_kwargs, trace_seed)

@@ -4,20 +4,31 @@ Each adapter turns a `RunSpec` into the agent's own config and training loop and
 rows unchanged (``kind`` ``"test"`` per test episode, ``"learning"`` per learning block);
 the harness adds the study's factors. A learner's job also yields one ``"episode"`` row: the
 actions of its trained greedy agent (first run seed) on the first test episode, which
-`studies.figures` replays to draw a trained agent's episode (no model is kept). Agents are
-imported only when a job runs, so a study of reference policies needs no torch.
+`studies.figures` replays to draw a trained agent's episode. With ``final_test_episodes``
+every agent also plays the final bank after its last block (rows with ``bank="final"``).
+With ``keep_models`` a learner saves each run seed's trained model in the folder the harness
+gives it (`model_file` names the files). Agents are imported only when a job runs, so a study
+of reference policies needs no torch.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # annotations only: studies.config imports this registry
     from studies.config import RunSpec
 
 Rows = Iterator[dict[str, Any]]
+Runner = Callable[["RunSpec", "Path | None"], Rows]
+"""Runs one job (its spec, and the folder to save its models in, or None) and yields its rows."""
+
+
+def model_file(models: Path, agent: str, seed: int) -> Path:
+    """Where a job saves the model of one run seed: SB3 learners a ``.zip``, the others ``.npz``."""
+    return Path(models) / f"seed{seed}{'.npz' if agent in ('linear_q', 'tabular_q') else '.zip'}"
 
 
 def _continuous(rep: str) -> bool:
@@ -28,7 +39,7 @@ def _continuous(rep: str) -> bool:
 class AgentSpec:
     """How a study treats one agent."""
 
-    run: Callable[[RunSpec], Rows]
+    run: Runner
     """Runs one job and yields its rows."""
     learns: bool = True
     """False for reference policies: no learning episodes, no gamma."""
@@ -61,8 +72,8 @@ class AgentSpec:
                 raise ValueError(f"agent_options[{agent!r}]: {err}") from None
 
 
-def _thesis(learner: str) -> Callable[[RunSpec], Rows]:
-    def run(spec: RunSpec) -> Rows:
+def _thesis(learner: str) -> Runner:
+    def run(spec: RunSpec, models: Path | None = None) -> Rows:
         from thesis_agents import AgentConfig, Protocol, run_lanes
 
         config = AgentConfig(learner=learner, gamma=spec.gamma, **dict(spec.options))
@@ -71,7 +82,8 @@ def _thesis(learner: str) -> Callable[[RunSpec], Rows]:
                       "test_every_steps": spec.block_steps}
         else:
             budget = {"learning_episodes": spec.learning_episodes, "test_every": spec.block_episodes}
-        protocol = Protocol(**budget, test_episodes=spec.test_episodes, test_bank_start=spec.test_bank_start)
+        protocol = Protocol(**budget, test_episodes=spec.test_episodes, test_bank_start=spec.test_bank_start,
+                            final_test_episodes=spec.final_test_episodes)
         trained: list[Any] = []  # the lanes' agents (they read the live values)
 
         def keep(_block: int, agents: list[Any]) -> None:
@@ -82,6 +94,10 @@ def _thesis(learner: str) -> Callable[[RunSpec], Rows]:
             if row["kind"] == "learning" and row["run_seed"] == spec.seeds[0]:
                 last = row
             yield row
+        if models is not None:
+            Path(models).mkdir(parents=True, exist_ok=True)
+            for seed, agent in zip(spec.seeds, trained, strict=True):
+                agent.save(model_file(models, spec.agent, seed))
         if trained and spec.test_seeds:
             yield _episode_row(last, trained[0], spec)
 
@@ -96,36 +112,49 @@ def _episode_row(learning: dict[str, Any], agent: Any, spec: RunSpec) -> dict[st
     return {"kind": "episode", **{k: learning[k] for k in keep}, **trace}
 
 
-def _reference(name: str) -> Callable[[RunSpec], Rows]:
-    def run(spec: RunSpec) -> Rows:
+def _reference(name: str) -> Runner:
+    def run(spec: RunSpec, models: Path | None = None) -> Rows:
         from baselines import make_policy
         from baselines.reference_stats import env_params
         from leak_env.evaluation import evaluate
 
         env_kwargs = {**spec.env_kwargs, "representation": "belief_state"}
+        played: list[dict[str, Any]] = []  # a deterministic policy's rows: the same for every run seed
         for seed in spec.seeds:
-            options = dict(spec.options)
-            if name == "random":
-                options["seed"] = seed
-            policy = make_policy(name, spec.rows, spec.cols, env_params(env_kwargs), **options)
+            if name == "random" or not played:
+                options = dict(spec.options)
+                if name == "random":
+                    options["seed"] = seed
+                policy = make_policy(name, spec.rows, spec.cols, env_params(env_kwargs), **options)
+                played = evaluate(policy, env_kwargs, spec.test_seeds)
+                if spec.final_seeds:
+                    played += [{"bank": "final", **row} for row in evaluate(policy, env_kwargs, spec.final_seeds)]
             info = {"run_seed": seed, "block": 0, "learning_episodes": 0, "learning_steps": 0}
-            for row in evaluate(policy, env_kwargs, spec.test_seeds):
+            for row in played:
                 yield {"kind": "test", **info, **row}
 
     return run
 
 
-def _sb3(algo: str) -> Callable[[RunSpec], Rows]:
-    def run(spec: RunSpec) -> Rows:
+def _sb3(algo: str) -> Runner:
+    def run(spec: RunSpec, models: Path | None = None) -> Rows:
         from baselines.sb3_agents import train_and_evaluate
         from baselines.sb3_configs import CONFIGS
 
         config = CONFIGS[algo](gamma=spec.gamma, **dict(spec.options))
+        # budget="steps": tests at exact multiples of block_steps, like the thesis learners'.
+        blocks = ({"block_steps": spec.block_steps} if spec.budget == "steps"
+                  else {"eval_every_episodes": spec.block_episodes})
         for seed in spec.seeds:
             trace = spec.test_seeds[0] if seed == spec.seeds[0] and spec.test_seeds else None
+            save = logs = None
+            if models is not None:  # the model, and SB3's CSV and TensorBoard logs beside it
+                Path(models).mkdir(parents=True, exist_ok=True)
+                save = model_file(models, spec.agent, seed)
+                logs = Path(models) / f"seed{seed}_logs"
             yield from train_and_evaluate(
-                config, spec.env_kwargs, spec.test_seeds, seed, spec.timesteps, spec.block_episodes,
-                trace_seed=trace,
+                config, spec.env_kwargs, spec.test_seeds, seed, spec.timesteps, trace_seed=trace,
+                final_seeds=spec.final_seeds, save_path=save, log_dir=logs, **blocks,
             )
 
     return run
@@ -156,8 +185,9 @@ def _reference_options(name: str) -> Callable[[], tuple[type | None, tuple[str, 
 
 
 def _no_learning(name: str) -> AgentSpec:
+    # The deterministic policies play the bank once for all run seeds of a setting (one job).
     return AgentSpec(_reference(name), learns=False, default_representation="belief_state",
-                     fixed_representation=True, options=_reference_options(name))
+                     fixed_representation=True, batches_seeds=name != "random", options=_reference_options(name))
 
 
 AGENTS: dict[str, AgentSpec] = {

@@ -68,6 +68,15 @@ class StudyConfig:
     disjoint from every learner's learning seeds."""
     agent_options: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Per agent, keyword overrides of its config (e.g. ``{"linear_q": {"alpha": 0.005}}``)."""
+    final_test_episodes: int = 0
+    """If positive, after its last test block every agent (learners and reference policies)
+    plays a final bank of this many test episodes (seeds from ``test_bank_start``; it holds the
+    block bank), and the ranking tables (``summary.csv``, ``paired.csv``, ``aggregate.csv``)
+    use it; the curves keep ``test_episodes`` per block. 0: the tables use the last block."""
+    keep_models: bool = False
+    """Save every learner's trained model under ``<study>/models/<run id>/`` (SB3 ``.zip`` with
+    SB3's CSV and TensorBoard logs in ``seed<N>_logs/``, thesis learners ``.npz``, per run seed;
+    not committed) for ``python -m studies evaluate``. Changes no row."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or self.name in ("", ".", "..") or any(c in self.name for c in "/\\\0"):
@@ -112,6 +121,10 @@ class StudyConfig:
                 raise ValueError(f"{field_name} must be a positive integer; got {value!r}")
         if not _is_int(self.test_bank_start, 0):
             raise ValueError(f"test_bank_start must be an integer >= 0; got {self.test_bank_start!r}")
+        if not _is_int(self.final_test_episodes, 0):
+            raise ValueError(f"final_test_episodes must be an integer >= 0 (0: none); got {self.final_test_episodes!r}")
+        if not isinstance(self.keep_models, bool):
+            raise ValueError(f"keep_models must be true or false; got {self.keep_models!r}")
 
     def to_json(self) -> str:
         """Canonical JSON (sorted keys), the bytes written to ``config.json``."""
@@ -176,6 +189,8 @@ class StudyConfig:
                                     budget=self.budget, block_steps=self.block_steps if steps else 0,
                                     latents=self.latents,
                                     options=tuple(sorted(self.agent_options.get(agent, {}).items())),
+                                    final_test_episodes=self.final_test_episodes,
+                                    keep_models=self.keep_models and spec.learns,
                                 ))
         return out
 
@@ -253,16 +268,21 @@ class RunSpec:
     budget: str = "episodes"
     block_steps: int = 0
     latents: str = "episode"
+    final_test_episodes: int = 0
+    keep_models: bool = False
 
     @property
     def run_id(self) -> str:
         """A readable, unique file name for the run.
 
-        Fields added after the first studies (``budget``, ``block_steps``, ``latents``) enter the digest
-        only when they differ from their defaults, so older study folders keep their ids.
+        Fields added after the first studies (``budget``, ``block_steps``, ``latents``,
+        ``final_test_episodes``) enter the digest only when they differ from their defaults, so
+        older study folders keep their ids; ``keep_models`` changes no row and never enters.
         """
         data = dataclasses.asdict(self)
-        for name, default in (("budget", "episodes"), ("block_steps", 0), ("latents", "episode")):
+        del data["keep_models"]
+        for name, default in (("budget", "episodes"), ("block_steps", 0), ("latents", "episode"),
+                              ("final_test_episodes", 0)):
             if data[name] == default:
                 del data[name]
         blob = json.dumps(data, sort_keys=True, default=str).encode()
@@ -283,7 +303,8 @@ class RunSpec:
             learning, blocks = self.timesteps, self.timesteps // max(self.block_steps, 1)
         else:
             learning, blocks = 100 * self.learning_episodes, self.learning_episodes // max(self.block_episodes, 1)
-        return len(self.seeds) * self.rows * self.cols * (learning + 100 * (blocks + 1) * self.test_episodes)
+        tests = 100 * ((blocks + 1) * self.test_episodes + self.final_test_episodes)
+        return len(self.seeds) * self.rows * self.cols * (learning + tests)
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
@@ -295,6 +316,11 @@ class RunSpec:
     def test_seeds(self) -> list[int]:
         """The shared test bank."""
         return list(range(self.test_bank_start, self.test_bank_start + self.test_episodes))
+
+    @property
+    def final_seeds(self) -> list[int]:
+        """The final bank (empty without ``final_test_episodes``)."""
+        return list(range(self.test_bank_start, self.test_bank_start + self.final_test_episodes))
 
     def factors(self) -> dict[str, Any]:
         """The columns every row of this job carries (``run_seed`` is set per row)."""

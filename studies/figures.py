@@ -558,7 +558,7 @@ def _study_numbers(folder: Path) -> tuple[dict, pd.DataFrame]:
 
 def draw_study(folder: Path) -> list[Path]:
     """Draw every figure of a finished study into ``folder/figures`` (its old PNGs removed); return the paths."""
-    from studies.summary import per_run_of_folder
+    from studies.summary import block_rows, per_run_of_folder
 
     folder = Path(folder)
     out_dir = folder / "figures"
@@ -566,7 +566,7 @@ def draw_study(folder: Path) -> list[Path]:
     for old in out_dir.glob("*.png"):
         old.unlink()
     config, summary = _study_numbers(folder)
-    curves = pd.read_csv(folder / "curves.csv")
+    curves = block_rows(pd.read_csv(folder / "curves.csv"))
     runs = per_run_of_folder(folder)
     latents = config.get("latents", "episode")
     levels = reference_levels(summary, int(config["max_steps"]), latents)

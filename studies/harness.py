@@ -151,7 +151,8 @@ def execute_job(spec: RunSpec, folder: str, origin: dict[str, Any] | None = None
     start = time.perf_counter()
     rows: list[dict[str, Any]] = []
     walls: dict[str, dict[str, float]] = {}  # block -> its wall keys (rows of a block repeat them)
-    for row in AGENTS[spec.agent].run(spec):
+    models = Path(folder) / "models" / spec.run_id if spec.keep_models else None
+    for row in AGENTS[spec.agent].run(spec, models):
         block_walls = {k: float(row.pop(k)) for k in WALL_KEYS if k in row}
         if block_walls:
             walls.setdefault(str(row.get("block")), block_walls)

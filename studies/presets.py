@@ -82,26 +82,51 @@ def _presets() -> dict[str, list[StudyConfig]]:
                     agent_options={"linear_q": options}, **SET_AB)
         for variant, options in variants.items() for latents in ("episode", "step")
     ]
-    # Every learner gets the same env-step budget (rows record its episodes too) and
-    # optimises the undiscounted return the test measures (gamma = 1).
-    learners = ("dqn", "ppo", "recurrent_ppo", "qrdqn")
+    # Every learner gets the same env-step budget (rows record its episodes too), is tested at the
+    # same env steps and, after its last block, on a final bank of 1,000 episodes (the ranking
+    # tables' bank), and optimises the undiscounted return the test measures (gamma = 1).
+    # The SB3 learners learn on 16 envs (DQN/QR-DQN: one gradient step per 16 env steps, which
+    # their cost per step on 2 cores allows) and end learning episodes at a deadline that grows
+    # with the grid (`sb3_deadline`; a 30-step one binds on 10x10, where seek-and-sense takes 31
+    # steps on average). "compare" is the budget that fits 2 hours on a 2-core machine;
+    # "compare_full" adds QR-DQN and recurrent PPO (200 env steps/s on 2 cores) at 256,000 steps,
+    # for Ray (results/README.md).
     best_rep = {(3, 3): "ego_0", (5, 5): "ego_2", (10, 10): "ego_5"}  # thesis Sections 7.2-7.4
-    p["compare"] = [
-        StudyConfig(
-            name=f"compare_{g[0]}x{g[1]}", agents=("linear_q", *learners, *REFERENCE),
-            representations=(rep,), grids=(g,), scenarios=("corr_corr", "corr_soft", "wrong_corr"),
-            gammas=(1.0,), seeds=tuple(range(5)), budget="steps", timesteps=200_000, block_steps=50_000,
-            block_episodes=2_000, test_episodes=200, max_steps=1000,
-        )
-        for g, rep in best_rep.items()
-    ]
+    sb3_16 = {"n_envs": 16, "train_freq": 1, "gradient_steps": 1}
+
+    def compare(prefix: str, learners: tuple[str, ...], timesteps: int, block_steps: int) -> list[StudyConfig]:
+        parts = []
+        for g, rep in best_rep.items():
+            deadline = {"train_max_steps": sb3_deadline(*g)}
+            options = {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline} for a in learners}
+            parts.append(StudyConfig(
+                name=f"{prefix}_{g[0]}x{g[1]}", agents=("linear_q", *learners, *REFERENCE),
+                representations=(rep,), grids=(g,), scenarios=("corr_corr", "corr_soft", "wrong_corr"),
+                gammas=(1.0,), seeds=tuple(range(5)), budget="steps", timesteps=timesteps, block_steps=block_steps,
+                test_episodes=200, final_test_episodes=1000, max_steps=1000, agent_options=options,
+                keep_models=True,
+            ))
+        return parts
+
+    p["compare"] = compare("compare", ("dqn", "ppo"), 192_000, 19_200)
+    p["compare_full"] = compare("compare_full", ("dqn", "ppo", "recurrent_ppo", "qrdqn"), 256_000, 25_600)
     return p
+
+
+def sb3_deadline(rows: int, cols: int) -> int:
+    """``train_max_steps`` of the SB3 learners in the compare presets: 30 up to 5x5, +30 per 5 more cells of side.
+
+    The information ceiling rises with longer episodes, and seek-and-sense's episodes lengthen with
+    the grid (mean 14, 20 and 31 steps on 3x3, 5x5 and 10x10, ``results/references_episode``):
+    a deadline at least twice that on 10x10 leaves a learner room to sense longer.
+    """
+    return 30 * -(-max(rows, cols) // 5)
 
 
 PRESETS: dict[str, list[StudyConfig]] = _presets()
 """Preset name -> its study parts."""
 
-COMBINED = ("compare",)
+COMBINED = ("compare", "compare_full")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 

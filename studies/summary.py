@@ -2,8 +2,10 @@
 
 Writes, next to it:
 
-- ``curves.csv``: per run and test block, the learning curves;
-- ``summary.csv``: per agent x setting, last test block: mean return, chance of a correct
+- ``curves.csv``: per run and test block, the learning curves (and a row per run for the final
+  bank, ``bank="final"``, where the study has one);
+- ``summary.csv``: per agent x setting, on the final bank (or the last test block of a study
+  without one): mean return, chance of a correct
   report, abort rate, mean length and normalised score, each with a 95% bootstrap interval
   over runs (over test episodes for a deterministic policy's identical runs; none, and
   "runs < 5", for fewer than five runs);
@@ -35,6 +37,9 @@ CEILING_SAMPLES = 20_000
 CEILING_SEED = 20_240_601
 COMBINED_RUNS = "scores.csv"
 """Per-run scores of a combined folder (`combine`)."""
+FINAL_BANK = "final"
+"""``bank`` of the test rows of a study's final bank (``final_test_episodes``); test blocks' rows
+read ``"block"`` there (or have no ``bank`` column, in studies without a final bank)."""
 
 
 @lru_cache(maxsize=None)
@@ -75,13 +80,29 @@ def load_all_tests(folder: Path) -> pd.DataFrame:
     if "deterministic" in frame:  # PPO-family rows are tested greedy and sampled: two agents
         sampled = frame["deterministic"].astype(str).str.lower() == "false"
         frame.loc[sampled, "agent"] = frame.loc[sampled, "agent"] + "_sampled"
+    if "bank" in frame:
+        frame["bank"] = frame["bank"].fillna("block")
     return frame
 
 
 def last_block(frame: pd.DataFrame) -> pd.DataFrame:
-    """The last test block of every run."""
-    last = frame.groupby(AGENT + SETTING + ["run_seed"])["block"].transform("max")
+    """The rows a run is ranked by: its final bank where it played one, else its last test block.
+
+    Works on ``tests.csv`` rows and ``curves.csv`` rows alike; a frame without a ``bank`` column
+    (a study without ``final_test_episodes``) has test blocks only.
+    """
+    keys = AGENT + SETTING + ["run_seed"]
+    if "bank" in frame:
+        final = frame["bank"] == FINAL_BANK
+        has_final = final.groupby([frame[k] for k in keys], dropna=False).transform("any")
+        frame = frame[final | ~has_final]
+    last = frame.groupby(keys, dropna=False)["block"].transform("max")
     return frame[frame["block"] == last].copy()
+
+
+def block_rows(frame: pd.DataFrame) -> pd.DataFrame:
+    """The test blocks of ``frame`` (tests or curves), without the final bank: the learning curves."""
+    return frame[frame["bank"] != FINAL_BANK] if "bank" in frame else frame
 
 
 def curves_table(frame: pd.DataFrame) -> pd.DataFrame:
@@ -91,6 +112,7 @@ def curves_table(frame: pd.DataFrame) -> pd.DataFrame:
     is not.
     """
     keys = AGENT + SETTING + ["run_seed", "block", "learning_episodes", "learning_steps"]
+    keys += ["bank"] if "bank" in frame else []  # the final bank is a row of its own
     return frame.groupby(keys, sort=True).agg(
         mean_return=("return", "mean"),
         correct_rate=("outcome", lambda s: float((s == "correct").mean())),
@@ -248,7 +270,7 @@ def runs_from_curves(curves: pd.DataFrame, latents: str = "episode") -> pd.DataF
     ``curves.csv`` holds each block's means to 6 significant digits, so these match `per_run`
     of ``tests.csv`` to that precision.
     """
-    last = curves[curves["block"] == curves.groupby(AGENT + SETTING + ["run_seed"])["block"].transform("max")]
+    last = last_block(curves)
     runs = last[AGENT + SETTING + ["run_seed", "mean_return", "correct_rate", "abort_rate", "mean_length",
                                    "episodes"]].copy()
     runs["gamma"] = runs["gamma"].map(lambda g: "na" if pd.isna(g) or g == "na" else f"{float(g):g}")

@@ -101,6 +101,10 @@ class Protocol:
     the middle of an episode if need be (for comparisons with learners budgeted in env steps)."""
     test_every_steps: int = 0
     """Learning env steps per block when ``learning_steps`` is set."""
+    final_test_episodes: int = 0
+    """If positive, after the last test block the trained agents also play a final bank of this
+    many episodes (seeds from ``test_bank_start``, so it holds the block bank): rows with
+    ``bank="final"``, which the ranking tables use. 0: no final bank."""
 
     def __post_init__(self) -> None:
         _check_count("learning_episodes", self.learning_episodes, 0)
@@ -109,6 +113,7 @@ class Protocol:
         _check_count("test_bank_start", self.test_bank_start, 0)
         _check_count("learning_steps", self.learning_steps, 0)
         _check_count("test_every_steps", self.test_every_steps, 0)
+        _check_count("final_test_episodes", self.final_test_episodes, 0)
         if self.learning_steps and self.test_every_steps < 1:
             raise ValueError(f"test_every_steps must be >= 1 with learning_steps; got {self.test_every_steps}")
         if not isinstance(self.test_at_start, bool):
@@ -131,6 +136,10 @@ class Protocol:
     def test_seeds(self) -> list[int]:
         """The seed bank of the test blocks, shared by every agent and run."""
         return [self.test_bank_start + j for j in range(self.test_episodes)]
+
+    def final_seeds(self) -> list[int]:
+        """The seed bank of the final test (empty without ``final_test_episodes``)."""
+        return [self.test_bank_start + j for j in range(self.final_test_episodes)]
 
     def to_dict(self) -> dict[str, Any]:
         """The protocol as a JSON-ready dict."""

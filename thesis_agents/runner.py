@@ -281,7 +281,8 @@ def run_lanes(
         `leak_env.evaluation.ROW_KEYS`). Every row carries ``agent``,
         ``representation``, ``rows``, ``cols``, ``scenario``, ``gamma``, ``run_seed``,
         ``block`` (1-based; 0 for ``test_at_start``), ``learning_episodes`` and
-        ``learning_steps`` (totals so far).
+        ``learning_steps`` (totals so far). With ``protocol.final_test_episodes``, last, the
+        final bank's ``kind="test"`` rows of every lane, with ``bank="final"`` and the last block.
     """
     env = LeakDetectionEnv(**env_kwargs)
     learn_env = env
@@ -313,16 +314,17 @@ def run_lanes(
 
     feats = feature_tables(env.representation, env.rows, env.cols) if isinstance(values, LinearQ) else None
 
-    def test_rows(block: int) -> Iterator[dict[str, Any]]:
-        if not test_seeds:
+    def test_rows(block: int, bank: list[int] = test_seeds, extra: dict[str, Any] | None = None,
+                  ) -> Iterator[dict[str, Any]]:
+        if not bank:
             return
         with _numba_threads(threads):
             if feats is None:
-                results = evaluate_many(agents, env_kwargs, test_seeds)
+                results = evaluate_many(agents, env_kwargs, bank)
             else:
-                results = linear_test_block(env, values, feats, [a.rng for a in agents], test_seeds)
+                results = linear_test_block(env, values, feats, [a.rng for a in agents], bank)
         for i, rows in enumerate(results):
-            info = lane_info(i, block)
+            info = {**lane_info(i, block), **(extra or {})}
             for row in rows:
                 yield {"kind": "test", **info, **row}
 
@@ -350,6 +352,8 @@ def run_lanes(
         if after_block is not None:
             after_block(block, agents)
         yield from test_rows(block)
+    if protocol.final_test_episodes:
+        yield from test_rows(len(protocol.quotas), protocol.final_seeds(), {"bank": "final"})
 
 
 def run(
