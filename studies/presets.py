@@ -88,9 +88,8 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # The SB3 learners learn on 16 envs (DQN/QR-DQN: one gradient step per 16 env steps, which
     # their cost per step on 2 cores allows) and end learning episodes at a deadline that grows
     # with the grid (`sb3_deadline`; a 30-step one binds on 10x10, where seek-and-sense takes 31
-    # steps on average). "compare" is the budget that fits 2 hours on a 2-core machine;
-    # "compare_full" adds QR-DQN and recurrent PPO (200 env steps/s on 2 cores) at 256,000 steps,
-    # for Ray (results/README.md).
+    # steps on average). "compare" is what fits 2 hours on a 2-core machine; "compare_full" adds
+    # QR-DQN and recurrent PPO (200 env steps/s on 2 cores), for Ray (results/README.md).
     best_rep = {(3, 3): "ego_0", (5, 5): "ego_2", (10, 10): "ego_5"}  # thesis Sections 7.2-7.4
     sb3_16 = {"n_envs": 16, "train_freq": 1, "gradient_steps": 1}
 
@@ -108,7 +107,7 @@ def _presets() -> dict[str, list[StudyConfig]]:
             ))
         return parts
 
-    p["compare"] = compare("compare", ("dqn", "ppo"), 192_000, 19_200)
+    p["compare"] = compare("compare", ("dqn", "ppo"), 256_000, 25_600)
     p["compare_full"] = compare("compare_full", ("dqn", "ppo", "recurrent_ppo", "qrdqn"), 256_000, 25_600)
     return p
 
