@@ -3,7 +3,8 @@
 ``python -m studies list`` lists the presets; ``python -m studies figures <folder>`` redraws
 the figures of a finished study from its CSVs; ``python -m studies summarise <folder>`` rewrites
 its summaries (from ``tests.csv``, or from ``curves.csv`` where that is not committed);
-``python -m studies animate <folder> --seed N`` writes a GIF of run N's recorded episode.
+``python -m studies animate <folder> --seed N`` writes a GIF of run N's recorded episode;
+``python -m studies evaluate <folder> --agent A --grid RxC --seed N`` tests a kept model again.
 """
 
 from __future__ import annotations
@@ -84,6 +85,20 @@ def main(argv: list[str] | None = None) -> int:
                       "episode.csv: index of seek-and-sense's test-bank episode)")
     anim.add_argument("--out", default=None, help="GIF path (default: <folder>/figures/episode_seed<N>.gif)")
     anim.add_argument("--fps", type=int, default=4, help="frames (steps) per second")
+    ev = sub.add_parser("evaluate", help="test a kept model (a study run with keep_models) on the study's bank",
+                        formatter_class=_HelpFormatter)
+    ev.add_argument("folder")
+    ev.add_argument("--agent", required=True, help="a learner of the study, e.g. dqn")
+    ev.add_argument("--grid", required=True, help="ROWSxCOLS, e.g. 5x5")
+    ev.add_argument("--scenario", default="corr_corr", help="sensor model")
+    ev.add_argument("--seed", type=int, default=0, help="run seed")
+    ev.add_argument("--representation", default=None, help="where the study ran the agent on several")
+    ev.add_argument("--gamma", type=float, default=None, help="where the study ran several")
+    ev.add_argument("--episodes", type=int, default=None, help="the first N episodes of the bank (default: all)")
+    ev.add_argument("--render", choices=("ansi", "rgb_array"), default=None,
+                    help="also show the bank's first episode: text frames, or a GIF (rgb_array)")
+    ev.add_argument("--out", default=None, help="GIF path of --render rgb_array (default: <folder>/figures/"
+                    "evaluate_<agent>_seed<N>.gif)")
     args = parser.parse_args(argv)
 
     if args.command == "list":
@@ -120,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(str(err))
         print(f"{path} ({frames} frames)")
         return 0
+    if args.command == "evaluate":
+        return _evaluate(args, parser)
     from studies.harness import StudyRefused
 
     try:
@@ -160,6 +177,49 @@ def main(argv: list[str] | None = None) -> int:
 
             draw_combined(Path(args.root) / args.preset)
         print(f"{args.preset}: ranking across its parts -> {Path(args.root) / args.preset}", file=sys.stderr)
+    return 0
+
+
+def _evaluate(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """``python -m studies evaluate``: a kept model's row on the study's bank (and one episode shown)."""
+    from studies.evaluate import bank, evaluate_kept, kept_run, load_predictor, summary_line
+
+    folder = Path(args.folder)
+    rows_cols = args.grid.lower().split("x")
+    if len(rows_cols) != 2 or not all(v.isdigit() for v in rows_cols):
+        parser.error(f"--grid wants ROWSxCOLS, e.g. 5x5; got {args.grid!r}")
+    if not (folder / "config.json").exists():
+        parser.error(f"{folder} is not a study folder (no config.json)")
+    try:
+        spec = kept_run(folder, args.agent, int(rows_cols[0]), int(rows_cols[1]), args.scenario, args.seed,
+                        args.representation, args.gamma)
+        tests = evaluate_kept(folder, spec, args.seed, args.episodes)
+    except ValueError as err:
+        parser.error(str(err))
+    print(summary_line(spec, args.seed, tests))
+    if args.render is not None:
+        from leak_env.evaluation import episode_trace
+
+        seed = bank(spec)[0]
+        trace = episode_trace(load_predictor(folder, spec, args.seed), spec.env_kwargs, seed)
+        actions = [int(a) for a in trace["actions"].split()]
+        if args.render == "ansi":
+            from leak_env import LeakDetectionEnv
+
+            env = LeakDetectionEnv(**spec.env_kwargs, render_mode="ansi")
+            env.reset(seed=seed)
+            print(env.render())
+            for action in actions:
+                env.step(action)
+                print(env.render())
+        else:
+            from studies.figures import animate_episode, replay
+
+            out = Path(args.out) if args.out else folder / "figures" / f"evaluate_{args.agent}_seed{args.seed}.gif"
+            out.parent.mkdir(parents=True, exist_ok=True)
+            frames = animate_episode(replay(spec.env_kwargs, seed, actions), out,
+                                     f"{args.agent} run {args.seed}, test episode {seed}")
+            print(f"{out} ({frames} frames)")
     return 0
 
 

@@ -51,8 +51,8 @@ CATALOGUE: dict[str, Entry] = {
                       "10 seeds, 50,000 learning episodes", "about 6 min (724 job-seconds measured)"),
     "compare": Entry("thesis linear Q vs DQN and PPO at an equal env-step budget, 3x3 to 10x10, final bank",
                      "5 seeds, 256,000 env steps", "about 1.7 h (estimate from measured env steps/s)"),
-    "compare_full": Entry("compare with QR-DQN and recurrent PPO too (for Ray: about 6 h of 2 cores)",
-                          "5 seeds, 256,000 env steps", "about 14 h (estimate; use --backend ray)"),
+    "compare_full": Entry("compare with QR-DQN, recurrent PPO and corr_soft too (for Ray)",
+                          "5 seeds, 256,000 env steps", "about 11 h (estimate; use --backend ray)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

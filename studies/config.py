@@ -188,7 +188,8 @@ class StudyConfig:
                                     timesteps=self.timesteps if spec.learns else 0,
                                     budget=self.budget, block_steps=self.block_steps if steps else 0,
                                     latents=self.latents,
-                                    options=tuple(sorted(self.agent_options.get(agent, {}).items())),
+                                    options=tuple(sorted((k, _frozen(v)) for k, v in
+                                                         self.agent_options.get(agent, {}).items())),
                                     final_test_episodes=self.final_test_episodes,
                                     keep_models=self.keep_models and spec.learns,
                                 ))
@@ -228,6 +229,11 @@ def configs_from_file(path: str | Path) -> list[StudyConfig]:
         except (ValueError, TypeError) as err:
             raise ValueError(f"{where}: {err}") from None
     return configs
+
+
+def _frozen(value: Any) -> Any:
+    """An option value a `RunSpec` can hash: lists (JSON's, e.g. ``net_arch``) become tuples."""
+    return tuple(_frozen(v) for v in value) if isinstance(value, list | tuple) else value
 
 
 def _is_int(value: Any, minimum: int) -> bool:

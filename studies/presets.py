@@ -88,27 +88,30 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # The SB3 learners learn on 16 envs (DQN/QR-DQN: one gradient step per 16 env steps, which
     # their cost per step on 2 cores allows) and end learning episodes at a deadline that grows
     # with the grid (`sb3_deadline`; a 30-step one binds on 10x10, where seek-and-sense takes 31
-    # steps on average). "compare" is what fits 2 hours on a 2-core machine; "compare_full" adds
-    # QR-DQN and recurrent PPO (200 env steps/s on 2 cores), for Ray (results/README.md).
+    # steps on average). "compare" is what fits 2 hours on a 2-core machine: DQN and PPO, the
+    # correct sensor model and a wrong one; "compare_full" adds QR-DQN, recurrent PPO (200 env
+    # steps/s on 2 cores) and the soft DPN (corr_soft), for Ray (results/README.md).
     best_rep = {(3, 3): "ego_0", (5, 5): "ego_2", (10, 10): "ego_5"}  # thesis Sections 7.2-7.4
     sb3_16 = {"n_envs": 16, "train_freq": 1, "gradient_steps": 1}
 
-    def compare(prefix: str, learners: tuple[str, ...], timesteps: int, block_steps: int) -> list[StudyConfig]:
+    def compare(prefix: str, learners: tuple[str, ...], timesteps: int, block_steps: int,
+                scenarios: tuple[str, ...]) -> list[StudyConfig]:
         parts = []
         for g, rep in best_rep.items():
             deadline = {"train_max_steps": sb3_deadline(*g)}
             options = {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline} for a in learners}
             parts.append(StudyConfig(
                 name=f"{prefix}_{g[0]}x{g[1]}", agents=("linear_q", *learners, *REFERENCE),
-                representations=(rep,), grids=(g,), scenarios=("corr_corr", "corr_soft", "wrong_corr"),
+                representations=(rep,), grids=(g,), scenarios=scenarios,
                 gammas=(1.0,), seeds=tuple(range(5)), budget="steps", timesteps=timesteps, block_steps=block_steps,
                 test_episodes=200, final_test_episodes=1000, max_steps=1000, agent_options=options,
                 keep_models=True,
             ))
         return parts
 
-    p["compare"] = compare("compare", ("dqn", "ppo"), 256_000, 25_600)
-    p["compare_full"] = compare("compare_full", ("dqn", "ppo", "recurrent_ppo", "qrdqn"), 256_000, 25_600)
+    p["compare"] = compare("compare", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr", "wrong_corr"))
+    p["compare_full"] = compare("compare_full", ("dqn", "ppo", "recurrent_ppo", "qrdqn"), 256_000, 25_600,
+                                ("corr_corr", "corr_soft", "wrong_corr"))
     return p
 
 

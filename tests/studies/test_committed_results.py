@@ -35,8 +35,9 @@ same_machine_type = pytest.mark.skipif(
 
 @pytest.mark.parametrize(("part", "changes"), [
     ("quick_thesis", dict(representations=("ego_2",), grids=((5, 5),))),
-    # A wrong sensor model: its beliefs go through the log-space path within tens of steps.
-    ("compare_5x5", dict(scenarios=("wrong_corr",))),
+    # A wrong sensor model: its beliefs go through the log-space path within tens of steps. The
+    # first two of its ten blocks (a block's rows do not depend on the blocks after it), no final bank.
+    ("compare_5x5", dict(scenarios=("wrong_corr",), timesteps=51_200, final_test_episodes=0)),
     # The learners' options beyond the thesis (the ablation), one reading each.
     ("ablation_deadline_step", dict(grids=((3, 3),), gammas=(1.0,))),
     ("ablation_double_q_episode", dict(grids=((2, 2),), gammas=(1.0,))),
@@ -48,10 +49,11 @@ def test_a_committed_linear_q_run_regenerates(tmp_path, part, changes):
     folder = run_study(config, tmp_path, backend="serial", quiet=True)
     ours = read_csv(folder / "learning.csv")
     spec = config.runs()[0]
+    blocks = {r["block"] for r in ours}
     theirs = [r for r in read_csv(RESULTS / part / "learning.csv")
               if r["agent"] == "linear_q" and r["run_seed"] == "0" and r["scenario"] == spec.scenario
               and r["representation"] == spec.representation and r["rows"] == str(spec.rows)
-              and float(r["gamma"]) == spec.gamma]
+              and float(r["gamma"]) == spec.gamma and r["block"] in blocks]
     assert len(ours) == len(theirs) >= 2
     for a, b in zip(ours, theirs, strict=True):
         assert {k: v for k, v in a.items() if k in b} == {k: b[k] for k in a if k in b}

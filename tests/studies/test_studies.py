@@ -114,7 +114,7 @@ def test_resume_skips_finished_runs(tmp_path, monkeypatch):
     config = StudyConfig(**TINY)
     folder = run_study(config, tmp_path, backend="serial", quiet=True)
     before = {p.name: p.stat().st_mtime_ns for p in (folder / "runs").glob("*.csv")}
-    assert len(before) == len(config.runs()) == 6
+    assert len(before) == len(config.runs()) == 2  # a deterministic policy plays all its seeds in one job
     victim = sorted(before)[0]
     (folder / "runs" / victim).unlink()
     calls = []
@@ -131,7 +131,7 @@ def test_resume_skips_finished_runs(tmp_path, monkeypatch):
 
 def test_killed_study_resumes_to_the_same_bytes(tmp_path):
     """SIGKILL a study mid-way (a real kill, not an exception), resume it, compare with a clean run."""
-    over = ["--set", 'agents=["report_at_once","seek","centre"]', "--set", "seeds=[0,1,2,3]",
+    over = ["--set", 'agents=["random","report_at_once","seek","centre"]', "--set", "seeds=[0,1,2,3]",
             "--set", "test_episodes=40", "--backend", "serial", "--no-figures",
             "--allow-mixed"]  # edits others save to a shared working tree would refuse the resume
     clean = subprocess.run(_study_cli(tmp_path / "clean", *over), capture_output=True, text=True)
@@ -143,9 +143,12 @@ def test_killed_study_resumes_to_the_same_bytes(tmp_path):
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    assert 2 <= len(list(runs.glob("*.csv"))) < 24, "the kill must land mid-study"
+    assert 2 <= len(list(runs.glob("*.csv"))) < 14, "the kill must land mid-study"
+    # 8 jobs of random (one per seed and grid), 6 of the deterministic policies (all 4 seeds each)
+    lines = {"random": 1 + 40, "report_at_once": 1 + 4 * 40, "seek": 1 + 4 * 40, "centre": 1 + 4 * 40}
     for csv_file in runs.glob("*.csv"):  # every file that exists is complete
-        assert csv_file.read_text().endswith("\n") and csv_file.read_text().count("\n") == 41
+        text = csv_file.read_text()
+        assert text.endswith("\n") and text.count("\n") == lines[csv_file.name.split("-")[0]]
     # A CSV whose meta the kill prevented does not count as finished: it runs again.
     from studies.harness import run_problem
 
@@ -155,7 +158,7 @@ def test_killed_study_resumes_to_the_same_bytes(tmp_path):
     for name in ("tests.csv", "summary.csv", "paired.csv"):
         assert (tmp_path / "killed" / "smoke" / name).read_bytes() == (tmp_path / "clean" / "smoke" / name).read_bytes()
     meta = json.loads((tmp_path / "killed" / "smoke" / "meta.json").read_text())
-    assert meta["jobs_run_now"] == 24 - finished
+    assert meta["jobs_run_now"] == 14 - finished
 
 
 def test_smoke_twice_gives_identical_csvs(tmp_path):
@@ -242,14 +245,13 @@ def test_parts_run_in_one_pool_largest_first_write_what_they_write_alone(tmp_pat
     monkeypatch.setattr(harness, "execute_job", lambda spec, f, *rest: calls.append(spec) or real(spec, f, *rest))
     together = harness.run_studies(parts, tmp_path / "together", backend="serial", quiet=True)
     # Every job of the bigger study (more cells) was taken before any of the smaller one.
-    assert [c.study for c in calls] == ["big"] * 8 + ["small"] * 6
+    assert [c.study for c in calls] == ["big"] * 2 + ["small"] * 2  # a job per policy: it plays every seed
     assert [c.work for c in calls] == sorted((c.work for c in calls), reverse=True)
     for a, b in zip(alone, together, strict=True):
         for name in ("tests.csv", "learning.csv"):
             assert (a / name).read_bytes() == (b / name).read_bytes()
         meta = json.loads((b / "meta.json").read_text())
-        assert meta["studies_run_together"] == ["small", "big"] and meta["jobs_run_now"] == len(calls) - (
-            8 if b.name == "small" else 6)
+        assert meta["studies_run_together"] == ["small", "big"] and meta["jobs_run_now"] == len(calls) - 2
 
 
 def test_parts_run_together_refuse_a_shared_name_and_a_changed_later_part_first(tmp_path, monkeypatch):
@@ -279,12 +281,12 @@ def test_a_setting_two_studies_share_runs_once_and_both_write_what_they_write_al
     real = harness.execute_job
     monkeypatch.setattr(harness, "execute_job", lambda spec, f, *rest: calls.append(spec) or real(spec, f, *rest))
     together = harness.run_studies(parts, tmp_path / "together", backend="serial", quiet=True)
-    assert sorted((c.study, c.agent) for c in calls) == [("first", "report_at_once")] * 3 + [("second", "seek")] * 3
+    assert sorted((c.study, c.agent) for c in calls) == [("first", "report_at_once"), ("second", "seek")]
     for a, b in zip(alone, together, strict=True):
         for name in ("tests.csv", "learning.csv"):
             assert (a / name).read_bytes() == (b / name).read_bytes()
     second = json.loads((together[1] / "meta.json").read_text())
-    assert (second["jobs_run_now"], second["jobs_copied_now"]) == (3, 3)
+    assert (second["jobs_run_now"], second["jobs_copied_now"]) == (1, 1)
     shared = [s for s in parts[1].runs() if s.agent == "report_at_once"]
     meta = json.loads((together[1] / "runs" / f"{shared[0].run_id}.meta.json").read_text())
     assert meta["shared_with"].startswith("first/report_at_once-")

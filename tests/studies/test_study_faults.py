@@ -93,8 +93,9 @@ def test_every_run_records_its_provenance_and_a_study_refuses_to_mix(tmp_path, m
         assert key in meta["provenance"], key
     assert meta["provenance"]["packages"]["numpy"] and meta["provenance"] == one_code_version
     assert json.loads((folder / "meta.json").read_text())["mixed"] is False
-    # Two runs lost, then the code changes (a new commit): resuming would mix two code versions.
-    for lost in sorted((folder / "runs").glob("seek-*.csv"))[:2]:
+    # A run lost (seek's job: all its seeds), then the code changes (a new commit): resuming
+    # would mix two code versions.
+    for lost in (folder / "runs").glob("seek-*.csv"):
         lost.unlink()
     other = {**one_code_version, "git_commit": "f" * 40, "git_dirty": False, "git_diff_sha256": None}
     monkeypatch.setattr(provenance, "code_provenance", lambda: other)
@@ -106,7 +107,7 @@ def test_every_run_records_its_provenance_and_a_study_refuses_to_mix(tmp_path, m
     study = json.loads((folder / "meta.json").read_text())
     assert study["mixed"] is True and study["git_commit"] is None
     commits = [p["git_commit"] for p in study["provenance_per_run"].values()]
-    assert commits.count("f" * 40) == 2 and len(commits) == 6
+    assert commits.count("f" * 40) == 1 and len(commits) == 2
     # Uncommitted changes differ by their hash: the same commit with other edits is other code.
     edited = {**one_code_version, "git_dirty": True, "git_diff_sha256": "0" * 64}
     assert provenance.code_key(edited) != provenance.code_key(one_code_version)
