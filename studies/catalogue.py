@@ -50,7 +50,7 @@ CATALOGUE: dict[str, Entry] = {
     "ablation": Entry("beyond the thesis: linear Q, 2x2/3x3 ego_0, with a learning deadline or double Q, both readings",
                       "10 seeds, 50,000 learning episodes", "about 6 min (724 job-seconds measured)"),
     "compare": Entry("thesis linear Q vs DQN and PPO at an equal env-step budget, 3x3 to 10x10, final bank",
-                     "5 seeds, 256,000 env steps", "about 1.7 h (estimate from measured env steps/s)"),
+                     "5 seeds, 256,000 env steps", "about 1.7 h (12,157 job-seconds measured)"),
     "compare_full": Entry("compare with QR-DQN, recurrent PPO and corr_soft too (for Ray)",
                           "5 seeds, 256,000 env steps", "about 11 h (estimate; use --backend ray)"),
 }
