@@ -45,7 +45,8 @@ same_machine_type = pytest.mark.skipif(
 @same_machine_type
 def test_a_committed_linear_q_run_regenerates(tmp_path, part, changes):
     committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
-    config = committed.replace(agents=("linear_q",), seeds=(0,), **changes)
+    options = {k: v for k, v in committed.agent_options.items() if k == "linear_q"}
+    config = committed.replace(agents=("linear_q",), seeds=(0,), agent_options=options, **changes)
     folder = run_study(config, tmp_path, backend="serial", quiet=True)
     ours = read_csv(folder / "learning.csv")
     spec = config.runs()[0]
