@@ -35,6 +35,7 @@ class ObservationTables(NamedTuple):
     sub_weight: np.ndarray  # (entries,) float64 their averaging weights
     use_entropy: bool
     size: int
+    time_feature: bool = False  # the last entry is the evidence feature log2(1 + t) (`with_time`)
 
 
 def sparse_suburbs(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -98,8 +99,11 @@ def entropies(belief: np.ndarray, g: np.ndarray) -> None:
 
 
 @nb.njit(cache=True, inline="always")
-def features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray) -> None:
-    """`features` of one env: (cells,) belief, (2,) position -> (F,) ``out``; ``g`` (cells+1,) scratch, g[cells] = 0."""
+def features_row(
+    belief: np.ndarray, pos: np.ndarray, t: int, feats: tuple, g: np.ndarray, out: np.ndarray,
+) -> None:
+    """`features` of one env: (cells,) belief, (2,) position, ``t`` actions taken -> (F,) ``out``;
+    ``g`` (cells+1,) scratch, g[cells] = 0."""
     cells = belief.shape[0]
     gather, n_onehot, start = feats.gather, feats.n_onehot, feats.sub_start
     n_gather, n_sub = gather.shape[1], start.shape[1] - 1
@@ -118,25 +122,30 @@ def features_row(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarra
         for k in range(start[h, s], start[h, s + 1]):
             acc += feats.sub_weight[k] * g[feats.sub_cell[k]]
         out[n_onehot + n_gather + s] = np.float32(acc)
+    if feats.time_feature:
+        out[feats.size - 1] = np.float32(libm.log2(1.0 + t))
 
 
 @nb.njit(cache=True, inline="always")
-def features_rows(belief: np.ndarray, pos: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray) -> None:
+def features_rows(
+    belief: np.ndarray, pos: np.ndarray, t: np.ndarray, feats: tuple, g: np.ndarray, out: np.ndarray,
+) -> None:
     """`features_row` of every row of a batch."""
     for i in range(belief.shape[0]):
-        features_row(belief[i], pos[i], feats, g, out[i])
+        features_row(belief[i], pos[i], t[i], feats, g, out[i])
 
 
 @nb.njit(cache=True)
-def features(belief: np.ndarray, pos: np.ndarray, feats: tuple, out: np.ndarray) -> None:
+def features(belief: np.ndarray, pos: np.ndarray, t: np.ndarray, feats: tuple, out: np.ndarray) -> None:
     """A continuous representation from its tables ``feats`` (an `ObservationTables`), into ``out``.
 
     Feature vector of an env with the helicopter in flat cell ``h``: a one-hot of ``onehot[h]``
     (``n_onehot`` wide), then the per-cell values ``g`` (entropy or belief) of the cells
-    ``gather[h]`` (index ``cells`` reads 0), then the suburbs' averages of ``g``; every value
+    ``gather[h]`` (index ``cells`` reads 0), then the suburbs' averages of ``g``, and with
+    ``time_feature`` last ``log2(1 + t)`` of the env's actions taken ``t`` (batch,); every value
     rounded to float32. ``out`` is (batch, size), float64 (the learners) or float32 (the envs).
     """
-    features_rows(belief, pos, feats, np.zeros(belief.shape[1] + 1), out)
+    features_rows(belief, pos, t, feats, np.zeros(belief.shape[1] + 1), out)
 
 
 def pack(tables: ObservationTables) -> tuple[np.ndarray, np.ndarray]:
@@ -148,7 +157,7 @@ def pack(tables: ObservationTables) -> tuple[np.ndarray, np.ndarray]:
     """
     cells, n_gather = tables.gather.shape
     head = [tables.cols, tables.n_onehot, int(tables.use_entropy), tables.size, cells, n_gather,
-            tables.sub_start.shape[1] - 1, tables.sub_cell.shape[0]]
+            tables.sub_start.shape[1] - 1, tables.sub_cell.shape[0], int(tables.time_feature)]
     ints = np.concatenate([
         np.array(head, np.int64), tables.onehot, tables.gather.ravel(), tables.sub_start.ravel(), tables.sub_cell,
     ]).astype(np.int64)
@@ -158,8 +167,8 @@ def pack(tables: ObservationTables) -> tuple[np.ndarray, np.ndarray]:
 @nb.njit(cache=True, inline="always")
 def unpack(ints: np.ndarray, weights: np.ndarray) -> ObservationTables:
     """The `ObservationTables` of `pack`'s arrays (views of them)."""
-    cols, n_onehot, use_entropy, size, cells, n_gather, n_sub, entries = ints[:8]
-    a = 8
+    cols, n_onehot, use_entropy, size, cells, n_gather, n_sub, entries, time_feature = ints[:9]
+    a = 9
     onehot = ints[a : a + cells]
     a += cells
     gather = ints[a : a + cells * n_gather].reshape((cells, n_gather))
@@ -167,24 +176,26 @@ def unpack(ints: np.ndarray, weights: np.ndarray) -> ObservationTables:
     sub_start = ints[a : a + cells * (n_sub + 1)].reshape((cells, n_sub + 1))
     a += cells * (n_sub + 1)
     sub_cell = ints[a : a + entries]
-    return ObservationTables(cols, onehot, n_onehot, gather, sub_start, sub_cell, weights, use_entropy != 0, size)
+    return ObservationTables(cols, onehot, n_onehot, gather, sub_start, sub_cell, weights, use_entropy != 0, size,
+                             time_feature != 0)
 
 
 @nb.njit(cache=True)
 def features_packed(
-    belief: np.ndarray, pos: np.ndarray, ints: np.ndarray, weights: np.ndarray, out: np.ndarray,
+    belief: np.ndarray, pos: np.ndarray, t: np.ndarray, ints: np.ndarray, weights: np.ndarray, out: np.ndarray,
 ) -> None:
     """`features` with the tables as `pack` gives them."""
-    features_rows(belief, pos, unpack(ints, weights), np.zeros(belief.shape[1] + 1), out)
+    features_rows(belief, pos, t, unpack(ints, weights), np.zeros(belief.shape[1] + 1), out)
 
 
 @nb.njit(cache=True)
 def features_where(
-    belief: np.ndarray, pos: np.ndarray, ints: np.ndarray, weights: np.ndarray, mask: np.ndarray, out: np.ndarray,
+    belief: np.ndarray, pos: np.ndarray, t: np.ndarray, ints: np.ndarray, weights: np.ndarray, mask: np.ndarray,
+    out: np.ndarray,
 ) -> None:
     """`features_packed` of the rows where ``mask`` (batch,) bool is set; the other rows of ``out`` are left."""
     feats = unpack(ints, weights)
     g = np.zeros(belief.shape[1] + 1)
     for i in range(belief.shape[0]):
         if mask[i]:
-            features_row(belief[i], pos[i], feats, g, out[i])
+            features_row(belief[i], pos[i], t[i], feats, g, out[i])

@@ -3,7 +3,8 @@
 Each representation is a small observation function: ``rep.observe(state)`` maps a batch state
 to a batch of observations. Names: ``prob``, ``entropy``, ``ego_full``, ``ego_<v>`` (v >= 0) and
 ``bins_<k>`` (k >= 2), and ``belief_state`` (not the thesis's: the model-based state reference
-policies read).
+policies read); beyond the thesis, a continuous name followed by ``+t`` (e.g. ``ego_0+t``)
+appends the evidence feature ``log2(1 + t)`` of the actions taken (`WithTime`).
 
 The continuous ones are computed by compiled code from their tables (`tables`, evaluated by
 `leak_env.observations.features`, the same code the thesis learners inline). ``rep(belief,
@@ -88,6 +89,18 @@ def _suburb_weights(v: int, rows: int, cols: int) -> np.ndarray:
     return np.divide(member, count, out=np.zeros_like(member), where=count > 0)
 
 
+def _steps(t: np.ndarray | None, batch: int, needed: bool) -> np.ndarray:
+    """``t`` as a (batch,) int64 array; zeros where the representation does not read it."""
+    if t is None:
+        if needed:
+            raise ValueError("t (the actions taken this episode, one per env) is needed by a '+t' representation")
+        return np.zeros(batch, np.int64)
+    t = np.asarray(t)
+    if t.shape != (batch,) or not np.issubdtype(t.dtype, np.integer) or (t < 0).any():
+        raise ValueError(f"t must be ({batch},) non-negative integers (actions taken); got shape {t.shape}, dtype {t.dtype}")
+    return np.ascontiguousarray(t, dtype=np.int64)
+
+
 class Representation:
     """Base of the observation functions: a name, a Gymnasium space, ``observe`` and ``__call__``."""
 
@@ -97,30 +110,34 @@ class Representation:
     tables: ObservationTables | None = None
     """The compiled form (`leak_env.observations`) of a continuous representation; None otherwise."""
 
-    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        """Map (batch, cells) beliefs and (batch, 2) positions to (batch, size) observations (NumPy)."""
+    def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+        """Map (batch, cells) beliefs and (batch, 2) positions to (batch, size) observations (NumPy).
+
+        ``t`` (batch,) actions taken this episode: read by the ``+t`` representations only.
+        """
         raise NotImplementedError
 
     def observe(self, state: BatchState) -> np.ndarray:
         """The observations of a batch state; what every env and evaluation loop calls."""
-        return self.compute(state.belief, state.pos)
+        return self.compute(state.belief, state.pos, state.t)
 
     def observe_where(self, state: BatchState, mask: np.ndarray, out: np.ndarray) -> None:
         """Overwrite the rows of ``out`` where ``mask`` (batch,) is set with those envs' observations."""
         if self.tables is None:
             out[mask] = self.observe(state.take(mask))
         else:
-            features_where(state.belief, state.pos, *self._packed(), mask, out)
+            features_where(state.belief, state.pos, state.t, *self._packed(), mask, out)
 
-    def compute(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        """(batch, size) observations of (batch, cells) beliefs and (batch, 2) positions.
+    def compute(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+        """(batch, size) observations of (batch, cells) beliefs, (batch, 2) positions and (batch,)
+        actions taken ``t`` (needed by the ``+t`` representations only).
 
         Compiled where the representation has `tables` (float32), else ``__call__``.
         """
         if self.tables is None:
-            return self(belief, pos)
+            return self(belief, pos, t)
         out = np.empty((belief.shape[0], self.size), np.float32)
-        features_packed(belief, pos, *self._packed(), out)
+        features_packed(belief, pos, _steps(t, belief.shape[0], self.tables.time_feature), *self._packed(), out)
         return out
 
     def _packed(self) -> tuple[np.ndarray, np.ndarray]:
@@ -151,7 +168,7 @@ class Prob(_Continuous):
         """The per-cell part of the observation: the belief itself."""
         return belief
 
-    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
         """See `Representation.__call__`."""
         batch, cells = belief.shape
         out = np.zeros((batch, 2 * cells), np.float32)
@@ -189,7 +206,7 @@ class EgoFull(_Continuous):
             cols, np.arange(rows * cols), rows * cols, self.gather, None, True, self.size,
         )
 
-    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
         """See `Representation.__call__`."""
         batch, cells = belief.shape
         flat = pos[:, 0] * self.cols + pos[:, 1]
@@ -218,7 +235,7 @@ class Ego(_Continuous):
         self.suburbs = _suburb_weights(v, rows, cols)
         self.tables = observation_tables(cols, self.partition, 9, self.gather, self.suburbs, True, self.size)
 
-    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
         """See `Representation.__call__`."""
         batch, cells = belief.shape
         flat = pos[:, 0] * self.cols + pos[:, 1]
@@ -244,7 +261,7 @@ class Bins(Representation):
         self.name, self.k, self.size = f"bins_{k}", k, 2 + rows * cols
         self.space = spaces.MultiDiscrete([rows, cols] + [k] * (rows * cols))
 
-    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
         """See `Representation.__call__`."""
         bins = np.minimum(np.floor(belief * self.k), self.k - 1).astype(np.int64)
         return np.concatenate([pos.astype(np.int64), bins], axis=1)
@@ -262,7 +279,7 @@ class BeliefState(Representation):
         self.name, self.size, self.cols = "belief_state", 5 * rows * cols, cols
         self.space = spaces.Box(-np.inf, np.inf, shape=(self.size,), dtype=np.float32)
 
-    def __call__(self, belief: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
         """Needs the whole state: use `observe`."""
         raise TypeError("belief_state needs the soft evidence and MEMS counts: call observe(state)")
 
@@ -278,8 +295,33 @@ class BeliefState(Representation):
         return out
 
 
-_PATTERN = re.compile(r"^(prob|entropy|ego_full|belief_state|ego_(\d+)|bins_(\d+))$")
-REPRESENTATION_NAMES = "prob, entropy, ego_full, ego_<v> (v >= 0), bins_<k> (k >= 2), belief_state"
+class WithTime(_Continuous):
+    """Beyond the thesis: a continuous representation followed by the evidence feature ``log2(1 + t)``.
+
+    ``t`` is the number of actions taken this episode (0 after a reset), so the feature grows
+    with the evidence gathered, in bits like the entropies. A linear Q-function can then learn
+    that staying costs more the longer an episode has gone on, which the belief alone does not
+    say once it stops improving (SPEC.md section 9). Name: the base's name and ``+t``, e.g.
+    ``ego_0+t``; the feature's space is [0, 64] (``t`` is an int64).
+    """
+
+    def __init__(self, base: _Continuous) -> None:
+        super().__init__(f"{base.name}+t", base.size + 1)
+        self.base = base
+        high = np.ones(self.size, np.float32)
+        high[-1] = 64.0
+        self.space = spaces.Box(np.zeros(self.size, np.float32), high, dtype=np.float32)
+        self.tables = base.tables._replace(size=self.size, time_feature=True)
+
+    def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+        """See `Representation.__call__`; ``t`` is required."""
+        t = _steps(t, belief.shape[0], True)
+        return np.concatenate([self.base(belief, pos), np.log2(1.0 + t)[:, None].astype(np.float32)], axis=1)
+
+
+_PATTERN = re.compile(r"^(prob|entropy|ego_full|belief_state|ego_(\d+)|bins_(\d+))(\+t)?$")
+REPRESENTATION_NAMES = ("prob, entropy, ego_full, ego_<v> (v >= 0), bins_<k> (k >= 2), belief_state; "
+                        "a continuous one followed by '+t' appends log2(1 + t), e.g. ego_0+t")
 
 
 def make_representation(name: str, rows: int, cols: int) -> Representation:
@@ -288,6 +330,12 @@ def make_representation(name: str, rows: int, cols: int) -> Representation:
     match = _PATTERN.match(name) if isinstance(name, str) else None
     if match is None:
         raise ValueError(f"representation {name!r} is unknown; choose one of {REPRESENTATION_NAMES}")
+    if match.group(4):
+        base = make_representation(name[:-2], rows, cols)
+        if not isinstance(base, _Continuous):
+            raise ValueError(f"representation {name!r}: '+t' follows a continuous representation "
+                             f"(prob, entropy, ego_full, ego_<v>); got {base.name!r}")
+        return WithTime(base)
     if name == "prob":
         return Prob(rows, cols)
     if name == "entropy":

@@ -74,13 +74,15 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # Beyond the thesis: the linear learner's failure on 2x2 and 3x3 ego_0 under both readings and
     # both gammas, with one change each to the thesis protocol (SPEC.md section 9; the protocol's
     # own numbers are thesis_a2_* and thesis_step_a2_*): a 30-step deadline on the learning
-    # episodes, or double Q-learning.
-    variants = {"deadline": {"learning_max_steps": 30}, "double_q": {"double_q": True}}
+    # episodes, double Q-learning, or the evidence feature log2(1 + t) appended to ego_0
+    # (representation ego_0+t): variant -> (linear Q's options, representation).
+    variants = {"deadline": ({"learning_max_steps": 30}, "ego_0"), "double_q": ({"double_q": True}, "ego_0"),
+                "evidence": ({}, "ego_0+t")}
     p["ablation"] = [
-        StudyConfig(name=f"ablation_{variant}_{latents}", agents=("linear_q",), representations=("ego_0",),
+        StudyConfig(name=f"ablation_{variant}_{latents}", agents=("linear_q",), representations=(rep,),
                     grids=((2, 2), (3, 3)), gammas=THESIS_GAMMAS, seeds=TEN_SEEDS, latents=latents,
-                    agent_options={"linear_q": options}, **SET_AB)
-        for variant, options in variants.items() for latents in ("episode", "step")
+                    agent_options={"linear_q": options} if options else {}, **SET_AB)
+        for variant, (options, rep) in variants.items() for latents in ("episode", "step")
     ]
     # Every learner gets the same env-step budget (rows record its episodes too), is tested at the
     # same env steps and, after its last block, on a final bank of 1,000 episodes (the ranking

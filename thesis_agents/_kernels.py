@@ -270,13 +270,13 @@ def episode_ends(
 def linear_lockstep(
     weights: np.ndarray, x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
     terminal: np.ndarray, act: np.ndarray, next_act: np.ndarray, belief: np.ndarray, pos: np.ndarray,
-    feats: tuple, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
+    t: np.ndarray, feats: tuple, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
     g: np.ndarray, q: np.ndarray, halves: np.ndarray, updates: np.ndarray,
 ) -> bool:
     """After a step: next features, the TD update of ``act`` lanes, next actions of ``next_act``
     lanes; returns `select_actions`'s flag. ``g`` (cells + 1,) zeros and ``q`` (lanes, 6) are
     scratch (`features`, `linear_q`); ``halves``, ``updates``: see `linear_td`."""
-    _features_rows(belief, pos, feats, g, x_next)
+    _features_rows(belief, pos, t, feats, g, x_next)
     linear_td(weights, x, actions, rewards, terminal, x_next, act, gamma, alpha, halves, updates)
     _q_rows(weights, x_next, q)
     return select_actions(q, uniforms, cursor, epsilon, next_act, actions)
@@ -349,7 +349,7 @@ def _linear_steps(
         n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards, queues)
         spent = linear_lockstep(
             weights, x, x_next, actions, rewards, books.terminal, act, books.next_act, state.belief,
-            state.pos, feats, uniforms, cursor, epsilon, gamma, alpha, g, q, halves, updates,
+            state.pos, state.t, feats, uniforms, cursor, epsilon, gamma, alpha, g, q, halves, updates,
         )
         for i in range(x.shape[0]):  # x[:] = x_next; act[:] = next_act (slice copies allocate)
             act[i] = books.next_act[i]
@@ -508,7 +508,7 @@ def _linear_test_steps(
             if not running[b]:
                 continue
             lane = b // n_seeds
-            _features_row(s.belief[b], s.pos[b], feats, g, x)
+            _features_row(s.belief[b], s.pos[b], s.t[b], feats, g, x)
             _q_row(weights[lane], x, q)
             action = _greedy(q, uniforms[lane, used[lane], 2])
             used[lane] += 1

@@ -145,7 +145,7 @@ def linear_block(
     act = np.ones(lanes, np.bool_)
     core.reset(tables, state, act)
     x, x_next = np.empty((lanes, feats.size)), np.empty((lanes, feats.size))
-    _kernels.features(state.belief, state.pos, feats, x)
+    _kernels.features(state.belief, state.pos, state.t, feats, x)
     actions = np.empty(lanes, np.int64)
     explore.select(values.q_values(x), cfg.epsilon, act, actions)
     while True:

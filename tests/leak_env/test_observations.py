@@ -18,7 +18,7 @@ from leak_env.observations import features, features_packed, features_where, pac
 from leak_env.representations import make_representation
 from thesis_agents.features import compute, feature_tables
 
-CONTINUOUS = ["prob", "entropy", "ego_full", "ego_0", "ego_1", "ego_2", "ego_5"]
+CONTINUOUS = ["prob", "entropy", "ego_full", "ego_0", "ego_1", "ego_2", "ego_5", "ego_0+t", "prob+t"]
 GRIDS = [(1, 1), (1, 4), (4, 1), (2, 5), (3, 3), (4, 7), (5, 5), (10, 10)]  # 10x10: vectorised entropies
 
 
@@ -43,7 +43,8 @@ def test_compiled_observations_equal_the_numpy_oracle(name, rows, cols):
     rng = np.random.default_rng(rows * 100 + cols)
     rep = make_representation(name, rows, cols)
     belief, pos = _beliefs(rows * cols, 400, rng), _positions(rows, cols, 400, rng)
-    ours, oracle = rep.compute(belief, pos), rep(belief, pos)
+    t = rng.integers(0, 3000, 400)
+    ours, oracle = rep.compute(belief, pos, t), rep(belief, pos, t)
     assert ours.dtype == oracle.dtype == np.float32 and ours.shape == oracle.shape == (400, rep.size)
     np.testing.assert_array_max_ulp(ours, oracle, maxulp=1)
     assert np.mean(ours != oracle) < 1e-3  # one-ulp ties are rare; a wrong order or log is not
@@ -54,10 +55,10 @@ def test_learner_features_are_the_observations_in_float64(name):
     """The thesis learners' float64 features, cast to float32, are the env's observations, exactly."""
     rng = np.random.default_rng(3)
     rep = make_representation(name, 3, 4)
-    belief, pos = _beliefs(12, 200, rng), _positions(3, 4, 200, rng)
-    ours = compute(feature_tables(rep, 3, 4), belief, pos)
+    belief, pos, t = _beliefs(12, 200, rng), _positions(3, 4, 200, rng), rng.integers(0, 3000, 200)
+    ours = compute(feature_tables(rep, 3, 4), belief, pos, t)
     assert ours.dtype == np.float64
-    np.testing.assert_array_equal(ours.astype(np.float32), rep.compute(belief, pos))
+    np.testing.assert_array_equal(ours.astype(np.float32), rep.compute(belief, pos, t))
     np.testing.assert_array_equal(ours.astype(np.float32).astype(np.float64), ours)  # float32 values
 
 
@@ -68,18 +69,19 @@ def test_feature_tables_refuse_another_grid():
 
 def test_observe_where_writes_only_the_masked_rows():
     rng = np.random.default_rng(5)
-    rep = make_representation("ego_2", 4, 5)
+    rep = make_representation("ego_2+t", 4, 5)
     state = core.BatchState.empty(50, 4, 5)
     state.belief[:] = _beliefs(20, 50, rng)
     state.pos[:] = _positions(4, 5, 50, rng)
+    state.t[:] = rng.integers(0, 100, 50)
     mask = rng.random(50) < 0.3
     out = np.full((50, rep.size), -7.0, np.float32)
     rep.observe_where(state, mask, out)
-    np.testing.assert_array_equal(out[mask], rep(state.belief, state.pos)[mask])
+    np.testing.assert_array_equal(out[mask], rep(state.belief, state.pos, state.t)[mask])
     assert (out[~mask] == -7.0).all()
     every = np.full((50, rep.size), -7.0, np.float32)
-    features_where(state.belief, state.pos, *pack(rep.tables), np.ones(50, np.bool_), every)
-    np.testing.assert_array_equal(every, rep(state.belief, state.pos))
+    features_where(state.belief, state.pos, state.t, *pack(rep.tables), np.ones(50, np.bool_), every)
+    np.testing.assert_array_equal(every, rep(state.belief, state.pos, state.t))
 
 
 @pytest.mark.parametrize("name", CONTINUOUS)
@@ -87,14 +89,14 @@ def test_packed_tables_give_the_same_observations(name):
     """The envs' calls (`pack`) and the learners' (the named tuple) compute the same values."""
     rng = np.random.default_rng(8)
     rep = make_representation(name, 4, 3)
-    belief, pos = _beliefs(12, 100, rng), _positions(4, 3, 100, rng)
+    belief, pos, t = _beliefs(12, 100, rng), _positions(4, 3, 100, rng), rng.integers(0, 3000, 100)
     ours, theirs = np.empty((100, rep.size), np.float32), np.empty((100, rep.size), np.float32)
-    features_packed(belief, pos, *pack(rep.tables), ours)
-    features(belief, pos, rep.tables, theirs)
+    features_packed(belief, pos, t, *pack(rep.tables), ours)
+    features(belief, pos, t, rep.tables, theirs)
     np.testing.assert_array_equal(ours, theirs)
 
 
-@pytest.mark.parametrize("name", ["ego_2", "entropy", "ego_full"])
+@pytest.mark.parametrize("name", ["ego_2", "entropy", "ego_full", "ego_1+t"])
 def test_env_observations_follow_the_oracle_along_episodes(name):
     """Observations of a rolled-out env, belief by belief, equal the oracle's (1 ulp, see above)."""
     env = LeakDetectionEnv(rows=3, cols=4, representation=name, scenario="wrong_corr", max_steps=60)
@@ -102,7 +104,47 @@ def test_env_observations_follow_the_oracle_along_episodes(name):
     obs, _ = env.reset(seed=4)
     for _ in range(300):
         s = env.state
-        np.testing.assert_array_max_ulp(obs, env.representation(s.belief, s.pos)[0], maxulp=1)
+        np.testing.assert_array_max_ulp(obs, env.representation(s.belief, s.pos, s.t)[0], maxulp=1)
         obs, _, terminated, _, _ = env.step(int(rng.integers(0, 5)) if rng.random() > 0.02 else 5)
         if terminated:
             obs, _ = env.reset()
+
+
+def test_the_evidence_feature_is_log2_of_one_plus_the_actions_taken():
+    """``+t`` appends log2(1 + t): 0 after a reset, 1 bit after one action, 2 after three (by hand)."""
+    env = LeakDetectionEnv(rows=3, cols=3, representation="ego_0+t", max_steps=100)
+    base = LeakDetectionEnv(rows=3, cols=3, representation="ego_0", max_steps=100)
+    assert env.observation_space.shape == (base.observation_space.shape[0] + 1,)
+    obs, _ = env.reset(seed=3)
+    plain, _ = base.reset(seed=3)
+    seen = [obs[-1]]
+    np.testing.assert_array_equal(obs[:-1], plain)
+    for action in (0, 4, 2, 4, 1, 4, 3):  # moves and senses only: the episode runs on
+        obs, *_ = env.step(action)
+        plain, *_ = base.step(action)
+        np.testing.assert_array_equal(obs[:-1], plain)  # the base observation is untouched
+        seen.append(obs[-1])
+        assert env.observation_space.contains(obs)
+    assert seen == [0.0, 1.0, np.float32(np.log2(3)), 2.0, np.float32(np.log2(5)), np.float32(np.log2(6)),
+                    np.float32(np.log2(7)), 3.0]
+
+
+def test_the_evidence_feature_passes_gymnasiums_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(LeakDetectionEnv(rows=2, cols=3, representation="entropy+t", max_steps=50), skip_render_check=True)
+
+
+@pytest.mark.parametrize("name", ["bins_2+t", "belief_state+t", "ego_0+t+t", "ego_0t"])
+def test_the_evidence_feature_follows_continuous_representations_only(name):
+    with pytest.raises(ValueError, match="representation"):
+        make_representation(name, 3, 3)
+
+
+def test_an_evidence_representation_asks_for_t():
+    rep = make_representation("ego_0+t", 3, 3)
+    belief, pos = np.full((2, 9), 1 / 9), np.zeros((2, 2), np.int64)
+    with pytest.raises(ValueError, match="t "):
+        rep.compute(belief, pos)
+    with pytest.raises(ValueError, match="t must be"):
+        rep.compute(belief, pos, np.array([1, -1]))

@@ -199,7 +199,7 @@ def test_tabular_table_is_sparse_and_within_the_bound():
 
 # --- compiled features == the env's representations ---------------------------------------
 
-@pytest.mark.parametrize("name", ["ego_0", "ego_1", "ego_2", "ego_full", "prob", "entropy"])
+@pytest.mark.parametrize("name", ["ego_0", "ego_1", "ego_2", "ego_full", "prob", "entropy", "ego_1+t"])
 @pytest.mark.parametrize(("rows", "cols"), [(3, 3), (2, 5), (1, 4)])
 def test_compiled_features_equal_the_representation(name, rows, cols):
     rep = make_representation(name, rows, cols)
@@ -207,8 +207,9 @@ def test_compiled_features_equal_the_representation(name, rows, cols):
     belief = rng.dirichlet(np.full(rows * cols, 0.3), size=64)
     belief[:3] = np.eye(rows * cols)[0]  # saturated beliefs: entropies of exactly 0
     pos = np.stack([rng.integers(0, rows, 64), rng.integers(0, cols, 64)], axis=1)
-    ours = compute(feature_tables(rep, rows, cols), belief, pos)
-    np.testing.assert_allclose(ours, rep(belief, pos), rtol=1e-6, atol=1e-7)
+    t = rng.integers(0, 1000, 64)
+    ours = compute(feature_tables(rep, rows, cols), belief, pos, t)
+    np.testing.assert_allclose(ours, rep(belief, pos, t), rtol=1e-6, atol=1e-7)
 
 
 @pytest.mark.parametrize(("rows", "cols", "v"), [(3, 3, 0), (5, 5, 1), (10, 10, 2), (2, 5, 0), (1, 4, 1)])
@@ -294,8 +295,9 @@ def test_batched_lanes_equal_sequential_runs(learner, representation):
     assert len({r["steps"] for r in learning}) > 1  # the lanes really differed
 
 
-def test_compiled_path_equals_reference_path(monkeypatch):
-    kw = {"rows": 2, "cols": 3, "representation": "ego_1", "max_steps": 60}
+@pytest.mark.parametrize("representation", ["ego_1", "ego_1+t"])
+def test_compiled_path_equals_reference_path(monkeypatch, representation):
+    kw = {"rows": 2, "cols": 3, "representation": representation, "max_steps": 60}
     config = AgentConfig(gamma=1.0)
     fast = strip_wall(run_lanes(config, kw, [0, 1], PROTOCOL))
     monkeypatch.setattr(runner_module, "feature_tables", lambda *args: None)
@@ -360,7 +362,7 @@ def test_a_step_budget_needs_a_block_size():
         Protocol(learning_steps=-1, test_every_steps=10)
 
 
-@pytest.mark.parametrize("representation", ["ego_1", "prob"])
+@pytest.mark.parametrize("representation", ["ego_1", "prob", "ego_0+t"])
 def test_compiled_test_block_equals_evaluate_many(representation):
     kw = {"rows": 3, "cols": 3, "representation": representation, "max_steps": 40}
     env = LeakDetectionEnv(**kw)
@@ -412,7 +414,8 @@ def test_rows_have_the_documented_fields():
     assert set(ROW_KEYS) <= set(rows[0])
 
 
-@pytest.mark.parametrize(("learner", "representation"), [("linear", "ego_1"), ("tabular", "bins_3")])
+@pytest.mark.parametrize(("learner", "representation"),
+                         [("linear", "ego_1"), ("linear", "ego_0+t"), ("tabular", "bins_3")])
 def test_saved_agent_replays_its_test_block(tmp_path, learner, representation):
     kw = {"rows": 2, "cols": 2, "representation": representation, "max_steps": 40}
     saved = {}
