@@ -34,7 +34,7 @@ from sb3_contrib import QRDQN, RecurrentPPO
 from stable_baselines3 import DQN, PPO
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import configure
+from stable_baselines3.common.logger import Logger, configure
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecMonitor
 from torch.nn import functional as F
 
@@ -181,24 +181,28 @@ def make_learning_env(
     return venv
 
 
+def _algorithm(config: SB3Config) -> tuple[type[BaseAlgorithm], str]:
+    """The SB3 class and policy of ``config.algo`` (what `make_model` builds and `load_model` reads)."""
+    classes = {"dqn": (DoubleDQN if getattr(config, "double_q", False) else DQN, "MlpPolicy"),
+               "qrdqn": (QRDQN, "MlpPolicy"), "ppo": (PPO, "MlpPolicy"),
+               "recurrent_ppo": (RecurrentPPO, "MlpLstmPolicy")}
+    if config.algo not in classes:
+        raise ValueError(f"algo {config.algo!r} is unknown; choose one of {', '.join(ALGORITHM_NAMES)}")
+    return classes[config.algo]
+
+
 def make_model(
     config: SB3Config, env: VecEnv, seed: int, log_dir: str | Path | None = None
 ) -> BaseAlgorithm:
     """The SB3 algorithm of ``config`` on ``env``, on the CPU, seeded with SB3's ``seed=``.
 
-    With ``log_dir``, SB3 writes its CSV (``progress.csv``) and TensorBoard logs there.
+    With ``log_dir``, SB3 writes its CSV (``progress.csv``) and TensorBoard logs there; without,
+    it logs nowhere (SB3's own default makes an empty ``SB3-<date>`` folder in the temp
+    directory at every ``learn``).
     """
     kwargs = {**config.sb3_kwargs(), "policy_kwargs": config.policy_kwargs(), "seed": seed, "device": "cpu"}
-    if config.algo == "dqn":
-        model: BaseAlgorithm = (DoubleDQN if config.double_q else DQN)("MlpPolicy", env, **kwargs)
-    elif config.algo == "qrdqn":
-        model = QRDQN("MlpPolicy", env, **kwargs)
-    elif config.algo == "ppo":
-        model = PPO("MlpPolicy", env, **kwargs)
-    elif config.algo == "recurrent_ppo":
-        model = RecurrentPPO("MlpLstmPolicy", env, **kwargs)
-    else:
-        raise ValueError(f"algo {config.algo!r} is unknown; choose one of {', '.join(ALGORITHM_NAMES)}")
+    cls, policy = _algorithm(config)
+    model = cls(policy, env, **kwargs)
     if log_dir is not None:
         formats = ["csv", "tensorboard"]
         try:
@@ -206,16 +210,14 @@ def make_model(
         except ImportError as err:
             raise ImportError("log_dir needs the tensorboard package: pip install tensorboard") from err
         model.set_logger(configure(str(log_dir), formats))
+    else:
+        model.set_logger(Logger(folder=None, output_formats=[]))
     return model
 
 
 def load_model(config: SB3Config, path: str | Path) -> BaseAlgorithm:
     """A model saved by `train_and_evaluate` (``save_path``), on the CPU; ``config`` is the one it learnt with."""
-    classes = {"dqn": DoubleDQN if getattr(config, "double_q", False) else DQN, "qrdqn": QRDQN, "ppo": PPO,
-               "recurrent_ppo": RecurrentPPO}
-    if config.algo not in classes:
-        raise ValueError(f"algo {config.algo!r} is unknown; choose one of {', '.join(ALGORITHM_NAMES)}")
-    return classes[config.algo].load(path, device="cpu")
+    return _algorithm(config)[0].load(path, device="cpu")
 
 
 class EpisodeAdapter:

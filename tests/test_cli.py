@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -14,13 +13,26 @@ def _run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=120)
 
 
+LISTING = """
+import runpy, sys
+sys.argv = ["studies", "list"]
+try:
+    runpy.run_module("studies", run_name="__main__")
+except SystemExit as stop:
+    assert not stop.code, stop.code
+heavy = sorted(m for m in ("numba", "torch", "pandas", "scipy", "gymnasium", "leak_env.kernels") if m in sys.modules)
+print("HEAVY", ",".join(heavy))
+"""
+
+
 def test_studies_list_is_fast_and_describes_every_preset():
-    _run("-m", "studies", "list")  # warm the file cache
-    start = time.perf_counter()
+    # "Fast" without a timed test: the listing imports none of the packages that take seconds
+    # to load (numba, torch, ...); its wall time is measured in docs/performance.md.
+    listed = _run("-c", LISTING)
+    assert listed.returncode == 0, listed.stderr
+    assert listed.stdout.splitlines()[-1] == "HEAVY ", listed.stdout.splitlines()[-1]
     done = _run("-m", "studies", "list")
-    wall = time.perf_counter() - start
     assert done.returncode == 0, done.stderr
-    assert wall < 1.0, f"studies list took {wall:.2f} s (it must not import the model)"
     from studies.catalogue import CATALOGUE, budget_line
     from studies.presets import PRESETS
 

@@ -209,6 +209,18 @@ def test_episode_adapter_carries_recurrent_state_like_single_episodes():
     assert lengths == {3, 5, 6}  # reports after 2 and 4 senses, aborts at max_steps
 
 
+@pytest.mark.parametrize("algo", ["dqn", "ppo"])
+def test_learning_without_log_dir_writes_no_folder(tmp_path, monkeypatch, algo):
+    """SB3's default logger makes an empty ``SB3-<date>`` folder in the temp dir per ``learn``; ours none."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    config = TINY[algo]
+    make_model(config, make_learning_env(config, ENV), seed=0).learn(64)
+    assert not list(tmp_path.glob("SB3-*"))
+
+
 def test_double_q_selects_the_subclass():
     env = make_learning_env(TINY["dqn"], ENV)
     assert type(make_model(TINY["dqn"], env, seed=0)) is DoubleDQN
@@ -271,11 +283,8 @@ def test_testing_does_not_change_the_learning_run():
 
 def test_double_q_target_uses_the_online_argmax():
     torch = pytest.importorskip("torch")
-    from stable_baselines3.common.logger import configure
-
     config = replace(TINY["dqn"], n_steps=1, learning_rate=0.0)
-    model = make_model(config, make_learning_env(config, ENV), seed=0)
-    model.set_logger(configure(None, []))
+    model = make_model(config, make_learning_env(config, ENV), seed=0)  # with a logger that writes nowhere
     with torch.no_grad():
         for p in model.q_net_target.parameters():
             p.mul_(-3.0)  # target net != online net, so their argmaxes differ
