@@ -31,6 +31,36 @@ def model_file(models: Path, agent: str, seed: int) -> Path:
     return Path(models) / f"seed{seed}{'.npz' if agent in ('linear_q', 'tabular_q') else '.zip'}"
 
 
+SB3_LEARNERS = ("dqn", "qrdqn", "ppo", "recurrent_ppo")
+TUNED_CONFIGS = Path(__file__).resolve().parent.parent / "baselines" / "configs"
+"""Where `StudyConfig.tuned_configs` reads the SB3 learners' tuned configs (`tuned_file`)."""
+
+
+def tuned_file(agent: str, rows: int, cols: int, representation: str) -> Path:
+    """The tuned config of an SB3 learner on a grid and representation: ``<algo>_<R>x<C>_<rep>.json``."""
+    return TUNED_CONFIGS / f"{agent}_{rows}x{cols}_{representation}.json"
+
+
+def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict[str, Any]:
+    """The fields of `tuned_file` (written by ``python -m baselines.tune``) as ``agent_options``.
+
+    Every field of the tuned config but ``algo`` and ``gamma`` (the study sets the discount); a
+    missing file is a ValueError naming it and the command that writes it.
+    """
+    path = tuned_file(agent, rows, cols, representation)
+    if not path.is_file():
+        raise ValueError(
+            f"tuned_configs: {path} does not exist; write it with python -m baselines.tune --algo {agent} "
+            f"--rows {rows} --cols {cols} --representation {representation} --out {path}, "
+            f"or set tuned_configs to false")
+    from baselines.sb3_configs import load_config  # dataclasses only: no torch
+
+    config = load_config(path)
+    if config.algo != agent:
+        raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {agent!r}")
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in config.to_dict().items() if k not in ("algo", "gamma")}
+
+
 def _continuous(rep: str) -> bool:
     return not rep.startswith("bins_") and rep != "belief_state"
 
@@ -196,7 +226,7 @@ AGENTS: dict[str, AgentSpec] = {
         _thesis("tabular"), accepts=lambda r: r.startswith("bins_"), default_representation="bins_2",
         batches_seeds=True, options=_thesis_options,
     ),
-    **{algo: AgentSpec(_sb3(algo), options=_sb3_options(algo)) for algo in ("dqn", "qrdqn", "ppo", "recurrent_ppo")},
+    **{algo: AgentSpec(_sb3(algo), options=_sb3_options(algo)) for algo in SB3_LEARNERS},
     **{name: _no_learning(name) for name in ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")},
 }
 """Agent name -> `AgentSpec`: the thesis learners, the SB3 learners and the reference policies."""

@@ -17,7 +17,7 @@ from typing import Any
 
 from leak_env import SCENARIOS, make_representation
 from leak_env.model import LATENT_READINGS
-from studies.agents import AGENTS
+from studies.agents import AGENTS, SB3_LEARNERS, tuned_options
 
 BUDGETS = ("episodes", "steps")
 """What a study's learning budget counts (`StudyConfig.budget`)."""
@@ -73,6 +73,12 @@ class StudyConfig:
     plays a final bank of this many test episodes (seeds from ``test_bank_start``; it holds the
     block bank), and the ranking tables (``summary.csv``, ``paired.csv``, ``aggregate.csv``)
     use it; the curves keep ``test_episodes`` per block. 0: the tables use the last block."""
+    tuned_configs: bool = False
+    """The SB3 learners start from their tuned config for each grid and representation,
+    ``baselines/configs/<algo>_<R>x<C>_<rep>.json`` (written by ``python -m baselines.tune``,
+    tuned on one sensor model and used for all), and ``agent_options`` override it; every run
+    records the merged options. A missing file is an error. False: the defaults of
+    `baselines.sb3_configs` and ``agent_options``."""
     keep_models: bool = False
     """Save every learner's trained model under ``<study>/models/<run id>/`` (SB3 ``.zip`` with
     SB3's CSV and TensorBoard logs in ``seed<N>_logs/``, thesis learners ``.npz``, per run seed;
@@ -125,6 +131,11 @@ class StudyConfig:
             raise ValueError(f"final_test_episodes must be an integer >= 0 (0: none); got {self.final_test_episodes!r}")
         if not isinstance(self.keep_models, bool):
             raise ValueError(f"keep_models must be true or false; got {self.keep_models!r}")
+        if not isinstance(self.tuned_configs, bool):
+            raise ValueError(f"tuned_configs must be true or false; got {self.tuned_configs!r}")
+        if self.tuned_configs:
+            for spec in self.runs():  # a missing tuned file, or a tuned value out of range, names itself
+                AGENTS[spec.agent].check_options(spec.agent, dict(spec.options))
 
     def to_json(self) -> str:
         """Canonical JSON (sorted keys), the bytes written to ``config.json``."""
@@ -178,6 +189,9 @@ class StudyConfig:
                     for rep in reps:
                         for gamma in gammas:
                             groups = [self.seeds] if spec.batches_seeds else [(s,) for s in self.seeds]
+                            options = self.agent_options.get(agent, {})
+                            if self.tuned_configs and agent in SB3_LEARNERS:
+                                options = {**tuned_options(agent, rows, cols, rep), **options}
                             for seeds in groups:
                                 out.append(RunSpec(
                                     study=self.name, agent=agent, representation=rep, rows=rows,
@@ -188,8 +202,7 @@ class StudyConfig:
                                     timesteps=self.timesteps if spec.learns else 0,
                                     budget=self.budget, block_steps=self.block_steps if steps else 0,
                                     latents=self.latents,
-                                    options=tuple(sorted((k, _frozen(v)) for k, v in
-                                                         self.agent_options.get(agent, {}).items())),
+                                    options=tuple(sorted((k, _frozen(v)) for k, v in options.items())),
                                     final_test_episodes=self.final_test_episodes,
                                     keep_models=self.keep_models and spec.learns,
                                 ))

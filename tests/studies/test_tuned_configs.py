@@ -1,0 +1,68 @@
+"""`StudyConfig.tuned_configs`: the SB3 learners start from the tuned config of their grid and representation."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+import studies.agents
+from baselines.sb3_configs import DQNConfig, PPOConfig
+from studies.config import StudyConfig
+
+
+def _write(folder, name, config):
+    (folder / name).write_text(json.dumps({"config": config.to_dict(), "source": "a test"}))
+
+
+@pytest.fixture
+def tuned(tmp_path, monkeypatch):
+    monkeypatch.setattr(studies.agents, "TUNED_CONFIGS", tmp_path)
+    _write(tmp_path, "ppo_3x3_ego_0.json", PPOConfig(n_steps=64, learning_rate=1e-4, net_arch=(32, 8), gamma=0.5))
+    return tmp_path
+
+
+BASE = dict(name="t", agents=("ppo", "seek"), representations=("ego_0",), grids=((3, 3),), timesteps=1000)
+
+
+def test_runs_carry_the_tuned_values_and_the_study_overrides_them(tuned):
+    runs = StudyConfig(**BASE, tuned_configs=True, agent_options={"ppo": {"n_steps": 32}}).runs()
+    ppo = dict(next(r for r in runs if r.agent == "ppo").options)
+    assert ppo["learning_rate"] == 1e-4 and ppo["net_arch"] == (32, 8)  # from the tuned file
+    assert ppo["n_steps"] == 32  # agent_options win
+    assert "gamma" not in ppo and "algo" not in ppo  # the study's gamma (1.0), not the file's 0.5
+    assert next(r for r in runs if r.agent == "seek").options == ()  # reference policies: untouched
+
+
+def test_a_tuned_study_is_the_study_with_those_options_written_out(tuned):
+    """Same runs (so the same run ids and rows) as spelling the tuned values out in agent_options."""
+    values = {k: v for k, v in dataclasses.asdict(PPOConfig(n_steps=64, learning_rate=1e-4, net_arch=(32, 8))).items()
+              if k not in ("algo", "gamma")}
+    explicit = StudyConfig(**BASE, agent_options={"ppo": values})
+    assert StudyConfig(**BASE, tuned_configs=True).runs() == explicit.runs()
+    assert StudyConfig(**BASE).runs() != explicit.runs()
+
+
+def test_a_missing_tuned_config_names_the_file_and_the_command(tuned):
+    with pytest.raises(ValueError, match=r"ppo_5x5_ego_0\.json does not exist; write it with python -m baselines.tune"):
+        StudyConfig(**{**BASE, "grids": ((3, 3), (5, 5))}, tuned_configs=True)
+
+
+def test_a_tuned_file_of_another_algorithm_is_refused(tuned):
+    _write(tuned, "dqn_3x3_ego_0.json", PPOConfig())
+    with pytest.raises(ValueError, match="holds a 'ppo' config, not 'dqn'"):
+        StudyConfig(**{**BASE, "agents": ("dqn",)}, tuned_configs=True)
+    _write(tuned, "dqn_3x3_ego_0.json", DQNConfig(batch_size=8))
+    assert dict(StudyConfig(**{**BASE, "agents": ("dqn",)}, tuned_configs=True).runs()[0].options)["batch_size"] == 8
+
+
+def test_tuned_configs_must_be_a_bool():
+    with pytest.raises(ValueError, match="tuned_configs must be true or false"):
+        StudyConfig(**BASE, tuned_configs="yes")
+
+
+def test_the_committed_configs_load_as_options():
+    """The files under baselines/configs/ (prob on 3x3 and 5x5) are what the study reads."""
+    options = studies.agents.tuned_options("dqn", 5, 5, "prob")
+    assert options["double_q"] is True and options["net_arch"] == (64, 64)
