@@ -16,7 +16,7 @@ from leak_env.sb3 import LeakDetectionVecEnv  # noqa: E402
 
 
 @pytest.mark.parametrize("info_mode", ["full", "lean"])
-@pytest.mark.parametrize("representation", ["ego_1", "bins_3"])
+@pytest.mark.parametrize("representation", ["ego_1", "bins_3", "ego_1+t"])
 def test_matches_dummy_vec_env(representation, info_mode):
     kw = dict(rows=3, cols=3, representation=representation, max_steps=25, info=info_mode)
     ours = LeakDetectionVecEnv(4, **kw)
@@ -73,7 +73,7 @@ def test_terminal_observation_is_a_fresh_array():
 
 
 @pytest.mark.parametrize("info", ["full", "lean"])
-@pytest.mark.parametrize("representation", ["prob", "entropy", "ego_full", "ego_0", "ego_2", "bins_3"])
+@pytest.mark.parametrize("representation", ["prob", "entropy", "ego_full", "ego_0", "ego_2", "bins_3", "ego_0+t"])
 def test_sb3_env_checker(representation, info):
     """SB3's own env checker on the single env (its contract for learners), both info modes."""
     env = gym.make("LeakDetection-v0", rows=3, cols=3, representation=representation, info=info)
