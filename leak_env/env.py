@@ -58,7 +58,7 @@ def setup_env(owner: str, kwargs: Mapping[str, Any]) -> EnvSetup:
     )
     return EnvSetup(
         int(rows), int(cols), params, core.make_tables(params, rows, cols),
-        make_representation(args["representation"], rows, cols), args["info"],
+        make_representation(args["representation"], rows, cols, params.max_steps), args["info"],
     )
 
 

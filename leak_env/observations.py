@@ -35,7 +35,7 @@ class ObservationTables(NamedTuple):
     sub_weight: np.ndarray  # (entries,) float64 their averaging weights
     use_entropy: bool
     size: int
-    time_feature: bool = False  # the last entry is the evidence feature log2(1 + t) (`with_time`)
+    time_horizon: int = 0  # > 0: the last entry is log2(1 + t) / log2(1 + time_horizon) (`WithTime`)
 
 
 def sparse_suburbs(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -122,8 +122,8 @@ def features_row(
         for k in range(start[h, s], start[h, s + 1]):
             acc += feats.sub_weight[k] * g[feats.sub_cell[k]]
         out[n_onehot + n_gather + s] = np.float32(acc)
-    if feats.time_feature:
-        out[feats.size - 1] = np.float32(libm.log2(1.0 + t))
+    if feats.time_horizon > 0:
+        out[feats.size - 1] = np.float32(libm.log2(1.0 + t) / libm.log2(1.0 + feats.time_horizon))
 
 
 @nb.njit(cache=True, inline="always")
@@ -141,8 +141,8 @@ def features(belief: np.ndarray, pos: np.ndarray, t: np.ndarray, feats: tuple, o
 
     Feature vector of an env with the helicopter in flat cell ``h``: a one-hot of ``onehot[h]``
     (``n_onehot`` wide), then the per-cell values ``g`` (entropy or belief) of the cells
-    ``gather[h]`` (index ``cells`` reads 0), then the suburbs' averages of ``g``, and with
-    ``time_feature`` last ``log2(1 + t)`` of the env's actions taken ``t`` (batch,); every value
+    ``gather[h]`` (index ``cells`` reads 0), then the suburbs' averages of ``g``, and with a
+    ``time_horizon`` T last ``log2(1 + t) / log2(1 + T)`` of the env's actions taken ``t`` (batch,); every value
     rounded to float32. ``out`` is (batch, size), float64 (the learners) or float32 (the envs).
     """
     features_rows(belief, pos, t, feats, np.zeros(belief.shape[1] + 1), out)
@@ -157,7 +157,7 @@ def pack(tables: ObservationTables) -> tuple[np.ndarray, np.ndarray]:
     """
     cells, n_gather = tables.gather.shape
     head = [tables.cols, tables.n_onehot, int(tables.use_entropy), tables.size, cells, n_gather,
-            tables.sub_start.shape[1] - 1, tables.sub_cell.shape[0], int(tables.time_feature)]
+            tables.sub_start.shape[1] - 1, tables.sub_cell.shape[0], tables.time_horizon]
     ints = np.concatenate([
         np.array(head, np.int64), tables.onehot, tables.gather.ravel(), tables.sub_start.ravel(), tables.sub_cell,
     ]).astype(np.int64)
@@ -167,7 +167,7 @@ def pack(tables: ObservationTables) -> tuple[np.ndarray, np.ndarray]:
 @nb.njit(cache=True, inline="always")
 def unpack(ints: np.ndarray, weights: np.ndarray) -> ObservationTables:
     """The `ObservationTables` of `pack`'s arrays (views of them)."""
-    cols, n_onehot, use_entropy, size, cells, n_gather, n_sub, entries, time_feature = ints[:9]
+    cols, n_onehot, use_entropy, size, cells, n_gather, n_sub, entries, time_horizon = ints[:9]
     a = 9
     onehot = ints[a : a + cells]
     a += cells
@@ -177,7 +177,7 @@ def unpack(ints: np.ndarray, weights: np.ndarray) -> ObservationTables:
     a += cells * (n_sub + 1)
     sub_cell = ints[a : a + entries]
     return ObservationTables(cols, onehot, n_onehot, gather, sub_start, sub_cell, weights, use_entropy != 0, size,
-                             time_feature != 0)
+                             time_horizon)
 
 
 @nb.njit(cache=True)

@@ -4,7 +4,7 @@ Each representation is a small observation function: ``rep.observe(state)`` maps
 to a batch of observations. Names: ``prob``, ``entropy``, ``ego_full``, ``ego_<v>`` (v >= 0) and
 ``bins_<k>`` (k >= 2), and ``belief_state`` (not the thesis's: the model-based state reference
 policies read); beyond the thesis, a continuous name followed by ``+t`` (e.g. ``ego_0+t``)
-appends the evidence feature ``log2(1 + t)`` of the actions taken (`WithTime`).
+appends the evidence feature ``log2(1 + t) / log2(1 + max_steps)`` of the actions taken (`WithTime`).
 
 The continuous ones are computed by compiled code from their tables (`tables`, evaluated by
 `leak_env.observations.features`, the same code the thesis learners inline). ``rep(belief,
@@ -89,10 +89,10 @@ def _suburb_weights(v: int, rows: int, cols: int) -> np.ndarray:
     return np.divide(member, count, out=np.zeros_like(member), where=count > 0)
 
 
-def _steps(t: np.ndarray | None, batch: int, needed: bool) -> np.ndarray:
-    """``t`` as a (batch,) int64 array; zeros where the representation does not read it."""
+def _steps(t: np.ndarray | None, batch: int, horizon: int) -> np.ndarray:
+    """``t`` as a (batch,) int64 array; zeros where the representation does not read it (horizon 0)."""
     if t is None:
-        if needed:
+        if horizon:
             raise ValueError("t (the actions taken this episode, one per env) is needed by a '+t' representation")
         return np.zeros(batch, np.int64)
     t = np.asarray(t)
@@ -137,7 +137,7 @@ class Representation:
         if self.tables is None:
             return self(belief, pos, t)
         out = np.empty((belief.shape[0], self.size), np.float32)
-        features_packed(belief, pos, _steps(t, belief.shape[0], self.tables.time_feature), *self._packed(), out)
+        features_packed(belief, pos, _steps(t, belief.shape[0], self.tables.time_horizon), *self._packed(), out)
         return out
 
     def _packed(self) -> tuple[np.ndarray, np.ndarray]:
@@ -296,36 +296,40 @@ class BeliefState(Representation):
 
 
 class WithTime(_Continuous):
-    """Beyond the thesis: a continuous representation followed by the evidence feature ``log2(1 + t)``.
+    """Beyond the thesis: a continuous representation followed by the evidence feature
+    ``log2(1 + t) / log2(1 + max_steps)``.
 
-    ``t`` is the number of actions taken this episode (0 after a reset), so the feature grows
-    with the evidence gathered, in bits like the entropies. A linear Q-function can then learn
-    that staying costs more the longer an episode has gone on, which the belief alone does not
-    say once it stops improving (SPEC.md section 9). Name: the base's name and ``+t``, e.g.
-    ``ego_0+t``; the feature's space is [0, 64] (``t`` is an int64).
+    ``t`` is the number of actions taken this episode (0 after a reset, ``max_steps`` at the
+    abort), so the feature grows from 0 to 1 with the evidence gathered, fast at first, like the
+    information a sense adds. A linear Q-function can then learn that staying costs more the
+    longer an episode has gone on, which the belief alone does not say once it stops improving
+    (SPEC.md section 9). It is scaled to [0, 1] like the other features: unscaled, ``log2(1 + t)``
+    reaches 10 at 1,000 steps and the thesis's TD step (alpha 0.01) diverged on 3x3 at gamma 1.
+    Name: the base's name and ``+t``, e.g. ``ego_0+t``.
     """
 
-    def __init__(self, base: _Continuous) -> None:
+    def __init__(self, base: _Continuous, max_steps: int) -> None:
         super().__init__(f"{base.name}+t", base.size + 1)
-        self.base = base
-        high = np.ones(self.size, np.float32)
-        high[-1] = 64.0
-        self.space = spaces.Box(np.zeros(self.size, np.float32), high, dtype=np.float32)
-        self.tables = base.tables._replace(size=self.size, time_feature=True)
+        self.base, self.max_steps = base, max_steps
+        self.tables = base.tables._replace(size=self.size, time_horizon=max_steps)
 
     def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
         """See `Representation.__call__`; ``t`` is required."""
-        t = _steps(t, belief.shape[0], True)
-        return np.concatenate([self.base(belief, pos), np.log2(1.0 + t)[:, None].astype(np.float32)], axis=1)
+        t = _steps(t, belief.shape[0], self.max_steps)
+        feature = np.log2(1.0 + t) / np.log2(1.0 + self.max_steps)
+        return np.concatenate([self.base(belief, pos), feature[:, None].astype(np.float32)], axis=1)
 
 
 _PATTERN = re.compile(r"^(prob|entropy|ego_full|belief_state|ego_(\d+)|bins_(\d+))(\+t)?$")
 REPRESENTATION_NAMES = ("prob, entropy, ego_full, ego_<v> (v >= 0), bins_<k> (k >= 2), belief_state; "
-                        "a continuous one followed by '+t' appends log2(1 + t), e.g. ego_0+t")
+                        "a continuous one followed by '+t' appends log2(1 + t) / log2(1 + max_steps), e.g. ego_0+t")
 
 
-def make_representation(name: str, rows: int, cols: int) -> Representation:
-    """Build the representation called ``name`` for a ``rows`` x ``cols`` grid."""
+def make_representation(name: str, rows: int, cols: int, max_steps: int | None = None) -> Representation:
+    """Build the representation called ``name`` for a ``rows`` x ``cols`` grid.
+
+    ``max_steps`` (the episodes' abort budget) is read by the ``+t`` representations only, which need it.
+    """
     check_grid(rows, cols)
     match = _PATTERN.match(name) if isinstance(name, str) else None
     if match is None:
@@ -335,7 +339,10 @@ def make_representation(name: str, rows: int, cols: int) -> Representation:
         if not isinstance(base, _Continuous):
             raise ValueError(f"representation {name!r}: '+t' follows a continuous representation "
                              f"(prob, entropy, ego_full, ego_<v>); got {base.name!r}")
-        return WithTime(base)
+        if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            raise ValueError(f"representation {name!r} needs max_steps, an integer >= 1 (it scales "
+                             f"log2(1 + t) by log2(1 + max_steps)); got {max_steps!r}")
+        return WithTime(base, max_steps)
     if name == "prob":
         return Prob(rows, cols)
     if name == "entropy":
@@ -358,7 +365,7 @@ def representation_size(name: str, rows: int, cols: int) -> int:
     ``prob``/``entropy``: ``2N``; ``ego_full``: ``N + ((4n-3)**2 - 1)/2 + 1`` on an n x n grid;
     ``ego_v``: ``9 + (2v+1)**2 + 8``; ``bins_k``: ``2 + N`` (position, then one bin per cell).
     """
-    return make_representation(name, rows, cols).size
+    return make_representation(name, rows, cols, max_steps=1).size  # the size does not depend on max_steps
 
 
 def table_entries_bound(rows: int, cols: int, k: int) -> int:

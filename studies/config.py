@@ -112,7 +112,7 @@ class StudyConfig:
             AGENTS[name].check_options(name, options)
         for rows, cols in self.grids:
             for rep in self.representations:
-                make_representation(rep, rows, cols)  # raises a ValueError naming the problem
+                make_representation(rep, rows, cols, self.max_steps)  # raises a ValueError naming the problem
         bad = [s for s in self.scenarios if s not in SCENARIOS]
         if bad:
             raise ValueError(f"scenario(s) {bad} unknown; choose from {', '.join(SCENARIOS)}")

@@ -74,7 +74,7 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # Beyond the thesis: the linear learner's failure on 2x2 and 3x3 ego_0 under both readings and
     # both gammas, with one change each to the thesis protocol (SPEC.md section 9; the protocol's
     # own numbers are thesis_a2_* and thesis_step_a2_*): a 30-step deadline on the learning
-    # episodes, double Q-learning, or the evidence feature log2(1 + t) appended to ego_0
+    # episodes, double Q-learning, or the evidence feature log2(1 + t) / log2(1 + max_steps)
     # (representation ego_0+t): variant -> (linear Q's options, representation).
     variants = {"deadline": ({"learning_max_steps": 30}, "ego_0"), "double_q": ({"double_q": True}, "ego_0"),
                 "evidence": ({}, "ego_0+t")}

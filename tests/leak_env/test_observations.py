@@ -41,7 +41,7 @@ def _positions(rows: int, cols: int, n: int, rng: np.random.Generator) -> np.nda
 @pytest.mark.parametrize(("rows", "cols"), GRIDS)
 def test_compiled_observations_equal_the_numpy_oracle(name, rows, cols):
     rng = np.random.default_rng(rows * 100 + cols)
-    rep = make_representation(name, rows, cols)
+    rep = make_representation(name, rows, cols, max_steps=3000)
     belief, pos = _beliefs(rows * cols, 400, rng), _positions(rows, cols, 400, rng)
     t = rng.integers(0, 3000, 400)
     ours, oracle = rep.compute(belief, pos, t), rep(belief, pos, t)
@@ -54,7 +54,7 @@ def test_compiled_observations_equal_the_numpy_oracle(name, rows, cols):
 def test_learner_features_are_the_observations_in_float64(name):
     """The thesis learners' float64 features, cast to float32, are the env's observations, exactly."""
     rng = np.random.default_rng(3)
-    rep = make_representation(name, 3, 4)
+    rep = make_representation(name, 3, 4, max_steps=3000)
     belief, pos, t = _beliefs(12, 200, rng), _positions(3, 4, 200, rng), rng.integers(0, 3000, 200)
     ours = compute(feature_tables(rep, 3, 4), belief, pos, t)
     assert ours.dtype == np.float64
@@ -69,7 +69,7 @@ def test_feature_tables_refuse_another_grid():
 
 def test_observe_where_writes_only_the_masked_rows():
     rng = np.random.default_rng(5)
-    rep = make_representation("ego_2+t", 4, 5)
+    rep = make_representation("ego_2+t", 4, 5, max_steps=3000)
     state = core.BatchState.empty(50, 4, 5)
     state.belief[:] = _beliefs(20, 50, rng)
     state.pos[:] = _positions(4, 5, 50, rng)
@@ -88,7 +88,7 @@ def test_observe_where_writes_only_the_masked_rows():
 def test_packed_tables_give_the_same_observations(name):
     """The envs' calls (`pack`) and the learners' (the named tuple) compute the same values."""
     rng = np.random.default_rng(8)
-    rep = make_representation(name, 4, 3)
+    rep = make_representation(name, 4, 3, max_steps=3000)
     belief, pos, t = _beliefs(12, 100, rng), _positions(4, 3, 100, rng), rng.integers(0, 3000, 100)
     ours, theirs = np.empty((100, rep.size), np.float32), np.empty((100, rep.size), np.float32)
     features_packed(belief, pos, t, *pack(rep.tables), ours)
@@ -110,41 +110,45 @@ def test_env_observations_follow_the_oracle_along_episodes(name):
             obs, _ = env.reset()
 
 
-def test_the_evidence_feature_is_log2_of_one_plus_the_actions_taken():
-    """``+t`` appends log2(1 + t): 0 after a reset, 1 bit after one action, 2 after three (by hand)."""
-    env = LeakDetectionEnv(rows=3, cols=3, representation="ego_0+t", max_steps=100)
-    base = LeakDetectionEnv(rows=3, cols=3, representation="ego_0", max_steps=100)
+def test_the_evidence_feature_is_log2_of_one_plus_the_actions_taken_scaled_to_the_horizon():
+    """``+t`` appends log2(1 + t) / log2(1 + max_steps); with max_steps 7 that is log2(1 + t) / 3:
+    0 after a reset, 1/3 after one action, 2/3 after three, 1 at the abort (by hand)."""
+    env = LeakDetectionEnv(rows=3, cols=3, representation="ego_0+t", max_steps=7)
+    base = LeakDetectionEnv(rows=3, cols=3, representation="ego_0", max_steps=7)
     assert env.observation_space.shape == (base.observation_space.shape[0] + 1,)
     obs, _ = env.reset(seed=3)
     plain, _ = base.reset(seed=3)
     seen = [obs[-1]]
     np.testing.assert_array_equal(obs[:-1], plain)
-    for action in (0, 4, 2, 4, 1, 4, 3):  # moves and senses only: the episode runs on
+    for action in (0, 4, 2, 4, 1, 4, 3):  # moves and senses only: the episode runs to its abort
         obs, *_ = env.step(action)
         plain, *_ = base.step(action)
         np.testing.assert_array_equal(obs[:-1], plain)  # the base observation is untouched
         seen.append(obs[-1])
         assert env.observation_space.contains(obs)
-    assert seen == [0.0, 1.0, np.float32(np.log2(3)), 2.0, np.float32(np.log2(5)), np.float32(np.log2(6)),
-                    np.float32(np.log2(7)), 3.0]
+    third = [np.float32(np.log2(1 + t) / 3) for t in range(8)]
+    assert seen == third and (third[0], third[1], third[3], third[7]) == (0.0, np.float32(1 / 3), np.float32(2 / 3), 1.0)
 
 
 def test_the_evidence_feature_passes_gymnasiums_checker():
     from gymnasium.utils.env_checker import check_env
 
     check_env(LeakDetectionEnv(rows=2, cols=3, representation="entropy+t", max_steps=50), skip_render_check=True)
+    with pytest.raises(ValueError, match="needs max_steps"):
+        make_representation("entropy+t", 2, 3)
 
 
 @pytest.mark.parametrize("name", ["bins_2+t", "belief_state+t", "ego_0+t+t", "ego_0t"])
 def test_the_evidence_feature_follows_continuous_representations_only(name):
     with pytest.raises(ValueError, match="representation"):
-        make_representation(name, 3, 3)
+        make_representation(name, 3, 3, max_steps=3000)
 
 
 def test_an_evidence_representation_asks_for_t():
-    rep = make_representation("ego_0+t", 3, 3)
+    rep = make_representation("ego_0+t", 3, 3, max_steps=20)
     belief, pos = np.full((2, 9), 1 / 9), np.zeros((2, 2), np.int64)
     with pytest.raises(ValueError, match="t "):
         rep.compute(belief, pos)
-    with pytest.raises(ValueError, match="t must be"):
-        rep.compute(belief, pos, np.array([1, -1]))
+    for bad in (np.array([1, -1]), np.array([1.0, 2.0]), np.array([1, 2, 3])):
+        with pytest.raises(ValueError, match=r"t must be \(2,\) non-negative integers"):
+            rep.compute(belief, pos, bad)

@@ -202,7 +202,7 @@ def test_tabular_table_is_sparse_and_within_the_bound():
 @pytest.mark.parametrize("name", ["ego_0", "ego_1", "ego_2", "ego_full", "prob", "entropy", "ego_1+t"])
 @pytest.mark.parametrize(("rows", "cols"), [(3, 3), (2, 5), (1, 4)])
 def test_compiled_features_equal_the_representation(name, rows, cols):
-    rep = make_representation(name, rows, cols)
+    rep = make_representation(name, rows, cols, max_steps=1000)
     rng = np.random.default_rng(7)
     belief = rng.dirichlet(np.full(rows * cols, 0.3), size=64)
     belief[:3] = np.eye(rows * cols)[0]  # saturated beliefs: entropies of exactly 0
