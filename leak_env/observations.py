@@ -181,10 +181,21 @@ def unpack(ints: np.ndarray, weights: np.ndarray) -> ObservationTables:
 
 
 @nb.njit(cache=True)
-def features_packed(
+def features_packed(belief: np.ndarray, pos: np.ndarray, ints: np.ndarray, weights: np.ndarray, out: np.ndarray) -> None:
+    """`features` with the tables as `pack` gives them, for representations without ``+t`` (t = 0)."""
+    features_rows(belief, pos, np.zeros(belief.shape[0], np.int64), unpack(ints, weights),
+                  np.zeros(belief.shape[1] + 1), out)
+
+
+@nb.njit(cache=True)
+def features_packed_t(
     belief: np.ndarray, pos: np.ndarray, t: np.ndarray, ints: np.ndarray, weights: np.ndarray, out: np.ndarray,
 ) -> None:
-    """`features` with the tables as `pack` gives them."""
+    """`features_packed` of a ``+t`` representation, with the envs' actions taken ``t`` (batch,).
+
+    Two entry points rather than one with ``t``: numba types every array argument of every call
+    from Python, and the envs' observations without ``+t`` would pay for one they do not read.
+    """
     features_rows(belief, pos, t, unpack(ints, weights), np.zeros(belief.shape[1] + 1), out)
 
 
@@ -193,7 +204,7 @@ def features_where(
     belief: np.ndarray, pos: np.ndarray, t: np.ndarray, ints: np.ndarray, weights: np.ndarray, mask: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """`features_packed` of the rows where ``mask`` (batch,) bool is set; the other rows of ``out`` are left."""
+    """`features_packed_t` of the rows where ``mask`` (batch,) bool is set; the other rows of ``out`` are left."""
     feats = unpack(ints, weights)
     g = np.zeros(belief.shape[1] + 1)
     for i in range(belief.shape[0]):

@@ -20,7 +20,9 @@ import numpy as np
 from gymnasium import spaces
 
 from leak_env.core import BatchState, check_grid
-from leak_env.observations import ObservationTables, features_packed, features_where, observation_tables, pack
+from leak_env.observations import (
+    ObservationTables, features_packed, features_packed_t, features_where, observation_tables, pack,
+)
 
 SUBURBS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
 
@@ -119,7 +121,14 @@ class Representation:
 
     def observe(self, state: BatchState) -> np.ndarray:
         """The observations of a batch state; what every env and evaluation loop calls."""
-        return self.compute(state.belief, state.pos, state.t)
+        if self.tables is None:
+            return self(state.belief, state.pos, state.t)
+        out = np.empty((state.belief.shape[0], self.size), np.float32)
+        if self.tables.time_horizon:  # the state's own arrays: no checks
+            features_packed_t(state.belief, state.pos, state.t, *self._packed(), out)
+        else:
+            features_packed(state.belief, state.pos, *self._packed(), out)
+        return out
 
     def observe_where(self, state: BatchState, mask: np.ndarray, out: np.ndarray) -> None:
         """Overwrite the rows of ``out`` where ``mask`` (batch,) is set with those envs' observations."""
@@ -137,7 +146,11 @@ class Representation:
         if self.tables is None:
             return self(belief, pos, t)
         out = np.empty((belief.shape[0], self.size), np.float32)
-        features_packed(belief, pos, _steps(t, belief.shape[0], self.tables.time_horizon), *self._packed(), out)
+        steps = _steps(t, belief.shape[0], self.tables.time_horizon)
+        if self.tables.time_horizon:
+            features_packed_t(belief, pos, steps, *self._packed(), out)
+        else:
+            features_packed(belief, pos, *self._packed(), out)
         return out
 
     def _packed(self) -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ import pytest
 
 from leak_env import core
 from leak_env.env import LeakDetectionEnv
-from leak_env.observations import features, features_packed, features_where, pack
+from leak_env.observations import features, features_packed, features_packed_t, features_where, pack
 from leak_env.representations import make_representation
 from thesis_agents.features import compute, feature_tables
 
@@ -91,8 +91,11 @@ def test_packed_tables_give_the_same_observations(name):
     rep = make_representation(name, 4, 3, max_steps=3000)
     belief, pos, t = _beliefs(12, 100, rng), _positions(4, 3, 100, rng), rng.integers(0, 3000, 100)
     ours, theirs = np.empty((100, rep.size), np.float32), np.empty((100, rep.size), np.float32)
-    features_packed(belief, pos, t, *pack(rep.tables), ours)
-    features(belief, pos, t, rep.tables, theirs)
+    if rep.tables.time_horizon:
+        features_packed_t(belief, pos, t, *pack(rep.tables), ours)
+    else:
+        features_packed(belief, pos, *pack(rep.tables), ours)
+    features(belief, pos, t if rep.tables.time_horizon else np.zeros(100, np.int64), rep.tables, theirs)
     np.testing.assert_array_equal(ours, theirs)
 
 
