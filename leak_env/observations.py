@@ -102,8 +102,10 @@ def entropies(belief: np.ndarray, g: np.ndarray) -> None:
 def features_row(
     belief: np.ndarray, pos: np.ndarray, t: int, feats: tuple, g: np.ndarray, out: np.ndarray,
 ) -> None:
-    """`features` of one env: (cells,) belief, (2,) position, ``t`` actions taken -> (F,) ``out``;
-    ``g`` (cells+1,) scratch, g[cells] = 0."""
+    """`features` of one env: (cells,) belief, (2,) position, ``t`` actions taken -> (F,) ``out``.
+
+    ``g`` (cells+1,) is scratch with g[cells] = 0.
+    """
     cells = belief.shape[0]
     gather, n_onehot, start = feats.gather, feats.n_onehot, feats.sub_start
     n_gather, n_sub = gather.shape[1], start.shape[1] - 1
@@ -181,7 +183,9 @@ def unpack(ints: np.ndarray, weights: np.ndarray) -> ObservationTables:
 
 
 @nb.njit(cache=True)
-def features_packed(belief: np.ndarray, pos: np.ndarray, ints: np.ndarray, weights: np.ndarray, out: np.ndarray) -> None:
+def features_packed(
+    belief: np.ndarray, pos: np.ndarray, ints: np.ndarray, weights: np.ndarray, out: np.ndarray,
+) -> None:
     """`features` with the tables as `pack` gives them, for representations without ``+t`` (t = 0)."""
     features_rows(belief, pos, np.zeros(belief.shape[0], np.int64), unpack(ints, weights),
                   np.zeros(belief.shape[1] + 1), out)

@@ -21,7 +21,12 @@ from gymnasium import spaces
 
 from leak_env.core import BatchState, check_grid
 from leak_env.observations import (
-    ObservationTables, features_packed, features_packed_t, features_where, observation_tables, pack,
+    ObservationTables,
+    features_packed,
+    features_packed_t,
+    features_where,
+    observation_tables,
+    pack,
 )
 
 SUBURBS = ("N", "NE", "E", "SE", "S", "SW", "W", "NW")
@@ -99,7 +104,8 @@ def _steps(t: np.ndarray | None, batch: int, horizon: int) -> np.ndarray:
         return np.zeros(batch, np.int64)
     t = np.asarray(t)
     if t.shape != (batch,) or not np.issubdtype(t.dtype, np.integer) or (t < 0).any():
-        raise ValueError(f"t must be ({batch},) non-negative integers (actions taken); got shape {t.shape}, dtype {t.dtype}")
+        raise ValueError(f"t must be ({batch},) non-negative integers (actions taken); "
+                         f"got shape {t.shape}, dtype {t.dtype}")
     return np.ascontiguousarray(t, dtype=np.int64)
 
 
@@ -138,9 +144,9 @@ class Representation:
             features_where(state.belief, state.pos, state.t, *self._packed(), mask, out)
 
     def compute(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
-        """(batch, size) observations of (batch, cells) beliefs, (batch, 2) positions and (batch,)
-        actions taken ``t`` (needed by the ``+t`` representations only).
+        """(batch, size) observations of (batch, cells) beliefs and (batch, 2) positions.
 
+        ``t`` (batch,) are the actions taken, needed by the ``+t`` representations only.
         Compiled where the representation has `tables` (float32), else ``__call__``.
         """
         if self.tables is None:
@@ -309,15 +315,15 @@ class BeliefState(Representation):
 
 
 class WithTime(_Continuous):
-    """Beyond the thesis: a continuous representation followed by the evidence feature
-    ``log2(1 + t) / log2(1 + max_steps)``.
+    """Beyond the thesis: a continuous representation followed by an evidence feature.
 
-    ``t`` is the number of actions taken this episode (0 after a reset, ``max_steps`` at the
-    abort), so the feature grows from 0 to 1 with the evidence gathered, fast at first, like the
-    information a sense adds. A linear Q-function can then learn that staying costs more the
-    longer an episode has gone on, which the belief alone does not say once it stops improving
-    (SPEC.md section 9). It is scaled to [0, 1] like the other features: unscaled, ``log2(1 + t)``
-    reaches 10 at 1,000 steps and the thesis's TD step (alpha 0.01) diverged on 3x3 at gamma 1.
+    The feature is ``log2(1 + t) / log2(1 + max_steps)``; ``t`` is the number of actions taken
+    this episode (0 after a reset, ``max_steps`` at the abort), so the feature grows from 0 to 1
+    with the evidence gathered, fast at first, like the information a sense adds. A linear
+    Q-function can then learn that staying costs more the longer an episode has gone on, which
+    the belief alone does not say once it stops improving (SPEC.md section 9). It is scaled to
+    [0, 1] like the other features: unscaled, ``log2(1 + t)`` reaches 10 at 1,000 steps and the
+    thesis's TD step (alpha 0.01) diverged on 3x3 at gamma 1.
     Name: the base's name and ``+t``, e.g. ``ego_0+t``.
     """
 

@@ -58,7 +58,8 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
     config = load_config(path)
     if config.algo != agent:
         raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {agent!r}")
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in config.to_dict().items() if k not in ("algo", "gamma")}
+    fields = config.to_dict().items()
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields if k not in ("algo", "gamma")}
 
 
 def _continuous(rep: str) -> bool:

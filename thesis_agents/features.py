@@ -27,8 +27,10 @@ def feature_tables(rep: Representation, rows: int, cols: int) -> FeatureTables |
 
 
 def compute(tables: FeatureTables, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
-    """(batch, size) float64 features of (batch, cells) beliefs, (batch, 2) positions and (batch,)
-    actions taken ``t`` (default 0: read only by the ``+t`` representations)."""
+    """(batch, size) float64 features of (batch, cells) beliefs and (batch, 2) positions.
+
+    ``t`` (batch,) are the actions taken (default 0), read only by the ``+t`` representations.
+    """
     out = np.empty((belief.shape[0], tables.size))
     steps = np.zeros(belief.shape[0], np.int64) if t is None else np.ascontiguousarray(t, dtype=np.int64)
     features(

@@ -130,7 +130,8 @@ def test_the_evidence_feature_is_log2_of_one_plus_the_actions_taken_scaled_to_th
         seen.append(obs[-1])
         assert env.observation_space.contains(obs)
     third = [np.float32(np.log2(1 + t) / 3) for t in range(8)]
-    assert seen == third and (third[0], third[1], third[3], third[7]) == (0.0, np.float32(1 / 3), np.float32(2 / 3), 1.0)
+    assert seen == third
+    assert (third[0], third[1], third[3], third[7]) == (0.0, np.float32(1 / 3), np.float32(2 / 3), 1.0)
 
 
 def test_the_evidence_feature_passes_gymnasiums_checker():
