@@ -40,7 +40,7 @@ from torch.nn import functional as F
 
 from baselines.sb3_configs import SB3Config
 from leak_env.actions import REPORT
-from leak_env.env import LeakDetectionEnv
+from leak_env.env import LeakDetectionEnv, with_deadline
 from leak_env.evaluation import TEST_BANK_START, episode_trace, evaluate
 from leak_env.sb3 import LeakDetectionVecEnv
 
@@ -166,7 +166,7 @@ def make_learning_env(
         VecMonitor (unscaled episode returns in ``info["episode"]``) -> `ScaleReward`
         -> `VecTimeFeature` if asked.
     """
-    kwargs = {**env_kwargs, "max_steps": config.train_max_steps, "info": "lean"}  # SB3 reads no more
+    kwargs = {**with_deadline(env_kwargs, config.train_max_steps), "info": "lean"}  # SB3 reads no more
     if vec_env == "auto":
         vec_env = "batched" if config.n_envs > 1 else "dummy"
     if vec_env == "batched":

@@ -15,7 +15,8 @@ from leak_env.model import NATURE, READINGS_PER_STEP, SENSORS, ModelParams, reso
 from leak_env.render import render_ansi, render_rgb
 from leak_env.representations import Representation, make_representation
 
-__all__ = ["ACTION_NAMES", "ENV_ARGS", "INFO_MODES", "N_ACTIONS", "LeakDetectionEnv", "EnvSetup", "setup_env"]
+__all__ = ["ACTION_NAMES", "ENV_ARGS", "INFO_MODES", "N_ACTIONS", "LeakDetectionEnv", "EnvSetup", "setup_env",
+           "with_deadline"]
 
 INFO_MODES = ("full", "lean")
 """``info="full"``: every step's info (`batch_info`); ``"lean"``: only what learners read, the
@@ -23,6 +24,7 @@ episode's end (``outcome``, ``declared``, ``leak``; `end_info`)."""
 
 STRUCTURE_DEFAULTS: dict[str, Any] = {
     "rows": 5, "cols": 5, "scenario": "corr_corr", "representation": "ego_2", "nature": None, "info": "full",
+    "time_horizon": None,
 }
 """The env arguments that are not model numbers, with their defaults."""
 MODEL_ARGS = tuple(f.name for f in fields(ModelParams) if f.name not in ("dpn", "nature"))
@@ -52,14 +54,28 @@ def setup_env(owner: str, kwargs: Mapping[str, Any]) -> EnvSetup:
     core.check_grid(rows, cols)
     if args["info"] not in INFO_MODES:
         raise ValueError(f"info {args['info']!r} is unknown; choose 'full' or 'lean'")
+    horizon = args["time_horizon"]
+    if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1):
+        raise ValueError(f"time_horizon must be None (max_steps) or an integer >= 1; got {horizon!r}")
     params = ModelParams(
         dpn=resolve_scenario(args["scenario"]), nature=NATURE if args["nature"] is None else args["nature"],
         **{k: kwargs[k] for k in MODEL_ARGS if k in kwargs},
     )
     return EnvSetup(
         int(rows), int(cols), params, core.make_tables(params, rows, cols),
-        make_representation(args["representation"], rows, cols, params.max_steps), args["info"],
+        make_representation(args["representation"], rows, cols, horizon or params.max_steps), args["info"],
     )
+
+
+def with_deadline(env_kwargs: Mapping[str, Any], max_steps: int) -> dict[str, Any]:
+    """``env_kwargs`` for learning episodes cut at ``max_steps``, the ``+t`` feature's scale kept.
+
+    A learner whose learning episodes end earlier than its test episodes (SB3's
+    ``train_max_steps``, the thesis learners' ``learning_max_steps``) must read the same
+    evidence feature at the same ``t`` in both: its ``time_horizon`` stays the test episodes'.
+    """
+    horizon = env_kwargs.get("time_horizon") or env_kwargs.get("max_steps", ModelParams.max_steps)
+    return {**env_kwargs, "max_steps": max_steps, "time_horizon": horizon}
 
 
 def batch_info(tables: core.Tables, state: core.BatchState) -> dict[str, Any]:
@@ -182,7 +198,9 @@ class LeakDetectionEnv(gym.Env):
     (default), ``corr_soft``, ``corr_hard``, ``wrong_corr``, ``wrong_soft``, ``wrong_hard`` or
     a `SensorModel`. representation: see above (default ``ego_2``). nature: Mother Nature's
     causal `SensorModel` (default: thesis Tables 1-4, the same in every scenario). info:
-    ``"full"`` or ``"lean"``, see Info. The other keywords are the fields of
+    ``"full"`` or ``"lean"``, see Info. time_horizon: the ``+t`` representations' scale,
+    ``log2(1 + t) / log2(1 + time_horizon)`` (default None: ``max_steps``; `with_deadline`
+    keeps the test episodes' for learning episodes cut shorter). The other keywords are the fields of
     `leak_env.model.ModelParams`, with its defaults: max_steps (1000), p (1.0) and rho (0.2)
     (contamination, eq. 42), step_reward, wrong_report_reward, correct_report_reward,
     abort_reward, and latents: ``"episode"`` (reading A, default: Mother Nature's sensor

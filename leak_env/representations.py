@@ -8,7 +8,7 @@ appends the evidence feature ``log2(1 + t) / log2(1 + max_steps)`` of the action
 
 The continuous ones are computed by compiled code from their tables (`tables`, evaluated by
 `leak_env.observations.features`, the same code the thesis learners inline). ``rep(belief,
-pos)`` is the readable NumPy definition, kept as the test oracle: the compiled observations
+pos, t)`` is the readable NumPy definition, kept as the test oracle: the compiled observations
 equal it to within one float32 ulp (tests/leak_env/test_observations.py says why not always exactly).
 """
 
@@ -382,7 +382,7 @@ def representation_size(name: str, rows: int, cols: int) -> int:
     """Length of the observation vector of ``name`` on a grid, without building an env.
 
     ``prob``/``entropy``: ``2N``; ``ego_full``: ``N + ((4n-3)**2 - 1)/2 + 1`` on an n x n grid;
-    ``ego_v``: ``9 + (2v+1)**2 + 8``; ``bins_k``: ``2 + N`` (position, then one bin per cell).
+    ``ego_v``: ``9 + (2v+1)**2 + 8``; ``bins_k``: ``2 + N`` (position, then one bin per cell); a ``+t`` name adds 1.
     """
     return make_representation(name, rows, cols, max_steps=1).size  # the size does not depend on max_steps
 

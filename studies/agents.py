@@ -58,6 +58,13 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
     config = load_config(path)
     if config.algo != agent:
         raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {agent!r}")
+    import json
+
+    tuned_on = json.loads(path.read_text()).get("env_kwargs", {})  # the tuner's record, where it has one
+    wanted = {"rows": rows, "cols": cols, "representation": representation}
+    wrong = {k: tuned_on[k] for k in wanted if k in tuned_on and tuned_on[k] != wanted[k]}
+    if wrong:
+        raise ValueError(f"tuned_configs: {path} was tuned on {wrong}, not {({k: wanted[k] for k in wrong})}")
     fields = config.to_dict().items()
     return {k: tuple(v) if isinstance(v, list) else v for k, v in fields if k not in ("algo", "gamma")}
 

@@ -77,8 +77,9 @@ class StudyConfig:
     """The SB3 learners start from their tuned config for each grid and representation,
     ``baselines/configs/<algo>_<R>x<C>_<rep>.json`` (written by ``python -m baselines.tune``,
     tuned on one sensor model and used for all), and ``agent_options`` override it; every run
-    records the merged options. A missing file is an error. False: the defaults of
-    `baselines.sb3_configs` and ``agent_options``."""
+    records the merged options, so editing a tuned file gives its runs new ids (they re-run). A
+    missing file, or one whose recorded ``env_kwargs`` name another grid or representation, is
+    an error. False: the defaults of `baselines.sb3_configs` and ``agent_options``."""
     keep_models: bool = False
     """Save every learner's trained model under ``<study>/models/<run id>/`` (SB3 ``.zip`` with
     SB3's CSV and TensorBoard logs in ``seed<N>_logs/``, thesis learners ``.npz``, per run seed;

@@ -29,8 +29,10 @@ def feature_tables(rep: Representation, rows: int, cols: int) -> FeatureTables |
 def compute(tables: FeatureTables, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
     """(batch, size) float64 features of (batch, cells) beliefs and (batch, 2) positions.
 
-    ``t`` (batch,) are the actions taken (default 0), read only by the ``+t`` representations.
+    ``t`` (batch,) are the actions taken, read (and needed) only by the ``+t`` representations.
     """
+    if t is None and tables.time_horizon:
+        raise ValueError("t (the actions taken this episode, one per env) is needed by a '+t' representation")
     out = np.empty((belief.shape[0], tables.size))
     steps = np.zeros(belief.shape[0], np.int64) if t is None else np.ascontiguousarray(t, dtype=np.int64)
     features(

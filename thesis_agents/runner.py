@@ -39,7 +39,7 @@ import numpy as np
 from gymnasium import spaces
 
 from leak_env import core
-from leak_env.env import LeakDetectionEnv
+from leak_env.env import LeakDetectionEnv, with_deadline
 from leak_env.evaluation import bank_rows, bank_state, evaluate_many
 from thesis_agents import _kernels
 from thesis_agents.config import SET_A, UNLIMITED, AgentConfig, Protocol
@@ -290,7 +290,7 @@ def run_lanes(
         if config.learning_max_steps > env.params.max_steps:
             raise ValueError(f"learning_max_steps must lie in [1, max_steps = {env.params.max_steps}] (0: none); "
                              f"got {config.learning_max_steps}")
-        learn_env = LeakDetectionEnv(**{**env_kwargs, "max_steps": config.learning_max_steps})
+        learn_env = LeakDetectionEnv(**with_deadline(env_kwargs, config.learning_max_steps))
     seeds = [int(s) for s in seeds]
     lanes = len(seeds)
     values = make_values(config, env, lanes)

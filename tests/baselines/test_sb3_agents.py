@@ -300,3 +300,15 @@ def test_double_q_target_uses_the_online_argmax():
     vanilla = torch.nn.functional.smooth_l1_loss(current, -0.5 + target.max())
     assert model.logger.name_to_value["train/loss"] == pytest.approx(float(expected), rel=1e-5)
     assert float(expected) != pytest.approx(float(vanilla), rel=1e-3)
+
+
+def test_the_learning_env_reads_the_evidence_feature_on_the_test_scale():
+    """SB3 learns on episodes cut at train_max_steps (30) but tests on max_steps (40 here): the
+    '+t' feature of its learning observations is the test env's, log2(1 + t) / log2(41)."""
+    config = replace(TINY["ppo"], time_feature=False, n_envs=1)
+    venv = make_learning_env(config, {**ENV, "representation": "ego_0+t"})
+    venv.seed(3)
+    venv.reset()
+    for _ in range(3):
+        obs, *_ = venv.step(np.array([4]))  # sense: the episode runs on
+    assert obs[0, -1] == np.float32(2 / np.log2(41))

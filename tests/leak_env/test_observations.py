@@ -156,3 +156,23 @@ def test_an_evidence_representation_asks_for_t():
     for bad in (np.array([1, -1]), np.array([1.0, 2.0]), np.array([1, 2, 3])):
         with pytest.raises(ValueError, match=r"t must be \(2,\) non-negative integers"):
             rep.compute(belief, pos, bad)
+
+
+def test_learning_episodes_cut_shorter_keep_the_test_episodes_scale():
+    """`with_deadline`: a learning env of max_steps 30 reads the same +t feature as the test env of
+    1000 at the same t, log2(1 + t) / log2(1001); its own max_steps would give log2(1 + t) / log2(31)."""
+    from leak_env.env import with_deadline
+
+    kw = dict(rows=3, cols=3, representation="ego_0+t", max_steps=1000)
+    learn, test = LeakDetectionEnv(**with_deadline(kw, 30)), LeakDetectionEnv(**kw)
+    assert learn.params.max_steps == 30 and learn.representation.tables.time_horizon == 1000
+    a, _ = learn.reset(seed=1)
+    b, _ = test.reset(seed=1)
+    for action in (0, 4, 4):
+        a, *_ = learn.step(action)
+        b, *_ = test.step(action)
+    np.testing.assert_array_equal(a, b)
+    assert a[-1] == np.float32(2 / np.log2(1001))
+    assert with_deadline({**kw, "time_horizon": 50}, 30)["time_horizon"] == 50
+    with pytest.raises(ValueError, match="time_horizon must be None"):
+        LeakDetectionEnv(**{**kw, "time_horizon": 0})

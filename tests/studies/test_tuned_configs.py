@@ -57,6 +57,13 @@ def test_a_tuned_file_of_another_algorithm_is_refused(tuned):
     assert dict(StudyConfig(**{**BASE, "agents": ("dqn",)}, tuned_configs=True).runs()[0].options)["batch_size"] == 8
 
 
+def test_a_tuned_file_recorded_for_another_setting_is_refused(tuned):
+    record = {"config": PPOConfig().to_dict(), "env_kwargs": {"rows": 5, "cols": 5, "representation": "ego_0"}}
+    (tuned / "ppo_3x3_ego_0.json").write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"was tuned on \{'rows': 5, 'cols': 5\}, not \{'rows': 3, 'cols': 3\}"):
+        StudyConfig(**BASE, tuned_configs=True)
+
+
 def test_tuned_configs_must_be_a_bool():
     with pytest.raises(ValueError, match="tuned_configs must be true or false"):
         StudyConfig(**BASE, tuned_configs="yes")
