@@ -49,7 +49,7 @@ CATALOGUE: dict[str, Entry] = {
                         "1 seeds, 1,000 test episodes", "a few minutes"),
     "ablation": Entry("beyond the thesis: linear Q, 2x2/3x3 ego_0, with a learning deadline, double Q or the "
                       "evidence feature (ego_0+t), both readings",
-                      "10 seeds, 50,000 learning episodes", "about 6 min (724 job-seconds measured)"),
+                      "10 seeds, 50,000 learning episodes", "about 15 min (2,004 job-seconds measured, part under load)"),
     "compare": Entry("thesis linear Q vs DQN and PPO at an equal env-step budget, 3x3 to 10x10, final bank",
                      "5 seeds, 256,000 env steps", "about 1.7 h (12,157 job-seconds measured)"),
     "compare_full": Entry("compare with QR-DQN, recurrent PPO and corr_soft too (for Ray)",

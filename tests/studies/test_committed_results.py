@@ -41,6 +41,7 @@ same_machine_type = pytest.mark.skipif(
     # The learners' options beyond the thesis (the ablation), one reading each.
     ("ablation_deadline_step", dict(grids=((3, 3),), gammas=(1.0,))),
     ("ablation_double_q_episode", dict(grids=((2, 2),), gammas=(1.0,))),
+    ("ablation_evidence_step", dict(grids=((3, 3),), gammas=(1.0,))),
 ])
 @same_machine_type
 def test_a_committed_linear_q_run_regenerates(tmp_path, part, changes):
@@ -79,6 +80,7 @@ CONFIGURATIONS = _thesis_configurations()
 LARGE_IN_CI = {
     ("thesis_b_models", "linear_q", "ego_2", "wrong_corr"), ("thesis_b_reps", "linear_q", "ego_full", "corr_corr"),
     ("thesis_step_b_models", "linear_q", "ego_2", "wrong_corr"),
+    ("thesis_step_b_models", "linear_q", "ego_1", "corr_soft"),
     ("thesis_step_b_reps", "linear_q", "ego_full", "corr_corr"),
 }
 
