@@ -129,12 +129,7 @@ class Representation:
         """The observations of a batch state; what every env and evaluation loop calls."""
         if self.tables is None:
             return self(state.belief, state.pos, state.t)
-        out = np.empty((state.belief.shape[0], self.size), np.float32)
-        if self.tables.time_horizon:  # the state's own arrays: no checks
-            features_packed_t(state.belief, state.pos, state.t, *self._packed(), out)
-        else:
-            features_packed(state.belief, state.pos, *self._packed(), out)
-        return out
+        return self._compiled(state.belief, state.pos, state.t)  # the state's own arrays: no checks
 
     def observe_where(self, state: BatchState, mask: np.ndarray, out: np.ndarray) -> None:
         """Overwrite the rows of ``out`` where ``mask`` (batch,) is set with those envs' observations."""
@@ -151,10 +146,13 @@ class Representation:
         """
         if self.tables is None:
             return self(belief, pos, t)
+        return self._compiled(belief, pos, _steps(t, belief.shape[0], self.tables.time_horizon))
+
+    def _compiled(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray) -> np.ndarray:
+        # The tables' features; only the '+t' ones pass t (`features_packed_t` says why).
         out = np.empty((belief.shape[0], self.size), np.float32)
-        steps = _steps(t, belief.shape[0], self.tables.time_horizon)
         if self.tables.time_horizon:
-            features_packed_t(belief, pos, steps, *self._packed(), out)
+            features_packed_t(belief, pos, t, *self._packed(), out)
         else:
             features_packed(belief, pos, *self._packed(), out)
         return out

@@ -53,14 +53,15 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
             f"tuned_configs: {path} does not exist; write it with python -m baselines.tune --algo {agent} "
             f"--rows {rows} --cols {cols} --representation {representation} --out {path}, "
             f"or set tuned_configs to false")
-    from baselines.sb3_configs import load_config  # dataclasses only: no torch
-
-    config = load_config(path)
-    if config.algo != agent:
-        raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {agent!r}")
     import json
 
-    tuned_on = json.loads(path.read_text()).get("env_kwargs", {})  # the tuner's record, where it has one
+    from baselines.sb3_configs import config_from_dict  # dataclasses only: no torch
+
+    record = json.loads(path.read_text())  # the tuner's record (`baselines.sb3_configs.load_config`'s format)
+    config = config_from_dict(record.get("config", record))
+    if config.algo != agent:
+        raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {agent!r}")
+    tuned_on = record.get("env_kwargs", {})  # where the tuned file says what it was tuned on
     wanted = {"rows": rows, "cols": cols, "representation": representation}
     wrong = {k: tuned_on[k] for k in wanted if k in tuned_on and tuned_on[k] != wanted[k]}
     if wrong:
