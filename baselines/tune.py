@@ -5,7 +5,9 @@ env steps from a config sampled around the algorithm's defaults, then tests its 
 on a *validation* bank, seeds ``VALIDATION_START + j``, disjoint from the test bank
 (``TEST_BANK_START + j``) and from every learning env seed (trial ``k`` uses run seed
 ``RUN_SEED_START + 100 * k``). The objective is the validation bank's mean return
-(greedy, or the better of greedy and stochastic with ``--objective best``). The best config,
+(greedy, or the better of greedy and stochastic with ``--objective best``). Trials start from
+the algorithm's defaults with ``--base`` on top (a JSON object of config fields, e.g. the
+compare preset's 16 envs for DQN), so a study tunes the setting it will run. The best config,
 with the study's record, is written as JSON to ``--out`` (e.g. ``baselines/configs/``); it
 loads with `baselines.sb3_configs.load_config`. Sampling is seeded (TPE, ``--sampler-seed``).
 """
@@ -107,6 +109,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--objective", choices=["greedy", "best"], default="greedy",
                         help="greedy test return, or the better of greedy and sampled")
     parser.add_argument("--sampler-seed", type=int, default=0, help="seed of the TPE sampler")
+    parser.add_argument("--base", default="{}",
+                        help="JSON object of config fields the trials start from, over the defaults "
+                             "(e.g. '{\"n_envs\": 16, \"train_freq\": 1}')")
     parser.add_argument("--out", type=Path, required=True, help="JSON file for the best config")
     args = parser.parse_args(argv)
     for flag, minimum in (("--timesteps", 1), ("--trials", 1), ("--validation-episodes", 1), ("--max-steps", 1),
@@ -122,8 +127,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         LeakDetectionEnv(**env_kwargs)  # a bad grid or scenario is an error now, not in trial 0
     except ValueError as err:
         parser.error(str(err))
+    try:
+        base_fields = json.loads(args.base)
+        if not isinstance(base_fields, dict):
+            raise ValueError(f"it is a {type(base_fields).__name__}, not a JSON object")
+        base = CONFIGS[args.algo].from_dict(base_fields)
+    except ValueError as err:  # json.JSONDecodeError is a ValueError
+        parser.error(f"--base {args.base!r}: {err}")
     seeds = [VALIDATION_START + j for j in range(args.validation_episodes)]
-    base = CONFIGS[args.algo]()
 
     def objective(trial: optuna.Trial) -> float:
         config = sample_config(trial, base)
@@ -142,7 +153,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     study.optimize(objective, n_trials=args.trials)
     best = study.best_trial
     record = {
-        "config": best.user_attrs["config"], "env_kwargs": env_kwargs, "validation_mean_return": best.value,
+        "config": best.user_attrs["config"], "env_kwargs": env_kwargs, "base": base_fields,
+        "validation_mean_return": best.value,
         "objective": args.objective, "timesteps": args.timesteps, "trials": args.trials,
         "validation_seeds": {"start": VALIDATION_START, "count": args.validation_episodes},
         "run_seed": RUN_SEED_START + 100 * best.number, "sampler_seed": args.sampler_seed,

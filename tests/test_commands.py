@@ -98,15 +98,42 @@ def test_sb3_run_refuses_a_missing_config_file(tmp_path, capsys, monkeypatch):
     (["--validation-episodes", "0"], "--validation-episodes"),  # KeyError: True
     (["--timesteps", "0"], "--timesteps"),
     (["--out", "{tmp}"], "--out"),
+    (["--base", "[1]"], "--base"),  # not an object
+    (["--base", '{"n_env": 16}'], "--base"),  # no such field
+    (["--base", '{"n_envs": 0}'], "--base"),  # out of range
+    (["--base", "{n_envs: 16}"], "--base"),  # not JSON
 ])
 def test_tune_refuses_bad_arguments_before_any_trial(tmp_path, capsys, monkeypatch, argv, named):
     pytest.importorskip("optuna")
     import baselines.tune as tune
 
-    argv = [a.format(tmp=tmp_path) for a in argv]
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     if "--out" not in argv:
         argv += ["--out", str(tmp_path / "best.json")]
     _refused(capsys, tune.main, ["--algo", "dqn", *argv], named, monkeypatch, tune, "train_and_evaluate")
+
+
+def test_tune_starts_every_trial_from_base_and_records_it(tmp_path, monkeypatch):
+    """``--base`` fields reach every trial's config (trial 0 is the base itself) and the record."""
+    pytest.importorskip("optuna")
+    import json
+
+    import baselines.tune as tune
+
+    configs = []
+
+    def fake_run(config, env_kwargs, seeds, run_seed, timesteps, **kwargs):
+        configs.append(config)
+        return [{"kind": "test", "block": 1, "deterministic": True, "return": -float(len(configs))}]
+
+    monkeypatch.setattr(tune, "train_and_evaluate", fake_run)
+    out = tmp_path / "best.json"
+    tune.main(["--algo", "dqn", "--trials", "3", "--base", '{"n_envs": 16, "train_freq": 1}', "--out", str(out)])
+    assert [(c.n_envs, c.train_freq) for c in configs] == [(16, 1)] * 3
+    assert configs[0] == tune.CONFIGS["dqn"](n_envs=16, train_freq=1)
+    record = json.loads(out.read_text())
+    assert record["base"] == {"n_envs": 16, "train_freq": 1}
+    assert record["validation_mean_return"] == -1.0 and record["config"]["n_envs"] == 16
 
 
 @pytest.mark.parametrize(("module", "prog", "default"), [
