@@ -73,3 +73,24 @@ def test_the_committed_configs_load_as_options():
     """The files under baselines/configs/ (prob on 3x3 and 5x5) are what the study reads."""
     options = studies.agents.tuned_options("dqn", 5, 5, "prob")
     assert options["double_q"] is True and options["net_arch"] == (64, 64)
+
+
+def test_compare_tuned_reads_30_trial_studies_of_compares_own_setting():
+    """The tuned files of `compare_tuned` come from >= 30-trial studies on compare's grid,
+    representation and env-step settings (DQN: 16 envs, one gradient step per 16 env steps)."""
+    from studies.presets import PRESETS, TUNED_GRIDS
+
+    compare = {part.grids[0]: part for part in PRESETS["compare"]}
+    tuned = PRESETS["compare_tuned"]
+    assert [part.grids[0] for part in tuned] == list(TUNED_GRIDS)
+    for part in tuned:
+        grid, rep = part.grids[0], part.representations[0]
+        assert rep == compare[grid].representations[0] and part.tuned_configs
+        for algo in ("dqn", "ppo"):
+            record = json.loads(studies.agents.tuned_file(algo, *grid, rep).read_text())
+            assert record["trials"] >= 30 and len(record["all_trials"]) == record["trials"]
+            assert record["env_kwargs"]["scenario"] == "corr_corr"
+            assert record["validation_seeds"]["start"] == 2_000_000  # the tuning bank, not the test bank
+            settings = {k: v for k, v in compare[grid].agent_options[algo].items() if k != "train_max_steps"}
+            assert record["base"] == settings
+            assert {k: record["config"][k] for k in settings} == settings
