@@ -57,6 +57,9 @@ CATALOGUE: dict[str, Entry] = {
                      "5 seeds, 256,000 env steps", "about 1.7 h (12,157 job-seconds measured)"),
     "compare_full": Entry("compare with QR-DQN, recurrent PPO and corr_soft too (for Ray)",
                           "5 seeds, 256,000 env steps", "about 11 h (estimate; use --backend ray)"),
+    "compare_tuned": Entry("compare's DQN and PPO with their Optuna-tuned configs (baselines/configs), "
+                           "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
+                           "about 26 min (3,067 job-seconds measured)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

@@ -12,6 +12,8 @@ from studies.config import StudyConfig
 TEN_SEEDS = tuple(range(10))
 THESIS_GAMMAS = (0.99, 1.0)  # the thesis's discount, and the undiscounted objective it tests (SPEC 9)
 REFERENCE = ("report_at_once", "seek", "centre", "infotaxis")
+TUNED_GRIDS = ((3, 3), (5, 5))
+"""Grids with tuned DQN and PPO configs in baselines/configs/ (`compare_tuned`)."""
 SET_AB = dict(learning_episodes=50_000, block_episodes=5_000, test_episodes=100, max_steps=1000)
 SET_C = dict(learning_episodes=100_000, block_episodes=10_000, test_episodes=100, max_steps=2500)
 
@@ -97,23 +99,31 @@ def _presets() -> dict[str, list[StudyConfig]]:
     sb3_16 = {"n_envs": 16, "train_freq": 1, "gradient_steps": 1}
 
     def compare(prefix: str, learners: tuple[str, ...], timesteps: int, block_steps: int,
-                scenarios: tuple[str, ...]) -> list[StudyConfig]:
+                scenarios: tuple[str, ...], tuned: bool = False) -> list[StudyConfig]:
         parts = []
         for g, rep in best_rep.items():
+            if tuned and g not in TUNED_GRIDS:
+                continue
             deadline = {"train_max_steps": sb3_deadline(*g)}
-            options = {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline} for a in learners}
+            options = {} if tuned else {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline}
+                                        for a in learners}
             parts.append(StudyConfig(
-                name=f"{prefix}_{g[0]}x{g[1]}", agents=("linear_q", *learners, *REFERENCE),
+                name=f"{prefix}_{g[0]}x{g[1]}", agents=(*(() if tuned else ("linear_q",)), *learners, *REFERENCE),
                 representations=(rep,), grids=(g,), scenarios=scenarios,
                 gammas=(1.0,), seeds=tuple(range(5)), budget="steps", timesteps=timesteps, block_steps=block_steps,
                 test_episodes=200, final_test_episodes=1000, max_steps=1000, agent_options=options,
-                keep_models=True,
+                keep_models=True, tuned_configs=tuned,
             ))
         return parts
 
     p["compare"] = compare("compare", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr", "wrong_corr"))
     p["compare_full"] = compare("compare_full", ("dqn", "ppo", "recurrent_ppo", "qrdqn"), 256_000, 25_600,
                                 ("corr_corr", "corr_soft", "wrong_corr"))
+    # "compare" with the Optuna-tuned DQN and PPO of baselines/configs/ (tuned on corr_corr from
+    # compare's settings: the commands are in baselines/configs/README.md), on the grids and the
+    # sensor model they were tuned for; linear Q is left out (it is not tuned: its rows would be
+    # compare's).
+    p["compare_tuned"] = compare("compare_tuned", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",), tuned=True)
     return p
 
 
@@ -130,7 +140,7 @@ def sb3_deadline(rows: int, cols: int) -> int:
 PRESETS: dict[str, list[StudyConfig]] = _presets()
 """Preset name -> its study parts."""
 
-COMBINED = ("compare", "compare_full")
+COMBINED = ("compare", "compare_full", "compare_tuned")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 

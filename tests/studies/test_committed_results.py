@@ -123,19 +123,25 @@ def test_block_1_of_every_committed_thesis_configuration_regenerates(tmp_path, p
     assert {k: v for k, v in ours[0].items() if k in theirs[0]} == {k: theirs[0][k] for k in ours[0] if k in theirs[0]}
 
 
+def _skip_unless_recorded_cpu(part: str) -> None:
+    """Skip where this CPU's model or flags differ from those ``results/<part>/meta.json`` records."""
+    import json
+
+    from studies.provenance import code_provenance
+
+    recorded = json.loads((RESULTS / part / "meta.json").read_text())["provenance"]
+    here = code_provenance()
+    if (here["cpu_model"], here["cpu_flags"]) != (recorded["cpu_model"], recorded["cpu_flags"]):
+        pytest.skip(f"{part} was committed on {recorded['cpu_model']!r} with other CPU flags")
+
+
 def test_a_committed_sb3_job_regenerates_on_the_recorded_cpu(tmp_path):
     """SB3 rows depend on torch's CPU kernels as well: on a CPU of the model and flags that
     ``quick_sb3/meta.json`` records, its PPO job on 3x3 gives the committed learning rows and
     curves byte for byte. (Elsewhere torch may compute differently; README, Reproducibility.)"""
-    import json
-
-    from studies.provenance import code_provenance
     from studies.summary import curves_table, load_all_tests
 
-    recorded = json.loads((RESULTS / "quick_sb3" / "meta.json").read_text())["provenance"]
-    here = code_provenance()
-    if (here["cpu_model"], here["cpu_flags"]) != (recorded["cpu_model"], recorded["cpu_flags"]):
-        pytest.skip(f"quick_sb3 was committed on {recorded['cpu_model']!r} with other CPU flags")
+    _skip_unless_recorded_cpu("quick_sb3")
     committed = StudyConfig.from_json((RESULTS / "quick_sb3" / "config.json").read_text())
     config = committed.replace(agents=("ppo",), grids=((3, 3),), seeds=(0,))  # the job's first run
     folder = run_study(config, tmp_path, backend="serial", quiet=True)
@@ -147,4 +153,31 @@ def test_a_committed_sb3_job_regenerates_on_the_recorded_cpu(tmp_path):
     assert ours[1:] == mine
     learning = [r for r in read_csv(RESULTS / "quick_sb3" / "learning.csv")
                 if r["agent"] == "ppo" and r["rows"] == "3" and r["run_seed"] == "0"]
+    assert read_csv(folder / "learning.csv") == learning
+
+
+def test_a_tuned_compare_job_regenerates_on_the_recorded_cpu(tmp_path):
+    """``compare_tuned_3x3``'s PPO (its config from baselines/configs/ppo_3x3_ego_0.json), run
+    seed 0, first test block (25,600 env steps; PPO's constant schedules make the first block of
+    a shorter run the same): the committed curve points and learning row, byte for byte, on a
+    CPU of the model and flags its ``meta.json`` records."""
+    from studies.summary import curves_table, load_all_tests
+
+    part = RESULTS / "compare_tuned_3x3"
+    _skip_unless_recorded_cpu(part.name)
+    committed = StudyConfig.from_json((part / "config.json").read_text())
+    assert committed.tuned_configs
+    config = committed.replace(agents=("ppo",), seeds=(0,), timesteps=committed.block_steps, final_test_episodes=0)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    ours = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g").splitlines()
+    # the committed curves have a ``bank`` column (block / final); a run without a final bank has none
+    theirs = [line.split(",") for line in (part / "curves.csv").read_text().splitlines()]
+    bank = theirs[0].index("bank")
+    mine = [",".join(f for i, f in enumerate(line) if i != bank) for line in theirs
+            if line is theirs[0] or (line[0] in ("ppo", "ppo_sampled") and line[6] == "0" and line[7] == "1"
+                                     and line[bank] == "block")]
+    assert len(ours) == len(mine) == 3
+    assert ours == mine
+    learning = [{k: v for k, v in r.items() if k != "bank"} for r in read_csv(part / "learning.csv")
+                if r["agent"] == "ppo" and r["run_seed"] == "0" and r["block"] == "1"]
     assert read_csv(folder / "learning.csv") == learning
