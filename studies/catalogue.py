@@ -43,10 +43,10 @@ CATALOGUE: dict[str, Entry] = {
                            "10 seeds, 50,000 learning episodes", "about 1.8 h (12,614 job-seconds measured)"),
     "thesis_step_c": Entry("thesis Set C under reading B (latents drawn every step)",
                            "10 seeds, 100,000 learning episodes",
-                           "over 4 h (estimate: about 30,000 job-seconds; use --backend ray or resume)"),
+                           "about 1.4 h on a fast day (8,799 job-seconds measured); over 4 h on a slow one"),
     "thesis_step": Entry("all of Sets A-C under reading B of Mother Nature (latents drawn every step)",
                          "10 seeds, 50,000-100,000 learning episodes",
-                         "about 6.6 h (estimate: about 47,500 job-seconds; use --backend ray)"),
+                         "about 3.7 h (26,317 job-seconds measured, on different days; use --backend ray)"),
     "references": Entry("the non-learning policies on 2x2 to 10x10 under both readings of Mother Nature",
                         "1 seeds, 1,000 test episodes", "a few minutes"),
     "ablation": Entry("beyond the thesis: linear Q, 2x2/3x3 ego_0, with a learning deadline, double Q or the "
