@@ -7,7 +7,9 @@ learners' training throughput: PPO (16 envs, n_steps 256, batch 256, 4 epochs, 6
 (1 env and 16 envs, `baselines.sb3_configs.DQNConfig` otherwise) learning on the env the SB3
 learners learn on (`baselines.sb3_agents.make_learning_env`, 5x5 ``ego_2``), against the same
 algorithm and config on CartPole-v1 in SB3's DummyVecEnv, measured in the same run; the goal is
-a ratio of at least 1. One thread (`baselines.sb3_agents.single_thread`), CPU. Prints the
+a ratio of at least 1. A third column pads CartPole to the learners' observation size and action
+count (`PaddedCartPole`): torch's cost grows with both, so that ratio isolates the env side.
+One thread (`baselines.sb3_agents.single_thread`), CPU. Prints the
 figures (best of ``--repeats`` alternated timings); writes nothing.
 """
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import replace
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -53,9 +56,44 @@ def learn_rate(config: SB3Config, venv: VecEnv, timesteps: int) -> float:
     return timesteps / (time.perf_counter() - start)
 
 
-def cartpole(n_envs: int) -> VecEnv:
-    """CartPole-v1 as SB3 learns on it by default: a monitored DummyVecEnv."""
-    return VecMonitor(DummyVecEnv([lambda: gym.make("CartPole-v1") for _ in range(n_envs)]))
+def cartpole(n_envs: int, padded_to: tuple[int, int] | None = None) -> VecEnv:
+    """CartPole-v1 as SB3 learns on it by default: a monitored DummyVecEnv.
+
+    ``padded_to``: (observation size, action count) of a `PaddedCartPole`, or None for the plain one.
+    """
+
+    def make() -> gym.Env:
+        env = gym.make("CartPole-v1")
+        return env if padded_to is None else PaddedCartPole(env, *padded_to)
+    return VecMonitor(DummyVecEnv([make for _ in range(n_envs)]))
+
+
+class PaddedCartPole(gym.Wrapper):
+    """CartPole with the learners' network shape: observations padded to ``size``, more actions.
+
+    The 4 observations are followed by constants 0.5; action ``a`` pushes as ``a % 2``.
+    """
+
+    def __init__(self, env: gym.Env, size: int, n_actions: int) -> None:
+        super().__init__(env)
+        self.size = size
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
+        self.action_space = gym.spaces.Discrete(n_actions)
+
+    def _pad(self, obs: np.ndarray) -> np.ndarray:
+        out = np.full(self.size, 0.5, np.float32)
+        out[:4] = obs
+        return out
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset CartPole; padded observation."""
+        obs, info = self.env.reset(**kwargs)
+        return self._pad(obs), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step CartPole with ``action % 2``; padded observation."""
+        obs, reward, terminated, truncated, info = self.env.step(int(action) % 2)
+        return self._pad(obs), float(reward), terminated, truncated, info
 
 
 def main() -> None:
@@ -87,14 +125,19 @@ def main() -> None:
         ("DQN", replace(DQNConfig(), n_envs=16), 8_000 * scale),
     ]
     print("learn() on the learners' 5x5 ego_2 env vs CartPole-v1, env-steps per second; goal ratio >= 1")
-    print(f"{'learner':>7} {'n_envs':>6} {'steps':>7} {'leak env':>9} {'CartPole':>9} {'ratio':>6}")
+    shape = make_learning_env(DQNConfig(), LEARNERS_ENV)
+    padded_to = (shape.observation_space.shape[0], int(shape.action_space.n))
+    print(f"{'learner':>7} {'n_envs':>6} {'steps':>7} {'leak env':>9} {'CartPole':>9} {'ratio':>6} "
+          f"{f'CartPole {padded_to[0]}x{padded_to[1]}':>15} {'ratio':>6}")
     for name, config, timesteps in learners:
         # Alternated, best of each: on a shared machine the load shifts within a minute.
-        ours = theirs = 0.0
+        ours = theirs = padded = 0.0
         for _ in range(args.repeats):
             ours = max(ours, learn_rate(config, make_learning_env(config, LEARNERS_ENV), timesteps))
             theirs = max(theirs, learn_rate(config, cartpole(config.n_envs), timesteps))
-        print(f"{name:>7} {config.n_envs:>6} {timesteps:>7,} {ours:>9,.0f} {theirs:>9,.0f} {ours / theirs:>6.2f}")
+            padded = max(padded, learn_rate(config, cartpole(config.n_envs, padded_to), timesteps))
+        print(f"{name:>7} {config.n_envs:>6} {timesteps:>7,} {ours:>9,.0f} {theirs:>9,.0f} {ours / theirs:>6.2f} "
+              f"{padded:>15,.0f} {ours / padded:>6.2f}")
 
 
 if __name__ == "__main__":

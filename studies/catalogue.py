@@ -43,7 +43,7 @@ CATALOGUE: dict[str, Entry] = {
                            "10 seeds, 50,000 learning episodes", "about 1.8 h (12,614 job-seconds measured)"),
     "thesis_step_c": Entry("thesis Set C under reading B (latents drawn every step)",
                            "10 seeds, 100,000 learning episodes",
-                           "about 1.4 h on a fast day (8,799 job-seconds measured); over 4 h on a slow one"),
+                           "about 1.3 h on a fast day (8,799 job-seconds measured); over 4 h on a slow one"),
     "thesis_step": Entry("all of Sets A-C under reading B of Mother Nature (latents drawn every step)",
                          "10 seeds, 50,000-100,000 learning episodes",
                          "about 3.7 h (26,317 job-seconds measured, on different days; use --backend ray)"),
