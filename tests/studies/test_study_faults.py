@@ -228,19 +228,24 @@ def _wait_gone(pids: set[int], seconds: float) -> set[int]:
     return {p for p in pids if _alive(p)}
 
 
-def _check_stopped(root: Path) -> int:
-    runs = root / "slow" / "runs"
-    assert not list((root / "slow").rglob("*.tmp")), "a partial file was left behind"
-    finished = [p.stem for p in runs.glob("*.csv")]
+def _finished(root: Path) -> int:
+    """The number of finished runs, each of them whole."""
+    finished = [p.stem for p in (root / "slow" / "runs").glob("*.csv")]
     assert all(harness.run_problem(root / "slow", run_id) is None for run_id in finished)
     return len(finished)
+
+
+def _check_stopped(root: Path) -> int:
+    """After the study stopped: no partial file is left, and every finished run is whole."""
+    assert not list((root / "slow").rglob("*.tmp")), "a partial file was left behind"
+    return _finished(root)
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
 def test_one_interrupt_stops_within_seconds_and_the_next_run_resumes(tmp_path, how):
     """Ctrl-C ran every queued job on (1 of 16 done -> 14 of 16 at exit, 11.7 s later)."""
     proc, workers = _start(tmp_path)
-    finished_before = _check_stopped(tmp_path)
+    finished_before = _finished(tmp_path)  # running: a worker may be writing its file right now
     start = time.monotonic()
     if how == "ctrl-c":
         os.killpg(proc.pid, signal.SIGINT)  # the terminal signals the whole process group
