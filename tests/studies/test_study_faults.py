@@ -229,23 +229,25 @@ def _wait_gone(pids: set[int], seconds: float) -> set[int]:
 
 
 def _finished(root: Path) -> int:
-    """The number of finished runs, each of them whole."""
-    finished = [p.stem for p in (root / "slow" / "runs").glob("*.csv")]
-    assert all(harness.run_problem(root / "slow", run_id) is None for run_id in finished)
-    return len(finished)
+    """The number of finished runs (CSV and .meta.json agree) while the study runs: a worker may
+    be writing a CSV, or be between a run's CSV and its .meta.json, right now."""
+    runs = [p.stem for p in (root / "slow" / "runs").glob("*.csv")]
+    return sum(harness.run_problem(root / "slow", run_id) is None for run_id in runs)
 
 
 def _check_stopped(root: Path) -> int:
-    """After the study stopped: no partial file is left, and every finished run is whole."""
+    """After the study stopped: no partial file is left, and every run with a CSV is whole."""
     assert not list((root / "slow").rglob("*.tmp")), "a partial file was left behind"
-    return _finished(root)
+    finished = [p.stem for p in (root / "slow" / "runs").glob("*.csv")]
+    assert all(harness.run_problem(root / "slow", run_id) is None for run_id in finished)
+    return len(finished)
 
 
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
 def test_one_interrupt_stops_within_seconds_and_the_next_run_resumes(tmp_path, how):
     """Ctrl-C ran every queued job on (1 of 16 done -> 14 of 16 at exit, 11.7 s later)."""
     proc, workers = _start(tmp_path)
-    finished_before = _finished(tmp_path)  # running: a worker may be writing its file right now
+    finished_before = _finished(tmp_path)
     start = time.monotonic()
     if how == "ctrl-c":
         os.killpg(proc.pid, signal.SIGINT)  # the terminal signals the whole process group
