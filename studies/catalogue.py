@@ -60,6 +60,8 @@ CATALOGUE: dict[str, Entry] = {
     "compare_tuned": Entry("compare's DQN and PPO with their Optuna-tuned configs (baselines/configs), "
                            "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
                            "about 26 min (3,067 job-seconds measured)"),
+    "compare_qrdqn": Entry("QR-DQN beside the reference policies at compare's settings, 3x3 to 10x10 corr_corr",
+                           "5 seeds, 256,000 env steps", "about 1 h (estimate)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

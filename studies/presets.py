@@ -99,7 +99,7 @@ def _presets() -> dict[str, list[StudyConfig]]:
     sb3_16 = {"n_envs": 16, "train_freq": 1, "gradient_steps": 1}
 
     def compare(prefix: str, learners: tuple[str, ...], timesteps: int, block_steps: int,
-                scenarios: tuple[str, ...], tuned: bool = False) -> list[StudyConfig]:
+                scenarios: tuple[str, ...], tuned: bool = False, linear_q: bool = True) -> list[StudyConfig]:
         parts = []
         for g, rep in best_rep.items():
             if tuned and g not in TUNED_GRIDS:
@@ -107,8 +107,9 @@ def _presets() -> dict[str, list[StudyConfig]]:
             deadline = {"train_max_steps": sb3_deadline(*g)}
             options = {} if tuned else {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline}
                                         for a in learners}
+            thesis = ("linear_q",) if linear_q and not tuned else ()
             parts.append(StudyConfig(
-                name=f"{prefix}_{g[0]}x{g[1]}", agents=(*(() if tuned else ("linear_q",)), *learners, *REFERENCE),
+                name=f"{prefix}_{g[0]}x{g[1]}", agents=(*thesis, *learners, *REFERENCE),
                 representations=(rep,), grids=(g,), scenarios=scenarios,
                 gammas=(1.0,), seeds=tuple(range(5)), budget="steps", timesteps=timesteps, block_steps=block_steps,
                 test_episodes=200, final_test_episodes=1000, max_steps=1000, agent_options=options,
@@ -124,6 +125,10 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # sensor model they were tuned for; linear Q is left out (it is not tuned: its rows would be
     # compare's).
     p["compare_tuned"] = compare("compare_tuned", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",), tuned=True)
+    # compare_full's first addition that fits one sitting on 2 cores: QR-DQN (compare's DQN settings)
+    # beside the reference policies, on compare's grids under the correct sensor model. Its rows
+    # pair with compare's on the same banks (results/README.md).
+    p["compare_qrdqn"] = compare("compare_qrdqn", ("qrdqn",), 256_000, 25_600, ("corr_corr",), linear_q=False)
     return p
 
 
@@ -140,7 +145,7 @@ def sb3_deadline(rows: int, cols: int) -> int:
 PRESETS: dict[str, list[StudyConfig]] = _presets()
 """Preset name -> its study parts."""
 
-COMBINED = ("compare", "compare_full", "compare_tuned")
+COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 
