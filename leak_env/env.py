@@ -229,20 +229,26 @@ class LeakDetectionEnv(gym.Env):
     def _obs(self) -> np.ndarray:
         return self.representation.observe(self.state)[0]
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self, pos: tuple[int, int]) -> dict[str, Any]:
+        # ``pos``: `info_pos` of the state, computed once per step (the render path keeps it too).
         state = self.state
         ended = state.outcome[0] != 0
         if self.info_mode == "lean":
             return end_info(self.tables, state, 0) if ended else {}
-        # batch_info's values for a batch of one, without its batch axis (fresh arrays).
+        # batch_info's values for a batch of one, without its batch axis (fresh arrays; the same
+        # operations in place, so the same bits).
         rows, cols = self.rows, self.cols
-        lam = state.llr[0].sum(axis=0)
-        counts = state.counts[0].reshape(3, 2, rows, cols).copy()
+        z = np.add.reduce(state.llr[0], axis=0)
+        z *= 0.5
+        np.tanh(z, out=z)
+        z += 1.0
+        z *= 0.5
+        ion, cond, mems = state.counts[0].reshape(3, 2, rows, cols).copy()
         out: dict[str, Any] = {
             "leak_belief": state.belief[0].reshape(rows, cols).copy(),
-            "soft_evidence": (0.5 * (1.0 + np.tanh(0.5 * lam))).reshape(rows, cols),
-            "reading_counts": {s: counts[i] for i, s in enumerate(SENSORS)},
-            "position": info_pos(state),
+            "soft_evidence": z.reshape(rows, cols),
+            "reading_counts": {SENSORS[0]: ion, SENSORS[1]: cond, SENSORS[2]: mems},
+            "position": pos,
             "t": int(state.t[0]),
         }
         if self.tables.latents_per_step:
@@ -263,8 +269,9 @@ class LeakDetectionEnv(gym.Env):
             self.state.root_key[0] = self.np_random.integers(0, 2**63, dtype=np.uint64)
         self._seeded = True
         core.reset(self.tables, self.state, np.ones(1, np.bool_))
-        self._path = [info_pos(self.state)]
-        return self._obs(), self._info()
+        pos = info_pos(self.state)
+        self._path = [pos]
+        return self._obs(), self._info(pos)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Take one action; see the class docstring for rewards and episode end."""
@@ -272,9 +279,10 @@ class LeakDetectionEnv(gym.Env):
             raise RuntimeError("call reset() before step(): the episode has not started or has ended")
         actions = np.array([check_action(action)], np.int64)
         reward = float(core.step(self.tables, self.state, actions)[0])
-        self._path.append(info_pos(self.state))
+        pos = info_pos(self.state)
+        self._path.append(pos)
         terminated = bool(self.state.outcome[0] != 0)
-        return self._obs(), reward, terminated, False, self._info()
+        return self._obs(), reward, terminated, False, self._info(pos)
 
     def render(self) -> str | np.ndarray | None:
         """Draw the grid: text for ``"ansi"``, an RGB image for ``"rgb_array"``."""
