@@ -62,6 +62,8 @@ CATALOGUE: dict[str, Entry] = {
                            "about 26 min (3,067 job-seconds measured)"),
     "compare_qrdqn": Entry("QR-DQN beside the reference policies at compare's settings, 3x3 to 10x10 corr_corr",
                            "5 seeds, 256,000 env steps", "about 1 h (estimate)"),
+    "compare_soft": Entry("compare's learners and QR-DQN under the soft DPN (corr_soft), 3x3 to 10x10",
+                          "5 seeds, 256,000 env steps", "about 1 h (estimate)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

@@ -129,6 +129,9 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # beside the reference policies, on compare's grids under the correct sensor model. Its rows
     # pair with compare's on the same banks (results/README.md).
     p["compare_qrdqn"] = compare("compare_qrdqn", ("qrdqn",), 256_000, 25_600, ("corr_corr",), linear_q=False)
+    # The second: compare's learners and QR-DQN under the soft DPN (corr_soft). With compare and
+    # compare_qrdqn it is compare_full less RecurrentPPO and QR-DQN under wrong_corr.
+    p["compare_soft"] = compare("compare_soft", ("dqn", "ppo", "qrdqn"), 256_000, 25_600, ("corr_soft",))
     return p
 
 
@@ -145,7 +148,7 @@ def sb3_deadline(rows: int, cols: int) -> int:
 PRESETS: dict[str, list[StudyConfig]] = _presets()
 """Preset name -> its study parts."""
 
-COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn")
+COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 
