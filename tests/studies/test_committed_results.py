@@ -156,20 +156,59 @@ def test_a_committed_sb3_job_regenerates_on_the_recorded_cpu(tmp_path):
     assert read_csv(folder / "learning.csv") == learning
 
 
-def test_a_tuned_compare_job_regenerates_on_the_recorded_cpu(tmp_path):
+TUNED_PART = RESULTS / "compare_tuned_3x3"
+
+
+@pytest.fixture(scope="module")
+def tuned_ppo_block_1(tmp_path_factory):
     """``compare_tuned_3x3``'s PPO (its config from baselines/configs/ppo_3x3_ego_0.json), run
     seed 0, first test block (25,600 env steps; PPO's constant schedules make the first block of
-    a shorter run the same): the committed curve points and learning row, byte for byte, on a
-    CPU of the model and flags its ``meta.json`` records."""
+    a shorter run the same), re-run here: its curve lines as the committed curves.csv writes them."""
     from studies.summary import curves_table, load_all_tests
 
-    part = RESULTS / "compare_tuned_3x3"
-    _skip_unless_recorded_cpu(part.name)
-    committed = StudyConfig.from_json((part / "config.json").read_text())
+    committed = StudyConfig.from_json((TUNED_PART / "config.json").read_text())
     assert committed.tuned_configs
     config = committed.replace(agents=("ppo",), seeds=(0,), timesteps=committed.block_steps, final_test_episodes=0)
-    folder = run_study(config, tmp_path, backend="serial", quiet=True)
-    ours = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g").splitlines()
+    folder = run_study(config, tmp_path_factory.mktemp("tuned"), backend="serial", quiet=True)
+    curves = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g").splitlines()
+    return folder, curves
+
+
+def _committed_block(agent: str, block: str) -> dict[str, dict[str, str]]:
+    """Run seed -> the committed curve row of ``agent`` at ``block`` (200 episodes) in ``compare_tuned_3x3``."""
+    return {r["run_seed"]: r for r in read_csv(TUNED_PART / "curves.csv")
+            if r["agent"] == agent and r["block"] == block and r["bank"] == "block"}
+
+
+def test_a_tuned_compare_job_lands_in_the_committed_spread_on_any_cpu(tuned_ppo_block_1):
+    """What is guaranteed on another CPU (README, Reproducibility): the same numbers within the
+    committed intervals. Torch's kernels may train another policy there, as another run seed
+    would, so the re-run's sampled-PPO test return after block 1 must lie in the 99% prediction
+    interval of one more run drawn like the 5 committed runs (Student t, n = 5: mean +- t(0.995,
+    4) s sqrt(1 + 1/5)). The interval is narrower than the distance to a policy that learned
+    nothing (report at once), so a learner that fails to learn fails the test."""
+    import numpy as np
+    from scipy.stats import t as student_t
+
+    _, curves = tuned_ppo_block_1
+    header = curves[0].split(",")
+    ours = [dict(zip(header, line.split(","), strict=True)) for line in curves[1:]]
+    ours = [r for r in ours if r["agent"] == "ppo_sampled" and r["block"] == "1"]
+    assert len(ours) == 1
+    runs = np.array([float(r["mean_return"]) for r in _committed_block("ppo_sampled", "1").values()])
+    assert runs.size == 5
+    half = student_t.ppf(0.995, runs.size - 1) * runs.std(ddof=1) * np.sqrt(1 + 1 / runs.size)
+    nothing = float(_committed_block("report_at_once", "0")["0"]["mean_return"])  # the same 200 episodes
+    assert abs(nothing - runs.mean()) > half, (nothing, runs.mean(), half)
+    assert abs(float(ours[0]["mean_return"]) - runs.mean()) <= half, (ours[0]["mean_return"], runs.mean(), half)
+
+
+def test_a_tuned_compare_job_regenerates_on_the_recorded_cpu(request):
+    """The same re-run, byte for byte: the committed curve points and learning row, on a CPU of
+    the model and flags ``compare_tuned_3x3/meta.json`` records."""
+    _skip_unless_recorded_cpu(TUNED_PART.name)
+    folder, ours = request.getfixturevalue("tuned_ppo_block_1")
+    part = TUNED_PART
     # the committed curves have a ``bank`` column (block / final); a run without a final bank has none
     theirs = [line.split(",") for line in (part / "curves.csv").read_text().splitlines()]
     bank = theirs[0].index("bank")
