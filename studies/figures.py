@@ -188,8 +188,12 @@ def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes) -> None:
             colour, ls = _LEVEL_STYLE[level["kind"]]
             ax.axhline(level[y], color=colour, ls=ls, lw=1.0)
             value = f"{level[y]:,.0f}" if y == "mean_return" else f"{level[y]:.2f}"
-            ax.text(0.01, level[y], f"{_LEVEL_TEXT[level['kind']]} {value}", transform=text,
-                    fontsize="x-small", color=colour, va="bottom", ha="left")
+            # The abort is the lowest return there is and the curves of agents that abort lie on
+            # its line: its label goes below the line, the others above theirs.
+            below = level["kind"] == "abort"
+            ax.annotate(f"{_LEVEL_TEXT[level['kind']]} {value}", (0.01, level[y]), xycoords=text,
+                        xytext=(0, -3 if below else 1), textcoords="offset points", fontsize="x-small",
+                        color=colour, va="top" if below else "bottom", ha="left")
 
 
 def reference_levels(summary: pd.DataFrame, max_steps: int, latents: str = "episode") -> pd.DataFrame:

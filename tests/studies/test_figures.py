@@ -184,3 +184,22 @@ def test_recorded_episodes_rank_each_gamma_as_its_own_setting():
     assert len(found) == len(expected) > 0
     assert {caption.split(",")[1].strip() for _, caption, _ in found} == {f"γ={float(best['gamma']):g}"}
     assert sorted(seed for _, _, seed in found) == sorted(expected["run_seed"].tolist())
+
+
+def test_the_abort_label_sits_below_its_line_and_the_other_labels_above_theirs():
+    """Agents that abort lie on the abort line: its label must not sit on their curves."""
+    fig, ax = plt.subplots()
+    ax.plot([0, 10_000], [-3000, -700])
+    figures._draw_levels(LEVELS, "mean_return", ax)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    labels = {t.get_text().split(" ")[0]: t for t in ax.texts}
+    assert set(labels) == {"abort", "report", "information"}
+    for word, value in (("abort", -3000.0), ("report", -889.0), ("information", -571.0)):
+        box = labels[word].get_window_extent(renderer)
+        line_y = ax.transData.transform((0, value))[1]
+        if word == "abort":
+            assert box.y1 <= line_y and ax.get_ylim()[0] < -3000, (box, line_y)
+        else:
+            assert box.y0 >= line_y, (word, box, line_y)
+    plt.close(fig)
