@@ -61,7 +61,7 @@ CATALOGUE: dict[str, Entry] = {
                            "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
                            "about 26 min (3,067 job-seconds measured)"),
     "compare_qrdqn": Entry("QR-DQN beside the reference policies at compare's settings, 3x3 to 10x10 corr_corr",
-                           "5 seeds, 256,000 env steps", "about 1 h (estimate)"),
+                           "5 seeds, 256,000 env steps", "about 22 min (2,522 job-seconds measured)"),
     "compare_soft": Entry("compare's learners and QR-DQN under the soft DPN (corr_soft), 3x3 to 10x10",
                           "5 seeds, 256,000 env steps", "about 1 h (estimate)"),
 }

@@ -180,6 +180,14 @@ def _committed_block(agent: str, block: str) -> dict[str, dict[str, str]]:
             if r["agent"] == agent and r["block"] == block and r["bank"] == "block"}
 
 
+def _prediction_half_width(runs) -> float:
+    """Half-width of the 99% prediction interval of one more run drawn like ``runs`` (Student t)."""
+    import numpy as np
+    from scipy.stats import t as student_t
+
+    return float(student_t.ppf(0.995, runs.size - 1) * runs.std(ddof=1) * np.sqrt(1 + 1 / runs.size))
+
+
 def test_a_tuned_compare_job_lands_in_the_committed_spread_on_any_cpu(tuned_ppo_block_1):
     """What is guaranteed on another CPU (README, Reproducibility): the same numbers within the
     committed intervals. Torch's kernels may train another policy there, as another run seed
@@ -188,8 +196,6 @@ def test_a_tuned_compare_job_lands_in_the_committed_spread_on_any_cpu(tuned_ppo_
     4) s sqrt(1 + 1/5)). The interval is narrower than the distance to a policy that learned
     nothing (report at once), so a learner that fails to learn fails the test."""
     import numpy as np
-    from scipy.stats import t as student_t
-
     _, curves = tuned_ppo_block_1
     header = curves[0].split(",")
     ours = [dict(zip(header, line.split(","), strict=True)) for line in curves[1:]]
@@ -197,7 +203,7 @@ def test_a_tuned_compare_job_lands_in_the_committed_spread_on_any_cpu(tuned_ppo_
     assert len(ours) == 1
     runs = np.array([float(r["mean_return"]) for r in _committed_block("ppo_sampled", "1").values()])
     assert runs.size == 5
-    half = student_t.ppf(0.995, runs.size - 1) * runs.std(ddof=1) * np.sqrt(1 + 1 / runs.size)
+    half = _prediction_half_width(runs)
     nothing = float(_committed_block("report_at_once", "0")["0"]["mean_return"])  # the same 200 episodes
     assert abs(nothing - runs.mean()) > half, (nothing, runs.mean(), half)
     assert abs(float(ours[0]["mean_return"]) - runs.mean()) <= half, (ours[0]["mean_return"], runs.mean(), half)
@@ -220,3 +226,53 @@ def test_a_tuned_compare_job_regenerates_on_the_recorded_cpu(request):
     learning = [{k: v for k, v in r.items() if k != "bank"} for r in read_csv(part / "learning.csv")
                 if r["agent"] == "ppo" and r["run_seed"] == "0" and r["block"] == "1"]
     assert read_csv(folder / "learning.csv") == learning
+
+
+QRDQN_PART = RESULTS / "compare_qrdqn_3x3"
+
+
+@pytest.fixture(scope="module")
+def qrdqn_run_0(tmp_path_factory):
+    """``compare_qrdqn_3x3``'s QR-DQN, run seed 0, the whole run (its exploration schedule spans
+    the whole budget, so a shorter run differs from the first block on): its final-bank curve row."""
+    import csv
+
+    from studies.summary import curves_table, load_all_tests
+
+    committed = StudyConfig.from_json((QRDQN_PART / "config.json").read_text())
+    config = committed.replace(agents=("qrdqn",), seeds=(0,))
+    folder = run_study(config, tmp_path_factory.mktemp("qrdqn"), backend="serial", quiet=True)
+    text = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g")
+    return [r for r in csv.DictReader(text.splitlines()) if r["agent"] == "qrdqn"]
+
+
+def _committed_qrdqn_rows() -> list[dict[str, str]]:
+    return [r for r in read_csv(QRDQN_PART / "curves.csv") if r["agent"] == "qrdqn"]
+
+
+@pytest.mark.slow
+def test_a_committed_qrdqn_run_lands_in_the_committed_spread_on_any_cpu(qrdqn_run_0):
+    """About 2 minutes: the re-run's final-bank return lies in the 99% prediction interval of the
+    5 committed runs' (which excludes report-at-once's: a learner that learns nothing fails)."""
+    import numpy as np
+
+    final = [r for r in qrdqn_run_0 if r["bank"] == "final"]
+    assert len(final) == 1
+    runs = np.array([float(r["mean_return"]) for r in _committed_qrdqn_rows() if r["bank"] == "final"])
+    assert runs.size == 5
+    half = _prediction_half_width(runs)
+    nothing = [float(r["mean_return"]) for r in read_csv(QRDQN_PART / "curves.csv")
+               if r["agent"] == "report_at_once" and r["bank"] == "final"][0]
+    assert abs(nothing - runs.mean()) > half, (nothing, runs.mean(), half)
+    assert abs(float(final[0]["mean_return"]) - runs.mean()) <= half, (final[0]["mean_return"], runs.mean(), half)
+
+
+@pytest.mark.slow
+def test_a_committed_qrdqn_run_regenerates_on_the_recorded_cpu(request):
+    """The same re-run gives run seed 0's committed curve rows (every block and the final
+    bank) byte for byte on a CPU of the model and flags ``compare_qrdqn_3x3/meta.json`` records."""
+    _skip_unless_recorded_cpu(QRDQN_PART.name)
+    ours = request.getfixturevalue("qrdqn_run_0")
+    theirs = [r for r in _committed_qrdqn_rows() if r["run_seed"] == "0"]
+    assert len(ours) == len(theirs) == 11  # the 10 test blocks and the final bank
+    assert ours == theirs
