@@ -281,9 +281,37 @@ def belief_batch(
     return kernel(lam, q, log_q, log_1mq, kernels.factor_index(dist, q.shape[0]))
 
 
-def logit_z(state: BatchState) -> np.ndarray:
-    """(batch, cells) log-odds of the soft evidence ``z`` of every cell."""
-    return state.llr.sum(axis=1)
+def state_soft_evidence(state: BatchState) -> np.ndarray:
+    """(batch, cells) soft evidence ``z`` of every cell of ``state``, a fresh float64 array.
+
+    ``z = expit(sum of the three sensors' log-ratios)``, in one compiled pass (the env infos'
+    ``soft_evidence``: NumPy's five array operations cost four times as much on a 5x5 grid).
+    """
+    return _z_of_llr(state.llr)
+
+
+@nb.njit(cache=True)
+def _expit_one(lam: float) -> float:
+    # The one formula of the logistic function here; the tanh form cannot overflow at any log-ratio.
+    return 0.5 * (1.0 + np.tanh(0.5 * lam))
+
+
+@nb.njit(cache=True)
+def _z_of_llr(llr: np.ndarray) -> np.ndarray:
+    batch, _, cells = llr.shape
+    out = np.empty((batch, cells))
+    for b in range(batch):
+        for c in range(cells):
+            out[b, c] = _expit_one(llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c])
+    return out
+
+
+@nb.njit(cache=True)
+def _expit_flat(lam: np.ndarray) -> np.ndarray:
+    out = np.empty(lam.size)
+    for i in range(lam.size):
+        out[i] = _expit_one(lam[i])
+    return out
 
 
 def soft_evidence(counts: dict[str, np.ndarray], scenario: str | SensorModel = "corr_corr") -> np.ndarray:
@@ -360,7 +388,8 @@ def soft_evidence_per_step(
 
 
 def _expit(lam: np.ndarray) -> np.ndarray:
-    return 0.5 * (1.0 + np.tanh(0.5 * lam))
+    lam = np.asarray(lam, np.float64)
+    return _expit_flat(np.ascontiguousarray(lam).ravel()).reshape(lam.shape)
 
 
 def leak_belief(z: np.ndarray, p: float = 1.0, rho: float = 0.2) -> np.ndarray:

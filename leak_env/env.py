@@ -82,11 +82,10 @@ def batch_info(tables: core.Tables, state: core.BatchState) -> dict[str, Any]:
     """The per-step info of every env of a batch, as fresh arrays with a leading batch axis."""
     rows, cols = tables.rows, tables.cols
     batch = state.t.shape[0]
-    lam = core.logit_z(state)
     counts = state.counts.reshape(batch, 3, 2, rows, cols).copy()
     info = {
         "leak_belief": state.belief.reshape(batch, rows, cols).copy(),
-        "soft_evidence": (0.5 * (1.0 + np.tanh(0.5 * lam))).reshape(batch, rows, cols),
+        "soft_evidence": core.state_soft_evidence(state).reshape(batch, rows, cols),
         "reading_counts": {s: counts[:, i] for i, s in enumerate(SENSORS)},
         "position": state.pos.copy(),
         "t": state.t.copy(),
@@ -235,18 +234,12 @@ class LeakDetectionEnv(gym.Env):
         ended = state.outcome[0] != 0
         if self.info_mode == "lean":
             return end_info(self.tables, state, 0) if ended else {}
-        # batch_info's values for a batch of one, without its batch axis (fresh arrays; the same
-        # operations in place, so the same bits).
+        # batch_info's values for a batch of one, without its batch axis (fresh arrays).
         rows, cols = self.rows, self.cols
-        z = np.add.reduce(state.llr[0], axis=0)
-        z *= 0.5
-        np.tanh(z, out=z)
-        z += 1.0
-        z *= 0.5
         ion, cond, mems = state.counts[0].reshape(3, 2, rows, cols).copy()
         out: dict[str, Any] = {
             "leak_belief": state.belief[0].reshape(rows, cols).copy(),
-            "soft_evidence": z.reshape(rows, cols),
+            "soft_evidence": core.state_soft_evidence(state)[0].reshape(rows, cols),
             "reading_counts": {SENSORS[0]: ion, SENSORS[1]: cond, SENSORS[2]: mems},
             "position": pos,
             "t": int(state.t[0]),

@@ -289,3 +289,22 @@ def test_correct_model_belief_is_calibrated_5x5():
     rows = np.arange(20_000)
     mean, se = _mean_and_se(belief[rows, leak] - (belief**2).sum(axis=1))
     assert abs(mean) < 5 * se, (mean, se)
+
+
+def test_state_soft_evidence_is_the_logistic_of_the_summed_log_ratios():
+    """The infos' compiled ``z`` against SciPy's logistic function (an independent implementation),
+    at ordinary log-ratios and at ones whose exponential overflows float64. The tanh form is exact
+    to a few ulp of 1 in absolute terms (near 0 it loses relative digits, as it always has)."""
+    from scipy.special import expit
+
+    from leak_env.core import BatchState, state_soft_evidence
+
+    rng = np.random.default_rng(5)
+    state = BatchState.empty(4, 3, 5)
+    state.llr[:] = rng.normal(0.0, 8.0, state.llr.shape)
+    state.llr[0, :, :3] = [[400.0, -400.0, 0.0], [400.0, -400.0, 0.0], [1.0, -1.0, 0.0]]  # +-801 and 0
+    z = state_soft_evidence(state)
+    assert z.shape == (4, 15) and z.dtype == np.float64
+    np.testing.assert_allclose(z, expit(state.llr.sum(axis=1)), rtol=0, atol=4 * np.finfo(float).eps)
+    assert z[0, 0] == 1.0 and z[0, 1] == 0.0 and z[0, 2] == 0.5
+    assert state_soft_evidence(state) is not state_soft_evidence(state)  # fresh arrays
