@@ -4,8 +4,9 @@ Random actions, reports included (so resets are counted), one process. Prints en
 second of wall time and per second of CPU time (all threads: the vector env's kernel uses
 numba's thread pool) for the single Gymnasium env and for the native vector env, with the full
 info (the default) and the learners' ``info="lean"``, the resident memory of the process, and
-each goal of the throughput issue with the measured figure's ratio to it. On a busy machine
-the CPU figure is the one to compare.
+each goal of the throughput issue with the measured figure's ratio to it. Each figure is the
+best of ``--repeats`` timings (a shared 2-core machine's speed shifts within a minute: single
+runs of the same code scattered by 40%). On a busy machine the CPU figure is the one to compare.
 """
 
 from __future__ import annotations
@@ -62,7 +63,10 @@ def main(argv: list[str] | None = None) -> None:
                                      formatter_class=HelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     parser.add_argument("--representation", default="ego_2", help="observation of the envs stepped")
+    parser.add_argument("--repeats", type=int, default=3, help="timings per figure (the best is printed)")
     args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error(f"--repeats must be at least 1; got {args.repeats}")
     single_steps = 2_000 if args.quick else 20_000
     vec_steps = 20 if args.quick else 200
     rep = args.representation
@@ -71,13 +75,13 @@ def main(argv: list[str] | None = None) -> None:
     for info in ("full", "lean"):
         for rows in (3, 5, 10):
             single_env_rate(rows, rows, 50, rep, info)  # compile outside the timing
-            wall, cpu = single_env_rate(rows, rows, single_steps, rep, info)
+            wall, cpu = max(single_env_rate(rows, rows, single_steps, rep, info) for _ in range(args.repeats))
             measured["single", rows, info] = wall
             print(f"single env   {rows:>2}x{rows:<2}            info={info:<4} {wall:>12,.0f} steps/s "
                   f"({cpu:,.0f} per CPU-s)")
     for info in ("full", "lean"):
         for rows in (3, 5, 10):
-            wall, cpu = vector_env_rate(rows, rows, 1024, vec_steps, rep, info)
+            wall, cpu = max(vector_env_rate(rows, rows, 1024, vec_steps, rep, info) for _ in range(args.repeats))
             measured["vector", rows, info] = wall
             print(f"vector env   {rows:>2}x{rows:<2} batch 1024 info={info:<4} {wall:>12,.0f} env-steps/s "
                   f"({cpu:,.0f} per CPU-s)")
