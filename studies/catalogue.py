@@ -56,14 +56,15 @@ CATALOGUE: dict[str, Entry] = {
     "compare": Entry("thesis linear Q vs DQN and PPO at an equal env-step budget, 3x3 to 10x10, final bank",
                      "5 seeds, 256,000 env steps", "about 1.7 h (12,157 job-seconds measured)"),
     "compare_full": Entry("compare with QR-DQN, recurrent PPO and corr_soft too (for Ray)",
-                          "5 seeds, 256,000 env steps", "about 11 h (estimate; use --backend ray)"),
+                          "5 seeds, 256,000 env steps",
+                          "about 6 h (estimate from its measured parts; use --backend ray)"),
     "compare_tuned": Entry("compare's DQN and PPO with their Optuna-tuned configs (baselines/configs), "
                            "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
                            "about 26 min (3,067 job-seconds measured)"),
     "compare_qrdqn": Entry("QR-DQN beside the reference policies at compare's settings, 3x3 to 10x10 corr_corr",
                            "5 seeds, 256,000 env steps", "about 22 min (2,522 job-seconds measured)"),
     "compare_soft": Entry("compare's learners and QR-DQN under the soft DPN (corr_soft), 3x3 to 10x10",
-                          "5 seeds, 256,000 env steps", "about 1 h (estimate)"),
+                          "5 seeds, 256,000 env steps", "about 42 min (4,746 job-seconds measured)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 
