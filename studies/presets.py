@@ -99,10 +99,11 @@ def _presets() -> dict[str, list[StudyConfig]]:
     sb3_16 = {"n_envs": 16, "train_freq": 1, "gradient_steps": 1}
 
     def compare(prefix: str, learners: tuple[str, ...], timesteps: int, block_steps: int,
-                scenarios: tuple[str, ...], tuned: bool = False, linear_q: bool = True) -> list[StudyConfig]:
+                scenarios: tuple[str, ...], tuned: bool = False, linear_q: bool = True,
+                grids: tuple[tuple[int, int], ...] = tuple(best_rep)) -> list[StudyConfig]:
         parts = []
         for g, rep in best_rep.items():
-            if tuned and g not in TUNED_GRIDS:
+            if (tuned and g not in TUNED_GRIDS) or g not in grids:
                 continue
             deadline = {"train_max_steps": sb3_deadline(*g)}
             options = {} if tuned else {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline}
@@ -132,6 +133,10 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # The second: compare's learners and QR-DQN under the soft DPN (corr_soft). With compare and
     # compare_qrdqn it is compare_full less RecurrentPPO and QR-DQN under wrong_corr.
     p["compare_soft"] = compare("compare_soft", ("dqn", "ppo", "qrdqn"), 256_000, 25_600, ("corr_soft",))
+    # The third: RecurrentPPO (its defaults, 16 envs) where it fits a sitting, 3x3 corr_corr (about
+    # 530 s of learning a run at its 481 env steps/s on 2 cores).
+    p["compare_rppo"] = compare("compare_rppo", ("recurrent_ppo",), 256_000, 25_600, ("corr_corr",), linear_q=False,
+                                grids=((3, 3),))
     return p
 
 
