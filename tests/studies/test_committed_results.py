@@ -156,30 +156,35 @@ def test_a_committed_sb3_job_regenerates_on_the_recorded_cpu(tmp_path):
     assert read_csv(folder / "learning.csv") == learning
 
 
-PPO_PARTS = ("compare_tuned_3x3", "compare_soft_3x3")
-"""Committed parts whose PPO job on 3x3 is re-run: tuned (baselines/configs/ppo_3x3_ego_0.json)
-under corr_corr on an Intel Xeon, and the defaults under corr_soft on an AMD EPYC with AVX2."""
+PPO_JOBS = [
+    pytest.param("compare_tuned_3x3", "ppo", id="compare_tuned_3x3-ppo"),
+    pytest.param("compare_soft_3x3", "ppo", id="compare_soft_3x3-ppo"),
+    pytest.param("compare_rppo_3x3", "recurrent_ppo", id="compare_rppo_3x3-recurrent_ppo", marks=pytest.mark.slow),
+]
+"""Committed (part, PPO learner) jobs on 3x3 that are re-run: PPO tuned (baselines/configs/
+ppo_3x3_ego_0.json) under corr_corr on an Intel Xeon, PPO's defaults under corr_soft and
+RecurrentPPO's under corr_corr on an AMD EPYC with AVX2 (RecurrentPPO's block takes about a minute)."""
 
 
 @pytest.fixture(scope="module")
 def ppo_block_1(tmp_path_factory):
-    """Part -> its PPO job, run seed 0, first test block (25,600 env steps; PPO's constant
-    schedules make the first block of a shorter run the same), re-run here once: (folder, its
-    curve lines as the committed curves.csv writes them)."""
+    """(part, agent) -> that PPO learner's job, run seed 0, first test block (25,600 env steps;
+    the constant schedules of PPO and RecurrentPPO make the first block of a shorter run the
+    same), re-run here once: (folder, its curve lines as the committed curves.csv writes them)."""
     from studies.summary import curves_table, load_all_tests
 
-    done: dict[str, tuple[Path, list[str]]] = {}
+    done: dict[tuple[str, str], tuple[Path, list[str]]] = {}
 
-    def run(part: str) -> tuple[Path, list[str]]:
-        if part not in done:
+    def run(part: str, agent: str) -> tuple[Path, list[str]]:
+        if (part, agent) not in done:
             committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
-            options = {k: v for k, v in committed.agent_options.items() if k == "ppo"}
-            config = committed.replace(agents=("ppo",), seeds=(0,), timesteps=committed.block_steps,
+            options = {k: v for k, v in committed.agent_options.items() if k == agent}
+            config = committed.replace(agents=(agent,), seeds=(0,), timesteps=committed.block_steps,
                                        final_test_episodes=0, agent_options=options)
             folder = run_study(config, tmp_path_factory.mktemp(part), backend="serial", quiet=True)
-            done[part] = folder, curves_table(load_all_tests(folder)).to_csv(
+            done[part, agent] = folder, curves_table(load_all_tests(folder)).to_csv(
                 index=False, float_format="%.6g").splitlines()
-        return done[part]
+        return done[part, agent]
     return run
 
 
@@ -197,8 +202,8 @@ def _prediction_half_width(runs) -> float:
     return float(student_t.ppf(0.995, runs.size - 1) * runs.std(ddof=1) * np.sqrt(1 + 1 / runs.size))
 
 
-@pytest.mark.parametrize("part", PPO_PARTS)
-def test_a_committed_ppo_job_lands_in_the_committed_spread_on_any_cpu(ppo_block_1, part):
+@pytest.mark.parametrize(("part", "agent"), PPO_JOBS)
+def test_a_committed_ppo_job_lands_in_the_committed_spread_on_any_cpu(ppo_block_1, part, agent):
     """What is guaranteed on another CPU (README, Reproducibility): the same numbers within the
     committed intervals. Torch's kernels may train another policy there, as another run seed
     would, so the re-run's sampled-PPO test return after block 1 must lie in the 99% prediction
@@ -207,12 +212,12 @@ def test_a_committed_ppo_job_lands_in_the_committed_spread_on_any_cpu(ppo_block_
     nothing (report at once), so a learner that fails to learn fails the test."""
     import numpy as np
 
-    _, curves = ppo_block_1(part)
+    _, curves = ppo_block_1(part, agent)
     header = curves[0].split(",")
     ours = [dict(zip(header, line.split(","), strict=True)) for line in curves[1:]]
-    ours = [r for r in ours if r["agent"] == "ppo_sampled" and r["block"] == "1"]
+    ours = [r for r in ours if r["agent"] == f"{agent}_sampled" and r["block"] == "1"]
     assert len(ours) == 1
-    runs = np.array([float(r["mean_return"]) for r in _committed_block(part, "ppo_sampled", "1").values()])
+    runs = np.array([float(r["mean_return"]) for r in _committed_block(part, f"{agent}_sampled", "1").values()])
     assert runs.size == 5
     half = _prediction_half_width(runs)
     nothing = float(_committed_block(part, "report_at_once", "0")["0"]["mean_return"])  # the same 200 episodes
@@ -220,23 +225,23 @@ def test_a_committed_ppo_job_lands_in_the_committed_spread_on_any_cpu(ppo_block_
     assert abs(float(ours[0]["mean_return"]) - runs.mean()) <= half, (ours[0]["mean_return"], runs.mean(), half)
 
 
-@pytest.mark.parametrize("part", PPO_PARTS)
-def test_a_committed_ppo_job_regenerates_on_the_recorded_cpu(ppo_block_1, part):
+@pytest.mark.parametrize(("part", "agent"), PPO_JOBS)
+def test_a_committed_ppo_job_regenerates_on_the_recorded_cpu(ppo_block_1, part, agent):
     """The same re-run, byte for byte: the committed curve points and learning row, on a CPU of
     the model and flags the part's ``meta.json`` records."""
     _skip_unless_recorded_cpu(part)
-    folder, ours = ppo_block_1(part)
+    folder, ours = ppo_block_1(part, agent)
     # the committed curves have a ``bank`` column (block / final); a run without a final bank has none
     theirs = [line.split(",") for line in (RESULTS / part / "curves.csv").read_text().splitlines()]
     bank = theirs[0].index("bank")
     mine = [",".join(f for i, f in enumerate(line) if i != bank) for line in theirs
-            if line is theirs[0] or (line[0] in ("ppo", "ppo_sampled") and line[6] == "0" and line[7] == "1"
+            if line is theirs[0] or (line[0] in (agent, f"{agent}_sampled") and line[6] == "0" and line[7] == "1"
                                      and line[bank] == "block")]
     assert len(ours) == len(mine) == 3
     assert ours == mine
     ours_learning = read_csv(folder / "learning.csv")
     theirs_learning = [r for r in read_csv(RESULTS / part / "learning.csv")
-                       if r["agent"] == "ppo" and r["run_seed"] == "0" and r["block"] == "1"]
+                       if r["agent"] == agent and r["run_seed"] == "0" and r["block"] == "1"]
     assert len(ours_learning) == len(theirs_learning) == 1
     # The committed file also has the columns of the part's other agents (linear Q's), empty here.
     extra = {k: v for k, v in theirs_learning[0].items() if k not in ours_learning[0] and k != "bank"}
