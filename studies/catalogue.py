@@ -66,7 +66,7 @@ CATALOGUE: dict[str, Entry] = {
     "compare_soft": Entry("compare's learners and QR-DQN under the soft DPN (corr_soft), 3x3 to 10x10",
                           "5 seeds, 256,000 env steps", "about 42 min (4,746 job-seconds measured)"),
     "compare_rppo": Entry("RecurrentPPO beside the reference policies at compare's settings, 3x3 corr_corr",
-                          "5 seeds, 256,000 env steps", "about 30 min (estimate)"),
+                          "5 seeds, 256,000 env steps", "about 28 min (2,847 job-seconds measured)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 
