@@ -103,14 +103,13 @@ def _presets() -> dict[str, list[StudyConfig]]:
                 grids: tuple[tuple[int, int], ...] = tuple(best_rep)) -> list[StudyConfig]:
         parts = []
         for g, rep in best_rep.items():
-            if (tuned and g not in TUNED_GRIDS) or g not in grids:
+            if g not in grids:
                 continue
             deadline = {"train_max_steps": sb3_deadline(*g)}
             options = {} if tuned else {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline}
                                         for a in learners}
-            thesis = ("linear_q",) if linear_q and not tuned else ()
             parts.append(StudyConfig(
-                name=f"{prefix}_{g[0]}x{g[1]}", agents=(*thesis, *learners, *REFERENCE),
+                name=f"{prefix}_{g[0]}x{g[1]}", agents=(*(("linear_q",) if linear_q else ()), *learners, *REFERENCE),
                 representations=(rep,), grids=(g,), scenarios=scenarios,
                 gammas=(1.0,), seeds=tuple(range(5)), budget="steps", timesteps=timesteps, block_steps=block_steps,
                 test_episodes=200, final_test_episodes=1000, max_steps=1000, agent_options=options,
@@ -125,7 +124,8 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # compare's settings: the commands are in baselines/configs/README.md), on the grids and the
     # sensor model they were tuned for; linear Q is left out (it is not tuned: its rows would be
     # compare's).
-    p["compare_tuned"] = compare("compare_tuned", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",), tuned=True)
+    p["compare_tuned"] = compare("compare_tuned", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",), tuned=True,
+                                 linear_q=False, grids=TUNED_GRIDS)
     # compare_full's first addition that fits one sitting on 2 cores: QR-DQN (compare's DQN settings)
     # beside the reference policies, on compare's grids under the correct sensor model. Its rows
     # pair with compare's on the same banks (results/README.md).
