@@ -65,8 +65,12 @@ CATALOGUE: dict[str, Entry] = {
                            "5 seeds, 256,000 env steps", "about 22 min (2,522 job-seconds measured)"),
     "compare_soft": Entry("compare's learners and QR-DQN under the soft DPN (corr_soft), 3x3 to 10x10",
                           "5 seeds, 256,000 env steps", "about 42 min (4,746 job-seconds measured)"),
-    "compare_rppo": Entry("RecurrentPPO beside the reference policies at compare's settings, 3x3 corr_corr",
-                          "5 seeds, 256,000 env steps", "about 28 min (2,847 job-seconds measured)"),
+    "compare_rppo": Entry("RecurrentPPO beside the reference policies at compare's settings, 3x3 to 10x10 "
+                          "corr_corr", "5 seeds, 256,000 env steps",
+                          "about 1.5 h (estimate: 2,847 job-seconds measured on 3x3)"),
+    "compare_wrong_qrdqn": Entry("QR-DQN beside the reference policies under the wrong sensor model (wrong_corr), "
+                                 "3x3 to 10x10", "5 seeds, 256,000 env steps",
+                                 "about 22 min (estimate: compare_qrdqn's 2,522 job-seconds)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

@@ -133,10 +133,13 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # The second: compare's learners and QR-DQN under the soft DPN (corr_soft). With compare and
     # compare_qrdqn it is compare_full less RecurrentPPO and QR-DQN under wrong_corr.
     p["compare_soft"] = compare("compare_soft", ("dqn", "ppo", "qrdqn"), 256_000, 25_600, ("corr_soft",))
-    # The third: RecurrentPPO (its defaults, 16 envs) where it fits a sitting, 3x3 corr_corr (about
-    # 530 s of learning a run at its 481 env steps/s on 2 cores).
-    p["compare_rppo"] = compare("compare_rppo", ("recurrent_ppo",), 256_000, 25_600, ("corr_corr",), linear_q=False,
-                                grids=((3, 3),))
+    # The third: RecurrentPPO (its defaults, 16 envs) under the correct sensor model on the three
+    # grids (about 530 s of learning a run at its 481 env steps/s on 2 cores, 3x3).
+    p["compare_rppo"] = compare("compare_rppo", ("recurrent_ppo",), 256_000, 25_600, ("corr_corr",), linear_q=False)
+    # The fourth: QR-DQN under the wrong sensor model, beside compare's DQN and PPO there (compare's
+    # wrong_corr rows pair with these on the same banks).
+    p["compare_wrong_qrdqn"] = compare("compare_wrong_qrdqn", ("qrdqn",), 256_000, 25_600, ("wrong_corr",),
+                                       linear_q=False)
     return p
 
 
@@ -153,7 +156,8 @@ def sb3_deadline(rows: int, cols: int) -> int:
 PRESETS: dict[str, list[StudyConfig]] = _presets()
 """Preset name -> its study parts."""
 
-COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft")
+COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft", "compare_rppo",
+            "compare_wrong_qrdqn")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 
