@@ -7,6 +7,8 @@ experiments are unions of products, e.g. Set A 7.1 tries five bin counts on 2x2 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Mapping
+
 from studies.config import StudyConfig
 
 TEN_SEEDS = tuple(range(10))
@@ -25,8 +27,8 @@ def _thesis(name: str, grid: tuple[int, int], reps: tuple[str, ...], **kw) -> St
                        gammas=THESIS_GAMMAS, seeds=TEN_SEEDS, **{**budget, **kw})
 
 
-def _presets() -> dict[str, list[StudyConfig]]:
-    p: dict[str, list[StudyConfig]] = {}
+def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]:
+    p: dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]] = {}
     p["smoke"] = [StudyConfig(
         name="smoke", agents=("linear_q", "tabular_q", "report_at_once", "seek"),
         representations=("ego_0", "bins_2"), grids=((2, 2), (3, 3)), seeds=(0, 1),
@@ -124,8 +126,10 @@ def _presets() -> dict[str, list[StudyConfig]]:
     # compare's settings: the commands are in baselines/configs/README.md), on the grids and the
     # sensor model they were tuned for; linear Q is left out (it is not tuned: its rows would be
     # compare's).
-    p["compare_tuned"] = compare("compare_tuned", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",), tuned=True,
-                                 linear_q=False, grids=TUNED_GRIDS)
+    # Built when first asked for (`_Presets`): its configs read baselines/configs/ and refuse a
+    # missing or mismatched file, which then fails this preset alone, not every other one.
+    p["compare_tuned"] = lambda: compare("compare_tuned", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",),
+                                         tuned=True, linear_q=False, grids=TUNED_GRIDS)
     # compare_full's first addition that fits one sitting on 2 cores: QR-DQN (compare's DQN settings)
     # beside the reference policies, on compare's grids under the correct sensor model. Its rows
     # pair with compare's on the same banks (results/README.md).
@@ -153,7 +157,26 @@ def sb3_deadline(rows: int, cols: int) -> int:
     return 30 * -(-max(rows, cols) // 5)
 
 
-PRESETS: dict[str, list[StudyConfig]] = _presets()
+class _Presets(Mapping[str, list[StudyConfig]]):
+    """Preset name -> its parts, in `_presets`'s order; a part list given as a function is built on first access."""
+
+    def __init__(self, parts: dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]) -> None:
+        self._parts = parts
+
+    def __getitem__(self, name: str) -> list[StudyConfig]:
+        parts = self._parts[name]
+        if callable(parts):
+            parts = self._parts[name] = parts()
+        return parts
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._parts)
+
+    def __len__(self) -> int:
+        return len(self._parts)
+
+
+PRESETS: Mapping[str, list[StudyConfig]] = _Presets(_presets())
 """Preset name -> its study parts."""
 
 COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft", "compare_rppo",

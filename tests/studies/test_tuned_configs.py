@@ -94,3 +94,16 @@ def test_compare_tuned_reads_30_trial_studies_of_compares_own_setting():
             settings = {k: v for k, v in compare[grid].agent_options[algo].items() if k != "train_max_steps"}
             assert record["base"] == settings
             assert {k: record["config"][k] for k in settings} == settings
+
+
+def test_a_missing_tuned_file_fails_compare_tuned_alone(tmp_path, monkeypatch):
+    """The presets are built at import; a missing tuned file must not break the presets that do
+    not read it (the import would fail on the old eager build), and must be named where it is read."""
+    import studies.presets
+
+    monkeypatch.setattr(studies.agents, "TUNED_CONFIGS", tmp_path)  # an empty folder: no tuned file
+    presets = studies.presets._Presets(studies.presets._presets())  # what the import builds
+    assert list(presets) == list(studies.presets.PRESETS)
+    assert [part.name for part in presets["compare"]] == ["compare_3x3", "compare_5x5", "compare_10x10"]
+    with pytest.raises(ValueError, match=r"tuned_configs: .*dqn_3x3_ego_0\.json does not exist"):
+        presets["compare_tuned"]
