@@ -70,7 +70,7 @@ CATALOGUE: dict[str, Entry] = {
                           "about 1.5 h (estimate: 2,847 job-seconds measured on 3x3)"),
     "compare_wrong_qrdqn": Entry("QR-DQN beside the reference policies under the wrong sensor model (wrong_corr), "
                                  "3x3 to 10x10", "5 seeds, 256,000 env steps",
-                                 "about 22 min (estimate: compare_qrdqn's 2,522 job-seconds)"),
+                                 "about 15 min (1,649 job-seconds measured)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 
