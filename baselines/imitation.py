@@ -1,0 +1,233 @@
+"""``python -m baselines.imitation``: how much of a reference policy a policy of the learners' observation can play.
+
+The SB3 learners of the compare studies end below seek-and-sense and infotaxis, which plan on
+the whole belief (`baselines.reference`). This diagnostic separates the two reasons a learner
+can fall short: what its observation can express, and what reinforcement learning finds. It
+plays a reference policy (the teacher) for a budget of env steps, records the learner's
+observation of every state it visits (``--representation``, e.g. compare's ``ego_0`` with the
+evidence feature: ``ego_0+t``) beside the teacher's action, fits an MLP of the learners' shape
+(64 x 64, tanh) to those pairs (behaviour cloning), and tests the clone closed-loop on the final
+bank beside the teacher, paired episode by episode::
+
+    python -m baselines.imitation --rows 3 --cols 3 --representation ego_0+t --seeds 0 1 2 3 4
+
+The train accuracy says which share of the teacher's actions is a function of the observation
+at all (where states that look alike get different actions, no policy of that observation can
+copy the teacher); the clone's return says what the copy plays. Demonstration episodes use the
+seeds from `DEMONSTRATION_BANK_START` (``+ 100,000`` per run seed), apart from the learners',
+the test bank and the tuning bank. Deterministic: the same arguments give the same rows on the
+same machine type (torch on one thread, its generator seeded from the run seed; the global
+random states are not touched).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.reference_stats import POLICY_NAMES, env_params, make_policy
+from leak_env import core
+from leak_env.actions import REPORT
+from leak_env.env import LeakDetectionEnv
+from leak_env.evaluation import TEST_BANK_START, bank_state, bootstrap_ci, evaluate
+from leak_env.representations import make_representation
+
+DEMONSTRATION_BANK_START = 3_000_000
+"""Seed of demonstration episode 0 of run seed 0; run seed ``s`` starts at ``+ 100_000 * s``."""
+
+COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", "steps", "demo_episodes",
+           "train_accuracy", "clone_return", "clone_correct_rate", "clone_abort_rate", "clone_length",
+           "teacher_return", "diff_mean", "diff_ci_low", "diff_ci_high")
+"""Columns of one row per run seed (`clone_row`); ``diff_*``: clone - teacher, paired over the bank."""
+
+
+def demonstrations(
+    teacher: Any, env_kwargs: Mapping[str, Any], representation: str, steps: int, first_seed: int,
+    batch: int = 512,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The teacher's first ``steps`` env steps on episodes ``first_seed, first_seed + 1, ...``.
+
+    Returns ``(observations, actions, episodes)``: float32 (steps, features) observations in
+    ``representation``, the teacher's int64 (steps,) actions in those states, and how many
+    episodes the steps came from (the last one may be cut). The teacher reads ``belief_state``.
+    """
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1; got {steps!r}")
+    env = LeakDetectionEnv(**{**env_kwargs, "representation": "belief_state"})
+    rows, cols, max_steps = env.rows, env.cols, env.params.max_steps
+    learner = make_representation(representation, rows, cols, max_steps)
+    obs, actions, ids, start = [], [], [], first_seed
+    taken = 0
+    while taken < steps:
+        state = bank_state(env.tables, range(start, start + batch), 1)
+        running = np.ones(batch, np.bool_)
+        while running.any() and taken < steps:
+            act = np.asarray(teacher.predict(env.representation.observe(state))[0], np.int64)
+            obs.append(learner.observe(state)[running].astype(np.float32))
+            actions.append(act[running])
+            ids.append(start + np.flatnonzero(running))
+            taken += int(running.sum())
+            core.step(env.tables, state, np.where(running, act, REPORT))
+            running &= state.outcome == 0
+        start += batch
+    episodes = np.unique(np.concatenate(ids)[:steps]).size
+    return np.concatenate(obs)[:steps], np.concatenate(actions)[:steps], int(episodes)
+
+
+class ClonedPolicy:
+    """An MLP's greedy action for each observation: SB3's predictor protocol (`leak_env.evaluation`)."""
+
+    def __init__(self, net: Any) -> None:
+        self.net = net
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Greedy actions for a (n, features) batch (or one observation); ``state`` is passed through."""
+        import torch
+
+        obs = np.asarray(observation, np.float32)
+        with torch.no_grad():
+            actions = self.net(torch.from_numpy(obs.reshape(-1, obs.shape[-1]))).argmax(1).numpy()
+        return (actions[0] if obs.ndim == 1 else actions), state
+
+
+def fit(observations: np.ndarray, actions: np.ndarray, seed: int, epochs: int = 10, hidden: Sequence[int] = (64, 64),
+        batch_size: int = 256, learning_rate: float = 1e-3) -> tuple[ClonedPolicy, float]:
+    """Behaviour cloning: an MLP (tanh) fitted by Adam to cross-entropy; returns it and its train accuracy."""
+    import torch
+
+    from baselines.sb3_agents import single_thread
+
+    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
+        raise ValueError(f"epochs must be an integer >= 1; got {epochs!r}")
+    single_thread()
+    generator = torch.Generator().manual_seed(int(seed))
+    sizes = [observations.shape[1], *hidden]
+    layers: list[Any] = []
+    for n_in, n_out in zip(sizes[:-1], sizes[1:], strict=True):
+        layers += [torch.nn.Linear(n_in, n_out), torch.nn.Tanh()]
+    net = torch.nn.Sequential(*layers, torch.nn.Linear(sizes[-1], REPORT + 1))
+    with torch.no_grad():  # initialised from the run's generator, not torch's global one
+        for layer in net:
+            if isinstance(layer, torch.nn.Linear):
+                layer.weight.copy_(torch.randn(layer.weight.shape, generator=generator) / np.sqrt(layer.in_features))
+                layer.bias.zero_()
+    optimiser = torch.optim.Adam(net.parameters(), lr=learning_rate)
+    x, y = torch.from_numpy(observations), torch.from_numpy(actions)
+    for _ in range(epochs):
+        order = torch.randperm(len(x), generator=generator)
+        for lo in range(0, len(x), batch_size):
+            rows = order[lo : lo + batch_size]
+            loss = torch.nn.functional.cross_entropy(net(x[rows]), y[rows])
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+    with torch.no_grad():
+        accuracy = float((net(x).argmax(1) == y).double().mean())
+    return ClonedPolicy(net), accuracy
+
+
+def clone_row(
+    rows: int, cols: int, representation: str, teacher: str = "seek", scenario: str = "corr_corr",
+    steps: int = 256_000, run_seed: int = 0, episodes: int = 1000, epochs: int = 10, max_steps: int = 1000,
+) -> dict[str, Any]:
+    """One run: demonstrations, fit, then clone and teacher on the first ``episodes`` of the final bank.
+
+    The row has `COLUMNS`; the interval of ``diff_mean`` is a 95% bootstrap interval over the
+    bank's episodes (`leak_env.evaluation.bootstrap_ci`, its generator seeded from ``run_seed``).
+    """
+    if teacher not in POLICY_NAMES or teacher == "random":
+        raise ValueError(f"teacher {teacher!r} is not a deterministic reference policy; choose one of "
+                         f"{', '.join(n for n in POLICY_NAMES if n != 'random')}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 2:
+        raise ValueError(f"episodes must be an integer >= 2 (a paired interval needs two); got {episodes!r}")
+    if isinstance(run_seed, bool) or not isinstance(run_seed, int) or not 0 <= run_seed < 10_000:
+        raise ValueError(f"run_seed must be an integer in 0..9999 (its demonstrations start at "
+                         f"{DEMONSTRATION_BANK_START:,} + 100,000 * run_seed); got {run_seed!r}")
+    env_kwargs = {"rows": rows, "cols": cols, "scenario": scenario, "max_steps": max_steps}
+    policy = make_policy(teacher, rows, cols, env_params({**env_kwargs, "representation": "belief_state"}))
+    obs, actions, demo_episodes = demonstrations(policy, env_kwargs, representation, steps,
+                                                 DEMONSTRATION_BANK_START + 100_000 * run_seed)
+    clone, accuracy = fit(obs, actions, run_seed, epochs)
+    bank = range(TEST_BANK_START, TEST_BANK_START + episodes)
+    played = evaluate(clone, {**env_kwargs, "representation": representation}, bank)
+    taught = evaluate(policy, {**env_kwargs, "representation": "belief_state"}, bank)
+    ours, theirs = (np.array([r["return"] for r in rows_]) for rows_ in (played, taught))
+    low, high = bootstrap_ci(ours - theirs, np.random.default_rng(run_seed))
+    return {
+        "rows": rows, "cols": cols, "scenario": scenario, "representation": representation, "teacher": teacher,
+        "run_seed": run_seed, "steps": steps, "demo_episodes": demo_episodes, "train_accuracy": round(accuracy, 4),
+        "clone_return": round(float(ours.mean()), 3),
+        "clone_correct_rate": round(float(np.mean([r["outcome"] == "correct" for r in played])), 4),
+        "clone_abort_rate": round(float(np.mean([r["outcome"] == "abort" for r in played])), 4),
+        "clone_length": round(float(np.mean([r["length"] for r in played])), 2),
+        "teacher_return": round(float(theirs.mean()), 3), "diff_mean": round(float((ours - theirs).mean()), 3),
+        "diff_ci_low": round(low, 3), "diff_ci_high": round(high, 3),
+    }
+
+
+def write_rows(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
+    """Write the rows as CSV in one step (a temporary file renamed over ``path``): never half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The command line (see the module docstring)."""
+    from leak_env.cli_help import HelpFormatter
+
+    parser = argparse.ArgumentParser(prog="python -m baselines.imitation", description=__doc__,
+                                     formatter_class=HelpFormatter)
+    parser.add_argument("--rows", type=int, default=3)
+    parser.add_argument("--cols", type=int, default=3)
+    parser.add_argument("--representation", default="ego_0+t", help="the learner's observation")
+    parser.add_argument("--teacher", default="seek", help="a deterministic reference policy")
+    parser.add_argument("--scenario", default="corr_corr")
+    parser.add_argument("--steps", type=int, default=256_000, help="env steps of demonstrations (compare's budget)")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="run seeds")
+    parser.add_argument("--episodes", type=int, default=1000, help="episodes of the final bank")
+    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--out", type=Path, default=None, help="CSV of the rows (default: print only)")
+    return parser.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run every seed, print a row each and the mean over seeds, write ``--out``."""
+    args = parse_args(argv)
+    out: list[dict[str, Any]] = []
+    try:
+        for seed in args.seeds:
+            out.append(clone_row(args.rows, args.cols, args.representation, args.teacher, args.scenario,
+                                 args.steps, seed, args.episodes, args.epochs))
+            r = out[-1]
+            print(f"seed {seed}: accuracy {r['train_accuracy']:.3f}, clone {r['clone_return']:.1f} "
+                  f"(aborts {100 * r['clone_abort_rate']:.1f}%), {args.teacher} {r['teacher_return']:.1f}, "
+                  f"clone - {args.teacher} {r['diff_mean']:.1f} [{r['diff_ci_low']:.1f}, {r['diff_ci_high']:.1f}]",
+                  flush=True)
+    except ValueError as err:
+        print(f"python -m baselines.imitation: error: {err}", file=sys.stderr)
+        return 2
+    diffs = np.array([r["diff_mean"] for r in out])
+    if diffs.size > 1:
+        low, high = bootstrap_ci(diffs, np.random.default_rng(0))
+        print(f"mean over {diffs.size} seeds: clone - {args.teacher} {diffs.mean():.1f} [{low:.1f}, {high:.1f}] "
+              f"(bootstrap over seeds)")
+    if args.out is not None:
+        write_rows(args.out, out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
