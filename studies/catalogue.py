@@ -71,9 +71,6 @@ CATALOGUE: dict[str, Entry] = {
     "compare_wrong_qrdqn": Entry("QR-DQN beside the reference policies under the wrong sensor model (wrong_corr), "
                                  "3x3 to 10x10", "5 seeds, 256,000 env steps",
                                  "about 15 min (1,649 job-seconds measured)"),
-    "compare_rppo_models": Entry("RecurrentPPO beside the reference policies under corr_soft and wrong_corr, 3x3",
-                                 "5 seeds, 256,000 env steps",
-                                 "about 50 min (estimate: compare_rppo's 2,847 job-seconds on 3x3, twice)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

@@ -144,10 +144,6 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # wrong_corr rows pair with these on the same banks).
     p["compare_wrong_qrdqn"] = compare("compare_wrong_qrdqn", ("qrdqn",), 256_000, 25_600, ("wrong_corr",),
                                        linear_q=False)
-    # The fifth: RecurrentPPO under the other two sensor models on 3x3 (corr_soft and wrong_corr;
-    # on 5x5 and 10x10 they would take about 2 more hours of 2 cores).
-    p["compare_rppo_models"] = compare("compare_rppo_models", ("recurrent_ppo",), 256_000, 25_600,
-                                       ("corr_soft", "wrong_corr"), linear_q=False, grids=((3, 3),))
     return p
 
 
@@ -184,7 +180,7 @@ PRESETS: Mapping[str, list[StudyConfig]] = _Presets(_presets())
 """Preset name -> its study parts."""
 
 COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft", "compare_rppo",
-            "compare_wrong_qrdqn", "compare_rppo_models")
+            "compare_wrong_qrdqn")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 
