@@ -42,7 +42,7 @@ from leak_env.representations import make_representation
 DEMONSTRATION_BANK_START = 3_000_000
 """Seed of demonstration episode 0 of run seed 0; run seed ``s`` starts at ``+ 100_000 * s``."""
 
-COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", "steps", "demo_episodes",
+COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", "steps", "rounds", "demo_episodes",
            "train_accuracy", "clone_return", "clone_correct_rate", "clone_abort_rate", "clone_length",
            "teacher_return", "diff_mean", "diff_ci_low", "diff_ci_high")
 """Columns of one row per run seed (`clone_row`); ``diff_*``: clone - teacher, paired over the bank."""
@@ -50,13 +50,16 @@ COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", 
 
 def demonstrations(
     teacher: Any, env_kwargs: Mapping[str, Any], representation: str, steps: int, first_seed: int,
-    batch: int = 512,
+    batch: int = 512, actor: Any = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """The teacher's first ``steps`` env steps on episodes ``first_seed, first_seed + 1, ...``.
+    """``steps`` env steps of the teacher on episodes ``first_seed, first_seed + 1, ...``.
 
-    Returns ``(observations, actions, episodes)``: float32 (steps, features) observations in
-    ``representation``, the teacher's int64 (steps,) actions in those states, and how many
-    episodes the steps came from (the last one may be cut). The teacher reads ``belief_state``.
+    The episodes are played ``batch`` at a time, side by side, and the recording stops where the
+    count reaches ``steps`` (cutting the last batch's episodes there). Returns ``(observations,
+    actions, episodes)``: float32 (steps, features) observations in ``representation``, the
+    teacher's int64 (steps,) actions in those states, and how many episodes the steps came from.
+    The teacher reads ``belief_state``. With ``actor`` (a predictor of ``representation``, e.g. a
+    clone) the actor plays and the teacher only labels the states it visits (DAgger's rounds).
     """
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an integer >= 1; got {steps!r}")
@@ -69,11 +72,13 @@ def demonstrations(
         state = bank_state(env.tables, range(start, start + batch), 1)
         running = np.ones(batch, np.bool_)
         while running.any() and taken < steps:
-            act = np.asarray(teacher.predict(env.representation.observe(state))[0], np.int64)
-            obs.append(learner.observe(state)[running].astype(np.float32))
-            actions.append(act[running])
+            label = np.asarray(teacher.predict(env.representation.observe(state))[0], np.int64)
+            seen = learner.observe(state).astype(np.float32)
+            obs.append(seen[running])
+            actions.append(label[running])
             ids.append(start + np.flatnonzero(running))
             taken += int(running.sum())
+            act = label if actor is None else np.asarray(actor.predict(seen)[0], np.int64)
             core.step(env.tables, state, np.where(running, act, REPORT))
             running &= state.outcome == 0
         start += batch
@@ -100,7 +105,10 @@ class ClonedPolicy:
 
 def fit(observations: np.ndarray, actions: np.ndarray, seed: int, epochs: int = 10, hidden: Sequence[int] = (64, 64),
         batch_size: int = 256, learning_rate: float = 1e-3) -> tuple[ClonedPolicy, float]:
-    """Behaviour cloning: an MLP (tanh) fitted by Adam to cross-entropy; returns it and its train accuracy."""
+    """Behaviour cloning: an MLP (tanh), initialised from ``seed``, fitted by Adam to cross-entropy.
+
+    Returns the clone and its accuracy on the pairs it was fitted to.
+    """
     import torch
 
     from baselines.sb3_agents import single_thread
@@ -111,10 +119,11 @@ def fit(observations: np.ndarray, actions: np.ndarray, seed: int, epochs: int = 
     generator = torch.Generator().manual_seed(int(seed))
     sizes = [observations.shape[1], *hidden]
     layers: list[Any] = []
-    for n_in, n_out in zip(sizes[:-1], sizes[1:], strict=True):
-        layers += [torch.nn.Linear(n_in, n_out), torch.nn.Tanh()]
-    net = torch.nn.Sequential(*layers, torch.nn.Linear(sizes[-1], REPORT + 1))
-    with torch.no_grad():  # initialised from the run's generator, not torch's global one
+    with torch.random.fork_rng(devices=[]):  # the layers' own initialisation draws from torch's global generator
+        for n_in, n_out in zip(sizes[:-1], sizes[1:], strict=True):
+            layers += [torch.nn.Linear(n_in, n_out), torch.nn.Tanh()]
+        net = torch.nn.Sequential(*layers, torch.nn.Linear(sizes[-1], REPORT + 1))
+    with torch.no_grad():  # initialised again from the run's generator
         for layer in net:
             if isinstance(layer, torch.nn.Linear):
                 layer.weight.copy_(torch.randn(layer.weight.shape, generator=generator) / np.sqrt(layer.in_features))
@@ -137,11 +146,17 @@ def fit(observations: np.ndarray, actions: np.ndarray, seed: int, epochs: int = 
 def clone_row(
     rows: int, cols: int, representation: str, teacher: str = "seek", scenario: str = "corr_corr",
     steps: int = 256_000, run_seed: int = 0, episodes: int = 1000, epochs: int = 10, max_steps: int = 1000,
+    rounds: int = 3,
 ) -> dict[str, Any]:
     """One run: demonstrations, fit, then clone and teacher on the first ``episodes`` of the final bank.
 
-    The row has `COLUMNS`; the interval of ``diff_mean`` is a 95% bootstrap interval over the
-    bank's episodes (`leak_env.evaluation.bootstrap_ci`, its generator seeded from ``run_seed``).
+    The ``steps`` are split evenly over ``1 + rounds`` collections: the teacher's own play, then
+    ``rounds`` rounds of DAgger (Ross et al. 2011), where the clone of the pairs so far plays and
+    the teacher labels the states it reaches, and the clone is fitted again to all the pairs.
+    Plain behaviour cloning (``rounds=0``) never sees the states its own mistakes lead to: a clone
+    that once fails to report where the teacher would have can sense to the abort. The row has
+    `COLUMNS`; the interval of ``diff_mean`` is a 95% bootstrap interval over the bank's episodes
+    (`leak_env.evaluation.bootstrap_ci`, its generator seeded from ``run_seed``).
     """
     if teacher not in POLICY_NAMES or teacher == "random":
         raise ValueError(f"teacher {teacher!r} is not a deterministic reference policy; choose one of "
@@ -153,9 +168,18 @@ def clone_row(
                          f"{DEMONSTRATION_BANK_START:,} + 100,000 * run_seed); got {run_seed!r}")
     env_kwargs = {"rows": rows, "cols": cols, "scenario": scenario, "max_steps": max_steps}
     policy = make_policy(teacher, rows, cols, env_params({**env_kwargs, "representation": "belief_state"}))
-    obs, actions, demo_episodes = demonstrations(policy, env_kwargs, representation, steps,
-                                                 DEMONSTRATION_BANK_START + 100_000 * run_seed)
-    clone, accuracy = fit(obs, actions, run_seed, epochs)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"steps must be an integer >= 1; got {steps!r}")
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or not 0 <= rounds < steps:
+        raise ValueError(f"rounds must be an integer in 0..steps - 1 (DAgger rounds); got {rounds!r}")
+    first, clone = DEMONSTRATION_BANK_START + 100_000 * run_seed, None
+    obs, actions, demo_episodes = [], [], 0
+    for part in np.diff(np.linspace(0, steps, rounds + 2).round().astype(int)):
+        more = demonstrations(policy, env_kwargs, representation, int(part), first + demo_episodes, actor=clone)
+        obs.append(more[0])
+        actions.append(more[1])
+        demo_episodes += more[2]
+        clone, accuracy = fit(np.concatenate(obs), np.concatenate(actions), run_seed, epochs)
     bank = range(TEST_BANK_START, TEST_BANK_START + episodes)
     played = evaluate(clone, {**env_kwargs, "representation": representation}, bank)
     taught = evaluate(policy, {**env_kwargs, "representation": "belief_state"}, bank)
@@ -163,7 +187,8 @@ def clone_row(
     low, high = bootstrap_ci(ours - theirs, np.random.default_rng(run_seed))
     return {
         "rows": rows, "cols": cols, "scenario": scenario, "representation": representation, "teacher": teacher,
-        "run_seed": run_seed, "steps": steps, "demo_episodes": demo_episodes, "train_accuracy": round(accuracy, 4),
+        "run_seed": run_seed, "steps": steps, "rounds": rounds, "demo_episodes": demo_episodes,
+        "train_accuracy": round(accuracy, 4),
         "clone_return": round(float(ours.mean()), 3),
         "clone_correct_rate": round(float(np.mean([r["outcome"] == "correct" for r in played])), 4),
         "clone_abort_rate": round(float(np.mean([r["outcome"] == "abort" for r in played])), 4),
@@ -198,7 +223,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--steps", type=int, default=256_000, help="env steps of demonstrations (compare's budget)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="run seeds")
     parser.add_argument("--episodes", type=int, default=1000, help="episodes of the final bank")
-    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--epochs", type=int, default=10, help="passes over the pairs per fit")
+    parser.add_argument("--rounds", type=int, default=3, help="DAgger rounds (0: plain behaviour cloning)")
     parser.add_argument("--out", type=Path, default=None, help="CSV of the rows (default: print only)")
     return parser.parse_args(argv)
 
@@ -210,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         for seed in args.seeds:
             out.append(clone_row(args.rows, args.cols, args.representation, args.teacher, args.scenario,
-                                 args.steps, seed, args.episodes, args.epochs))
+                                 args.steps, seed, args.episodes, args.epochs, rounds=args.rounds))
             r = out[-1]
             print(f"seed {seed}: accuracy {r['train_accuracy']:.3f}, clone {r['clone_return']:.1f} "
                   f"(aborts {100 * r['clone_abort_rate']:.1f}%), {args.teacher} {r['teacher_return']:.1f}, "
