@@ -249,51 +249,83 @@ def test_a_committed_ppo_job_regenerates_on_the_recorded_cpu(ppo_block_1, part, 
     assert ours_learning[0] == {k: theirs_learning[0][k] for k in ours_learning[0]}
 
 
-QRDQN_PART = RESULTS / "compare_qrdqn_3x3"
+QRDQN_PARTS = [pytest.param("compare_qrdqn_3x3", id="compare_qrdqn_3x3"),
+               pytest.param("compare_wrong_qrdqn_3x3", id="compare_wrong_qrdqn_3x3")]
+"""Committed parts whose QR-DQN run seed 0 is re-run whole (slow: about 2 minutes each), under
+corr_corr and wrong_corr, both on an AMD EPYC with AVX2."""
 
 
 @pytest.fixture(scope="module")
 def qrdqn_run_0(tmp_path_factory):
-    """``compare_qrdqn_3x3``'s QR-DQN, run seed 0, the whole run (its exploration schedule spans
-    the whole budget, so a shorter run differs from the first block on): its final-bank curve row."""
+    """part -> its QR-DQN, run seed 0, the whole run (its exploration schedule spans the whole
+    budget, so a shorter run differs from the first block on), re-run here once: its curve rows."""
     import csv
 
     from studies.summary import curves_table, load_all_tests
 
-    committed = StudyConfig.from_json((QRDQN_PART / "config.json").read_text())
-    config = committed.replace(agents=("qrdqn",), seeds=(0,))
-    folder = run_study(config, tmp_path_factory.mktemp("qrdqn"), backend="serial", quiet=True)
-    text = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g")
-    return [r for r in csv.DictReader(text.splitlines()) if r["agent"] == "qrdqn"]
+    done: dict[str, list[dict[str, str]]] = {}
+
+    def run(part: str) -> list[dict[str, str]]:
+        if part not in done:
+            committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
+            config = committed.replace(agents=("qrdqn",), seeds=(0,))
+            folder = run_study(config, tmp_path_factory.mktemp(part), backend="serial", quiet=True)
+            text = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g")
+            done[part] = [r for r in csv.DictReader(text.splitlines()) if r["agent"] == "qrdqn"]
+        return done[part]
+    return run
 
 
-def _committed_qrdqn_rows() -> list[dict[str, str]]:
-    return [r for r in read_csv(QRDQN_PART / "curves.csv") if r["agent"] == "qrdqn"]
+def _committed_qrdqn_rows(part: str) -> list[dict[str, str]]:
+    return [r for r in read_csv(RESULTS / part / "curves.csv") if r["agent"] == "qrdqn"]
 
 
 @pytest.mark.slow
-def test_a_committed_qrdqn_run_lands_in_the_committed_spread_on_any_cpu(qrdqn_run_0):
-    """About 2 minutes: the re-run's final-bank return lies in the 99% prediction interval of the
-    5 committed runs' (which excludes report-at-once's: a learner that learns nothing fails)."""
+@pytest.mark.parametrize("part", QRDQN_PARTS)
+def test_a_committed_qrdqn_run_lands_in_the_committed_spread_on_any_cpu(qrdqn_run_0, part):
+    """The re-run's final-bank return lies in the 99% prediction interval of the 5 committed
+    runs' (which excludes report-at-once's: a learner that learns nothing fails)."""
     import numpy as np
 
-    final = [r for r in qrdqn_run_0 if r["bank"] == "final"]
+    final = [r for r in qrdqn_run_0(part) if r["bank"] == "final"]
     assert len(final) == 1
-    runs = np.array([float(r["mean_return"]) for r in _committed_qrdqn_rows() if r["bank"] == "final"])
+    runs = np.array([float(r["mean_return"]) for r in _committed_qrdqn_rows(part) if r["bank"] == "final"])
     assert runs.size == 5
     half = _prediction_half_width(runs)
-    nothing = [float(r["mean_return"]) for r in read_csv(QRDQN_PART / "curves.csv")
+    nothing = [float(r["mean_return"]) for r in read_csv(RESULTS / part / "curves.csv")
                if r["agent"] == "report_at_once" and r["bank"] == "final"][0]
     assert abs(nothing - runs.mean()) > half, (nothing, runs.mean(), half)
     assert abs(float(final[0]["mean_return"]) - runs.mean()) <= half, (final[0]["mean_return"], runs.mean(), half)
 
 
 @pytest.mark.slow
-def test_a_committed_qrdqn_run_regenerates_on_the_recorded_cpu(request):
+@pytest.mark.parametrize("part", QRDQN_PARTS)
+def test_a_committed_qrdqn_run_regenerates_on_the_recorded_cpu(request, part):
     """The same re-run gives run seed 0's committed curve rows (every block and the final
-    bank) byte for byte on a CPU of the model and flags ``compare_qrdqn_3x3/meta.json`` records."""
-    _skip_unless_recorded_cpu(QRDQN_PART.name)
-    ours = request.getfixturevalue("qrdqn_run_0")
-    theirs = [r for r in _committed_qrdqn_rows() if r["run_seed"] == "0"]
+    bank) byte for byte on a CPU of the model and flags the part's ``meta.json`` records."""
+    _skip_unless_recorded_cpu(part)
+    ours = request.getfixturevalue("qrdqn_run_0")(part)
+    theirs = [r for r in _committed_qrdqn_rows(part) if r["run_seed"] == "0"]
     assert len(ours) == len(theirs) == 11  # the 10 test blocks and the final bank
     assert ours == theirs
+
+
+@pytest.mark.slow
+def test_a_committed_imitation_run_lands_in_the_committed_spread_on_any_cpu():
+    """About 2 minutes: run seed 0 of ``results/imitation/seek_3x3_ego_0+t_rounds3.csv`` again
+    (seek's 256,000 demonstration steps with 3 DAgger rounds, the 1,000-episode final bank). Torch
+    may fit another clone on another CPU, so its return must lie in the 99% prediction interval of
+    the 5 committed run seeds, which excludes report-at-once's expected -889 (a clone that learned
+    nothing fails); seek's return on the bank does not depend on torch and must be the committed one."""
+    import numpy as np
+
+    from baselines.imitation import clone_row
+
+    committed = read_csv(RESULTS / "imitation" / "seek_3x3_ego_0+t_rounds3.csv")
+    assert len(committed) == 5 and {r["steps"] for r in committed} == {"256000"}
+    ours = clone_row(3, 3, "ego_0+t", teacher="seek", steps=256_000, run_seed=0, episodes=1000, rounds=3)
+    runs = np.array([float(r["clone_return"]) for r in committed])
+    half = _prediction_half_width(runs)
+    assert abs(-1000 * (1 - 1 / 9) - runs.mean()) > half, (runs.mean(), half)
+    assert abs(ours["clone_return"] - runs.mean()) <= half, (ours["clone_return"], runs.mean(), half)
+    assert ours["teacher_return"] == float(committed[0]["teacher_return"])
