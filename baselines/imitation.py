@@ -36,11 +36,12 @@ from baselines.reference_stats import POLICY_NAMES, env_params, make_policy
 from leak_env import core
 from leak_env.actions import REPORT
 from leak_env.env import LeakDetectionEnv
-from leak_env.evaluation import TEST_BANK_START, bank_state, bootstrap_ci, evaluate
-from leak_env.representations import make_representation
+from leak_env.evaluation import TEST_BANK_START, Predictor, bank_state, bootstrap_ci, evaluate
 
 DEMONSTRATION_BANK_START = 3_000_000
-"""Seed of demonstration episode 0 of run seed 0; run seed ``s`` starts at ``+ 100_000 * s``."""
+"""Seed of demonstration episode 0 of run seed 0; run seed ``s`` starts at ``+ RUN_SEED_EPISODES * s``."""
+RUN_SEED_EPISODES = 100_000
+"""Demonstration episodes a run seed may use, so that no two run seeds share one."""
 
 COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", "steps", "rounds", "demo_episodes",
            "train_accuracy", "clone_return", "clone_correct_rate", "clone_abort_rate", "clone_length",
@@ -48,24 +49,42 @@ COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", 
 """Columns of one row per run seed (`clone_row`); ``diff_*``: clone - teacher, paired over the bank."""
 
 
+def _check_int(name: str, value: Any, minimum: int, maximum: int | None = None, why: str = "") -> None:
+    """A ValueError naming ``name`` unless ``value`` is an integer in ``minimum..maximum``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum or (
+            maximum is not None and value > maximum):
+        allowed = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
+        raise ValueError(f"{name} must be an integer {allowed}{why}; got {value!r}")
+
+
 def demonstrations(
-    teacher: Any, env_kwargs: Mapping[str, Any], representation: str, steps: int, first_seed: int,
-    batch: int = 512, actor: Any = None,
+    teacher: Predictor, env_kwargs: Mapping[str, Any], representation: str, steps: int, first_seed: int,
+    batch: int = 512, actor: Predictor | None = None,
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """``steps`` env steps of the teacher on episodes ``first_seed, first_seed + 1, ...``.
 
     The episodes are played ``batch`` at a time, side by side, and the recording stops where the
-    count reaches ``steps`` (cutting the last batch's episodes there). Returns ``(observations,
-    actions, episodes)``: float32 (steps, features) observations in ``representation``, the
-    teacher's int64 (steps,) actions in those states, and how many episodes the steps came from.
-    The teacher reads ``belief_state``. With ``actor`` (a predictor of ``representation``, e.g. a
-    clone) the actor plays and the teacher only labels the states it visits (DAgger's rounds).
+    count reaches ``steps`` (cutting the last batch's episodes there).
+
+    Args:
+        teacher: a predictor of ``belief_state`` observations (a reference policy).
+        env_kwargs: the arguments of `LeakDetectionEnv` but the representation.
+        representation: the learner's observation, recorded in every state.
+        steps: env steps to record (>= 1).
+        first_seed: seed of the first episode (>= 0).
+        batch: episodes played side by side (>= 1).
+        actor: a predictor of ``representation`` (e.g. a clone) that plays while the teacher only
+            labels the states it reaches (DAgger's rounds); None: the teacher plays.
+
+    Returns:
+        ``(observations, actions, episodes)``: float32 (steps, features) observations, the
+        teacher's int64 (steps,) actions in those states, and how many episodes the steps came from.
     """
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps must be an integer >= 1; got {steps!r}")
+    _check_int("steps", steps, 1)
+    _check_int("first_seed", first_seed, 0)
+    _check_int("batch", batch, 1)
     env = LeakDetectionEnv(**{**env_kwargs, "representation": "belief_state"})
-    rows, cols, max_steps = env.rows, env.cols, env.params.max_steps
-    learner = make_representation(representation, rows, cols, max_steps)
+    learner = LeakDetectionEnv(**{**env_kwargs, "representation": representation}).representation
     obs, actions, ids, start = [], [], [], first_seed
     taken = 0
     while taken < steps:
@@ -107,14 +126,39 @@ def fit(observations: np.ndarray, actions: np.ndarray, seed: int, epochs: int = 
         batch_size: int = 256, learning_rate: float = 1e-3) -> tuple[ClonedPolicy, float]:
     """Behaviour cloning: an MLP (tanh), initialised from ``seed``, fitted by Adam to cross-entropy.
 
-    Returns the clone and its accuracy on the pairs it was fitted to.
+    Sets torch and numba to one thread for the process (`baselines.sb3_agents.single_thread`), so
+    that the same pairs give the same clone on the same machine type.
+
+    Args:
+        observations: (n, features) float observations, n >= 1.
+        actions: (n,) actions in 0..5, the labels.
+        seed: seeds the initial weights and the order of the minibatches (>= 0).
+        epochs: passes over the pairs (>= 1).
+        hidden: widths of the hidden layers (each >= 1).
+        batch_size: pairs per Adam step (>= 1).
+        learning_rate: Adam's step size (> 0).
+
+    Returns:
+        The clone and its accuracy on the pairs it was fitted to.
     """
     import torch
 
     from baselines.sb3_agents import single_thread
 
-    if isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1:
-        raise ValueError(f"epochs must be an integer >= 1; got {epochs!r}")
+    observations, actions = np.asarray(observations, np.float32), np.asarray(actions)
+    if observations.ndim != 2 or observations.shape[0] < 1:
+        raise ValueError(f"observations must be a (n, features) array with n >= 1; got shape {observations.shape}")
+    if actions.shape != observations.shape[:1] or not np.issubdtype(actions.dtype, np.integer) or (
+            actions.min() < 0 or actions.max() > REPORT):
+        raise ValueError(f"actions must be {observations.shape[0]} integers in 0..{REPORT}, one per observation")
+    _check_int("seed", seed, 0)
+    _check_int("epochs", epochs, 1)
+    _check_int("batch_size", batch_size, 1)
+    for width in hidden:
+        _check_int("each width of hidden", width, 1)
+    if not (isinstance(learning_rate, float | int) and not isinstance(learning_rate, bool) and learning_rate > 0):
+        raise ValueError(f"learning_rate must be a number > 0; got {learning_rate!r}")
+    actions = actions.astype(np.int64)
     single_thread()
     generator = torch.Generator().manual_seed(int(seed))
     sizes = [observations.shape[1], *hidden]
@@ -158,32 +202,24 @@ def clone_row(
     `COLUMNS`; the interval of ``diff_mean`` is a 95% bootstrap interval over the bank's episodes
     (`leak_env.evaluation.bootstrap_ci`, its generator seeded from ``run_seed``).
     """
-    if teacher not in POLICY_NAMES or teacher == "random":
-        raise ValueError(f"teacher {teacher!r} is not a deterministic reference policy; choose one of "
-                         f"{', '.join(n for n in POLICY_NAMES if n != 'random')}")
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 2:
-        raise ValueError(f"episodes must be an integer >= 2 (a paired interval needs two); got {episodes!r}")
-    if isinstance(run_seed, bool) or not isinstance(run_seed, int) or not 0 <= run_seed < 10_000:
-        raise ValueError(f"run_seed must be an integer in 0..9999 (its demonstrations start at "
-                         f"{DEMONSTRATION_BANK_START:,} + 100,000 * run_seed); got {run_seed!r}")
+    check_run(teacher, steps, run_seed, episodes, epochs, rounds)
     env_kwargs = {"rows": rows, "cols": cols, "scenario": scenario, "max_steps": max_steps}
     policy = make_policy(teacher, rows, cols, env_params({**env_kwargs, "representation": "belief_state"}))
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"steps must be an integer >= 1; got {steps!r}")
-    if isinstance(rounds, bool) or not isinstance(rounds, int) or not 0 <= rounds < steps:
-        raise ValueError(f"rounds must be an integer in 0..steps - 1 (DAgger rounds); got {rounds!r}")
-    first, clone = DEMONSTRATION_BANK_START + 100_000 * run_seed, None
+    first, clone = DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * run_seed, None
     obs, actions, demo_episodes = [], [], 0
     for part in np.diff(np.linspace(0, steps, rounds + 2).round().astype(int)):
         more = demonstrations(policy, env_kwargs, representation, int(part), first + demo_episodes, actor=clone)
         obs.append(more[0])
         actions.append(more[1])
         demo_episodes += more[2]
+        if demo_episodes > RUN_SEED_EPISODES:
+            raise ValueError(f"steps: {steps:,} steps took more than the {RUN_SEED_EPISODES:,} demonstration "
+                             "episodes of a run seed (its episodes would be another run seed's); use fewer")
         clone, accuracy = fit(np.concatenate(obs), np.concatenate(actions), run_seed, epochs)
     bank = range(TEST_BANK_START, TEST_BANK_START + episodes)
     played = evaluate(clone, {**env_kwargs, "representation": representation}, bank)
     taught = evaluate(policy, {**env_kwargs, "representation": "belief_state"}, bank)
-    ours, theirs = (np.array([r["return"] for r in rows_]) for rows_ in (played, taught))
+    ours, theirs = (np.array([row["return"] for row in bank_rows]) for bank_rows in (played, taught))
     low, high = bootstrap_ci(ours - theirs, np.random.default_rng(run_seed))
     return {
         "rows": rows, "cols": cols, "scenario": scenario, "representation": representation, "teacher": teacher,
@@ -196,6 +232,19 @@ def clone_row(
         "teacher_return": round(float(theirs.mean()), 3), "diff_mean": round(float((ours - theirs).mean()), 3),
         "diff_ci_low": round(low, 3), "diff_ci_high": round(high, 3),
     }
+
+
+def check_run(teacher: str, steps: int, run_seed: int, episodes: int, epochs: int, rounds: int) -> None:
+    """The ValueError of `clone_row`'s first bad argument, before anything runs."""
+    if teacher not in POLICY_NAMES or teacher == "random":
+        raise ValueError(f"teacher {teacher!r} is not a deterministic reference policy; choose one of "
+                         f"{', '.join(n for n in POLICY_NAMES if n != 'random')}")
+    _check_int("steps", steps, 1)
+    _check_int("run_seed", run_seed, 0, 9999, f" (its demonstrations start at {DEMONSTRATION_BANK_START:,} "
+               f"+ {RUN_SEED_EPISODES:,} * run_seed)")
+    _check_int("episodes", episodes, 2, why=" (a paired interval needs two)")
+    _check_int("epochs", epochs, 1)
+    _check_int("rounds", rounds, 0, steps - 1, " (DAgger rounds; each needs a step)")
 
 
 def write_rows(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
@@ -230,14 +279,18 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run every seed, print a row each and the mean over seeds, write ``--out``."""
+    """Run every seed, print a row each and the mean over seeds; ``--out`` holds the finished rows."""
     args = parse_args(argv)
     out: list[dict[str, Any]] = []
     try:
+        for seed in args.seeds:  # every seed's arguments are checked before the first one runs
+            check_run(args.teacher, args.steps, seed, args.episodes, args.epochs, args.rounds)
         for seed in args.seeds:
-            out.append(clone_row(args.rows, args.cols, args.representation, args.teacher, args.scenario,
-                                 args.steps, seed, args.episodes, args.epochs, rounds=args.rounds))
-            r = out[-1]
+            r = clone_row(args.rows, args.cols, args.representation, args.teacher, args.scenario,
+                          args.steps, seed, args.episodes, args.epochs, rounds=args.rounds)
+            out.append(r)
+            if args.out is not None:  # rewritten whole after each seed: an interruption keeps the finished ones
+                write_rows(args.out, out)
             print(f"seed {seed}: accuracy {r['train_accuracy']:.3f}, clone {r['clone_return']:.1f} "
                   f"(aborts {100 * r['clone_abort_rate']:.1f}%), {args.teacher} {r['teacher_return']:.1f}, "
                   f"clone - {args.teacher} {r['diff_mean']:.1f} [{r['diff_ci_low']:.1f}, {r['diff_ci_high']:.1f}]",
@@ -250,8 +303,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         low, high = bootstrap_ci(diffs, np.random.default_rng(0))
         print(f"mean over {diffs.size} seeds: clone - {args.teacher} {diffs.mean():.1f} [{low:.1f}, {high:.1f}] "
               f"(bootstrap over seeds)")
-    if args.out is not None:
-        write_rows(args.out, out)
     return 0
 
 

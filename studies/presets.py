@@ -169,6 +169,9 @@ class _Presets(Mapping[str, list[StudyConfig]]):
             parts = self._parts[name] = parts()
         return parts
 
+    def __contains__(self, name: object) -> bool:  # without building: a KeyError inside a builder is not "unknown"
+        return name in self._parts
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._parts)
 

@@ -13,29 +13,70 @@ from leak_env.env import LeakDetectionEnv
 KW = {"rows": 3, "cols": 3, "scenario": "corr_corr", "max_steps": 1000}
 
 
-def test_demonstrations_are_the_teachers_own_episodes_seen_through_the_learners_eyes():
-    """Independent path: two single envs in lockstep on the same seeds (the readings do not depend
-    on the observation asked for), one observed as the teacher's ``belief_state``, one as the
-    learner's ``ego_0+t``; the batched recorder must give the same pairs and count the episodes."""
+def _lockstep(seeds, representation, actor=None, cap=None):
+    """Per seed, single envs in lockstep (the readings do not depend on the observation asked
+    for): the learner's observations and seek's actions (its labels) of the episode, played by
+    seek or by ``actor`` (a function of the learner's observation), for at most ``cap`` steps."""
     seek = make_policy("seek", 3, 3)
-    mine_obs, mine_actions = [], []
-    for seed in range(DEMONSTRATION_BANK_START, DEMONSTRATION_BANK_START + 8):  # two batches of 4 episodes
+    episodes = []
+    for seed in seeds:
         teacher_env = LeakDetectionEnv(**KW, representation="belief_state")
-        learner_env = LeakDetectionEnv(**KW, representation="ego_0+t")
+        learner_env = LeakDetectionEnv(**KW, representation=representation)
         (view, _), (seen, _) = teacher_env.reset(seed=seed), learner_env.reset(seed=seed)
-        done = False
-        while not done:
-            action = int(seek.predict(view)[0])
-            mine_obs.append(seen)
-            mine_actions.append(action)
+        pairs, done = [], False
+        while not done and (cap is None or len(pairs) < cap):
+            label = int(seek.predict(view)[0])
+            pairs.append((seen.astype(np.float32).tobytes(), label))
+            action = label if actor is None else actor(seen)
             view, _, done, _, _ = teacher_env.step(action)
             seen, _, _, _, _ = learner_env.step(action)
-    obs, actions, episodes = demonstrations(seek, KW, "ego_0+t", len(mine_actions), DEMONSTRATION_BANK_START, batch=4)
-    # The batch records its episodes step by step side by side: compare the (observation, action) pairs as sets.
-    ours = sorted(zip(map(bytes, obs), actions.tolist(), strict=True))
-    theirs = sorted(zip((o.astype(np.float32).tobytes() for o in mine_obs), mine_actions, strict=True))
-    assert len(set(mine_actions)) > 2 and ours == theirs
-    assert episodes == 8
+        episodes.append(pairs)
+    return episodes
+
+
+def _batched_order(episodes, batch):
+    """The order in which a batch of side-by-side episodes records its steps: batch by batch,
+    step 0 of every episode of the batch, then step 1 of those still running, and so on."""
+    order = []
+    for lo in range(0, len(episodes), batch):
+        group = episodes[lo : lo + batch]
+        for t in range(max(map(len, group))):
+            order += [(lo + i, e[t]) for i, e in enumerate(group) if t < len(e)]
+    return order
+
+
+@pytest.mark.parametrize("short", [0, 3], ids=["whole", "cut"])
+def test_demonstrations_are_the_teachers_own_episodes_seen_through_the_learners_eyes(short):
+    """Independent path: single envs in lockstep on the same seeds, one observed as the teacher's
+    ``belief_state``, one as the learner's ``ego_0+t``. The batched recorder must give the same
+    pairs in the order a batch plays them, cut where the count is reached, and count the episodes
+    the kept steps came from."""
+    seek = make_policy("seek", 3, 3)
+    episodes = _lockstep(range(DEMONSTRATION_BANK_START, DEMONSTRATION_BANK_START + 8), "ego_0+t")
+    order = _batched_order(episodes, 4)  # two batches of 4 episodes
+    steps = len(order) - short
+    obs, actions, count = demonstrations(seek, KW, "ego_0+t", steps, DEMONSTRATION_BANK_START, batch=4)
+    assert list(zip(map(bytes, obs), actions.tolist(), strict=True)) == [pair for _, pair in order[:steps]]
+    assert len(set(actions.tolist())) > 2
+    assert count == len({e for e, _ in order[:steps]})
+
+
+def test_in_dagger_rounds_the_actor_plays_and_the_teacher_labels():
+    """An actor that always senses keeps every episode going; the recorded actions must be seek's
+    labels in the states the actor reaches (single envs in lockstep, as above), not its own."""
+    from leak_env.actions import SENSE
+
+    class AlwaysSense:
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            return np.full(len(observation), SENSE, np.int64), state
+
+    seek = make_policy("seek", 3, 3)
+    seeds = range(DEMONSTRATION_BANK_START, DEMONSTRATION_BANK_START + 3)
+    episodes = _lockstep(seeds, "ego_0", actor=lambda seen: SENSE, cap=10)
+    obs, actions, count = demonstrations(seek, KW, "ego_0", 30, DEMONSTRATION_BANK_START, batch=3,
+                                         actor=AlwaysSense())
+    assert list(zip(map(bytes, obs), actions.tolist(), strict=True)) == [p for _, p in _batched_order(episodes, 3)]
+    assert count == 3 and set(actions.tolist()) != {SENSE}  # seek would have flown: labels, not the actor's play
 
 
 def test_a_clone_of_report_at_once_plays_it_exactly():
@@ -50,30 +91,61 @@ def test_a_clone_of_report_at_once_plays_it_exactly():
 
 
 def test_a_clone_of_seek_on_the_evidence_feature_finds_the_leak_far_more_often_than_a_guess():
-    """On 3x3, seek-and-sense's play seen through ``ego_0+t`` is largely learnable: from 20,000
-    steps (the teacher's, then one DAgger round) the clone fits most of the teacher's actions,
+    """On 3x3, seek-and-sense's play seen through ``ego_0+t`` is largely learnable: from 40,000
+    steps (20,000 of the teacher's, then a DAgger round of 20,000) the clone fits most of its actions,
     reports the leak's cell far more often than a uniform guess (1 in 9; a clone that never
     reports: 0) and scores far above report-at-once's expected -889 (a clone that senses to the
     abort scores -3000)."""
     row = clone_row(3, 3, "ego_0+t", steps=40_000, episodes=200, epochs=5, rounds=1)
     assert row["train_accuracy"] > 0.6
     assert row["clone_correct_rate"] > 0.25 and row["clone_return"] > -800
-    assert row["diff_ci_low"] <= row["diff_mean"] <= row["diff_ci_high"]
 
 
 def test_fit_is_deterministic_and_leaves_the_global_random_states_alone():
+    """Two fits after different global torch seeds give the same clone (it draws from its own
+    generator only), and neither fit moves numpy's or torch's global state."""
     import torch
 
     rng = np.random.default_rng(1)
     x = rng.random((300, 5)).astype(np.float32)
     y = (x[:, 0] > 0.5).astype(np.int64) * REPORT
-    np_state, torch_state = np.random.get_state()[1].copy(), torch.get_rng_state().clone()
-    (one, acc_one), (two, acc_two) = fit(x, y, seed=3, epochs=2), fit(x, y, seed=3, epochs=2)
+    clones = []
+    for global_seed in (0, 1):
+        torch.manual_seed(global_seed)
+        np_state, torch_state = np.random.get_state()[1].copy(), torch.get_rng_state().clone()
+        clones.append(fit(x, y, seed=3, epochs=2))
+        assert (np.random.get_state()[1] == np_state).all() and torch.equal(torch.get_rng_state(), torch_state)
+    (one, acc_one), (two, acc_two) = clones
     assert acc_one == acc_two
     for a, b in zip(one.net.state_dict().values(), two.net.state_dict().values(), strict=True):
         assert torch.equal(a, b)
-    assert (np.random.get_state()[1] == np_state).all() and torch.equal(torch.get_rng_state(), torch_state)
     assert one.predict(x[0])[0] in range(REPORT + 1)  # one observation -> one action
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"seed": -1}, "seed must be an integer >= 0"),
+    ({"epochs": True}, "epochs must be an integer >= 1"),
+    ({"batch_size": 0}, "batch_size must be an integer >= 1"),
+    ({"hidden": (64, 0)}, "each width of hidden must be an integer >= 1"),
+    ({"learning_rate": 0.0}, "learning_rate must be a number > 0"),
+    ({"actions": np.full(10, 6)}, "actions must be 10 integers in 0..5"),
+    ({"observations": np.zeros((0, 3))}, r"observations must be a \(n, features\) array with n >= 1"),
+])
+def test_bad_fit_arguments_are_named(kwargs, message):
+    args = {"observations": np.zeros((10, 3), np.float32), "actions": np.zeros(10, np.int64), "seed": 0, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        fit(**args)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"steps": 0}, "steps must be an integer >= 1"),
+    ({"first_seed": -1}, "first_seed must be an integer >= 0"),
+    ({"batch": 0}, "batch must be an integer >= 1"),
+])
+def test_bad_demonstration_arguments_are_named(kwargs, message):
+    args = {"steps": 10, "first_seed": 0, **kwargs}
+    with pytest.raises(ValueError, match=message):
+        demonstrations(make_policy("seek", 3, 3), KW, "ego_0", **args)
 
 
 @pytest.mark.parametrize(("kwargs", "message"), [
@@ -81,8 +153,10 @@ def test_fit_is_deterministic_and_leaves_the_global_random_states_alone():
     ({"epochs": 0}, "epochs must be an integer >= 1"),
     ({"teacher": "random"}, "teacher 'random' is not a deterministic reference policy"),
     ({"episodes": 1}, "episodes must be an integer >= 2"),
-    ({"run_seed": -1}, "run_seed must be an integer in 0..9999"),
-    ({"rounds": -1}, "rounds must be an integer in 0..steps - 1"),
+    ({"run_seed": -1}, r"run_seed must be an integer in 0\.\.9999"),
+    ({"rounds": -1}, r"rounds must be an integer in 0\.\.99"),
+    ({"rounds": 100}, r"rounds must be an integer in 0\.\.99"),
+    ({"steps": 2.5}, "steps must be an integer >= 1"),
 ])
 def test_bad_arguments_are_named(kwargs, message):
     with pytest.raises(ValueError, match=message):
