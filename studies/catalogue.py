@@ -57,7 +57,7 @@ CATALOGUE: dict[str, Entry] = {
                      "5 seeds, 256,000 env steps", "about 1.7 h (12,157 job-seconds measured)"),
     "compare_full": Entry("compare with QR-DQN, recurrent PPO and corr_soft too (for Ray)",
                           "5 seeds, 256,000 env steps",
-                          "about 6 h (estimate from its measured parts; use --backend ray)"),
+                          "about 7.7 h (estimate from its measured parts; use --backend ray)"),
     "compare_tuned": Entry("compare's DQN and PPO with their Optuna-tuned configs (baselines/configs), "
                            "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
                            "about 26 min (3,067 job-seconds measured)"),
@@ -67,7 +67,7 @@ CATALOGUE: dict[str, Entry] = {
                           "5 seeds, 256,000 env steps", "about 42 min (4,746 job-seconds measured)"),
     "compare_rppo": Entry("RecurrentPPO beside the reference policies at compare's settings, 3x3 to 10x10 "
                           "corr_corr", "5 seeds, 256,000 env steps",
-                          "about 1.5 h (estimate: 2,847 job-seconds measured on 3x3)"),
+                          "about 1.7 h (11,459 job-seconds measured)"),
     "compare_wrong_qrdqn": Entry("QR-DQN beside the reference policies under the wrong sensor model (wrong_corr), "
                                  "3x3 to 10x10", "5 seeds, 256,000 env steps",
                                  "about 15 min (1,649 job-seconds measured)"),
