@@ -160,10 +160,12 @@ PPO_JOBS = [
     pytest.param("compare_tuned_3x3", "ppo", id="compare_tuned_3x3-ppo"),
     pytest.param("compare_soft_3x3", "ppo", id="compare_soft_3x3-ppo"),
     pytest.param("compare_rppo_3x3", "recurrent_ppo", id="compare_rppo_3x3-recurrent_ppo", marks=pytest.mark.slow),
+    pytest.param("compare_rppo_5x5", "recurrent_ppo", id="compare_rppo_5x5-recurrent_ppo", marks=pytest.mark.slow),
 ]
-"""Committed (part, PPO learner) jobs on 3x3 that are re-run: PPO tuned (baselines/configs/
+"""Committed (part, PPO learner) jobs that are re-run: on 3x3, PPO tuned (baselines/configs/
 ppo_3x3_ego_0.json) under corr_corr on an Intel Xeon, PPO's defaults under corr_soft and
-RecurrentPPO's under corr_corr on an AMD EPYC with AVX2 (RecurrentPPO's block takes about a minute)."""
+RecurrentPPO's under corr_corr on an AMD EPYC with AVX2; RecurrentPPO's on 5x5 too (its blocks
+take one to two minutes)."""
 
 
 @pytest.fixture(scope="module")
