@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines.reference import check_int
 from baselines.reference_stats import POLICY_NAMES, env_params, make_policy
 from leak_env import core
 from leak_env.actions import REPORT
@@ -47,14 +48,6 @@ COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", 
            "train_accuracy", "clone_return", "clone_correct_rate", "clone_abort_rate", "clone_length",
            "teacher_return", "diff_mean", "diff_ci_low", "diff_ci_high")
 """Columns of one row per run seed (`clone_row`); ``diff_*``: clone - teacher, paired over the bank."""
-
-
-def _check_int(name: str, value: Any, minimum: int, maximum: int | None = None, why: str = "") -> None:
-    """A ValueError naming ``name`` unless ``value`` is an integer in ``minimum..maximum``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum or (
-            maximum is not None and value > maximum):
-        allowed = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
-        raise ValueError(f"{name} must be an integer {allowed}{why}; got {value!r}")
 
 
 def demonstrations(
@@ -80,9 +73,9 @@ def demonstrations(
         ``(observations, actions, episodes)``: float32 (steps, features) observations, the
         teacher's int64 (steps,) actions in those states, and how many episodes the steps came from.
     """
-    _check_int("steps", steps, 1)
-    _check_int("first_seed", first_seed, 0)
-    _check_int("batch", batch, 1)
+    check_int("steps", steps, 1)
+    check_int("first_seed", first_seed, 0)
+    check_int("batch", batch, 1)
     env = LeakDetectionEnv(**{**env_kwargs, "representation": "belief_state"})
     learner = LeakDetectionEnv(**{**env_kwargs, "representation": representation}).representation
     obs, actions, ids, start = [], [], [], first_seed
@@ -151,11 +144,11 @@ def fit(observations: np.ndarray, actions: np.ndarray, seed: int, epochs: int = 
     if actions.shape != observations.shape[:1] or not np.issubdtype(actions.dtype, np.integer) or (
             actions.min() < 0 or actions.max() > REPORT):
         raise ValueError(f"actions must be {observations.shape[0]} integers in 0..{REPORT}, one per observation")
-    _check_int("seed", seed, 0)
-    _check_int("epochs", epochs, 1)
-    _check_int("batch_size", batch_size, 1)
+    check_int("seed", seed, 0)
+    check_int("epochs", epochs, 1)
+    check_int("batch_size", batch_size, 1)
     for width in hidden:
-        _check_int("each width of hidden", width, 1)
+        check_int("each width of hidden", width, 1)
     if not (isinstance(learning_rate, float | int) and not isinstance(learning_rate, bool) and learning_rate > 0):
         raise ValueError(f"learning_rate must be a number > 0; got {learning_rate!r}")
     actions = actions.astype(np.int64)
@@ -239,12 +232,12 @@ def check_run(teacher: str, steps: int, run_seed: int, episodes: int, epochs: in
     if teacher not in POLICY_NAMES or teacher == "random":
         raise ValueError(f"teacher {teacher!r} is not a deterministic reference policy; choose one of "
                          f"{', '.join(n for n in POLICY_NAMES if n != 'random')}")
-    _check_int("steps", steps, 1)
-    _check_int("run_seed", run_seed, 0, 9999, f" (its demonstrations start at {DEMONSTRATION_BANK_START:,} "
+    check_int("steps", steps, 1)
+    check_int("run_seed", run_seed, 0, 9999, f" (its demonstrations start at {DEMONSTRATION_BANK_START:,} "
                f"+ {RUN_SEED_EPISODES:,} * run_seed)")
-    _check_int("episodes", episodes, 2, why=" (a paired interval needs two)")
-    _check_int("epochs", epochs, 1)
-    _check_int("rounds", rounds, 0, steps - 1, " (DAgger rounds; each needs a step)")
+    check_int("episodes", episodes, 2, why=" (a paired interval needs two)")
+    check_int("epochs", epochs, 1)
+    check_int("rounds", rounds, 0, steps - 1, " (DAgger rounds; each needs a step)")
 
 
 def write_rows(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:

@@ -101,9 +101,12 @@ class ReferencePolicy:
         return (actions[0] if single else actions), state
 
 
-def _check_int(name: str, value: int, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+def check_int(name: str, value: int, minimum: int, maximum: int | None = None, why: str = "") -> None:
+    """A ValueError naming ``name`` unless ``value`` is an integer in ``minimum..maximum`` (``why``: appended)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum or (
+            maximum is not None and value > maximum):
+        allowed = f">= {minimum}" if maximum is None else f"in {minimum}..{maximum}"
+        raise ValueError(f"{name} must be an integer {allowed}{why}; got {value!r}")
 
 
 def _check_threshold(value: float) -> None:
@@ -151,7 +154,7 @@ class WaitConfig:
     """Sense actions before the report (0: report at once)."""
 
     def __post_init__(self) -> None:
-        _check_int("senses", self.senses, 0)
+        check_int("senses", self.senses, 0)
 
 
 class WaitThenReport(ReferencePolicy):
@@ -189,7 +192,7 @@ class SeekConfig:
 
     def __post_init__(self) -> None:
         _check_threshold(self.threshold)
-        _check_int("patience", self.patience, 1)
+        check_int("patience", self.patience, 1)
 
 
 class SeekAndSense(ReferencePolicy):
@@ -233,7 +236,7 @@ class CentreConfig:
 
     def __post_init__(self) -> None:
         _check_threshold(self.threshold)
-        _check_int("budget", self.budget, 0)
+        check_int("budget", self.budget, 0)
 
 
 class CentreThenSense(ReferencePolicy):
