@@ -41,6 +41,8 @@ WALL_KEYS = ("wall_s", "train_wall_s")
 
 _WRITING: set[str] = set()
 """Temporary files this process is writing now (`remove_partial_files` removes them)."""
+_UNVOUCHED: dict[str, Path] = {}
+"""Run CSV -> its meta, while `write_run` is between the two (`remove_partial_files` removes a CSV without its meta)."""
 
 
 def _umask() -> int:
@@ -73,9 +75,15 @@ def atomic_write(path: Path, text: str) -> None:
 
 
 def remove_partial_files() -> None:
-    """Remove the temporary files of writes in progress (a stopped worker calls it before it exits)."""
+    """Remove the temporary files of writes in progress and a run CSV whose meta is not written yet.
+
+    A stopped worker calls it before it exits, so a stop leaves only finished runs.
+    """
     for tmp in list(_WRITING):
         Path(tmp).unlink(missing_ok=True)
+    for csv_path, meta_path in list(_UNVOUCHED.items()):
+        if not meta_path.exists():
+            Path(csv_path).unlink(missing_ok=True)
 
 
 def _sha256(text: str) -> str:
@@ -85,9 +93,14 @@ def _sha256(text: str) -> str:
 def write_run(runs: Path, run_id: str, rows: Sequence[dict[str, Any]], meta: dict[str, Any]) -> None:
     """A run's CSV, then its meta with the CSV's row count and sha256: the meta vouches for the CSV."""
     text = to_csv(rows)
-    atomic_write(runs / f"{run_id}.csv", text)
+    csv_path, meta_path = runs / f"{run_id}.csv", runs / f"{run_id}.meta.json"
     meta = {**meta, "run_id": run_id, "rows": len(rows), "csv_sha256": _sha256(text)}
-    atomic_write(runs / f"{run_id}.meta.json", json.dumps(meta, indent=2) + "\n")
+    _UNVOUCHED[str(csv_path)] = meta_path
+    try:
+        atomic_write(csv_path, text)
+        atomic_write(meta_path, json.dumps(meta, indent=2) + "\n")
+    finally:
+        del _UNVOUCHED[str(csv_path)]
 
 
 def run_problem(folder: Path, run_id: str) -> str | None:

@@ -160,6 +160,30 @@ def test_partial_files_of_a_killed_run_are_removed_and_results_follow_the_umask(
         assert stat.S_IMODE(path.stat().st_mode) == 0o644, path  # mkstemp wrote 0600
 
 
+def test_a_worker_stopped_between_a_runs_csv_and_its_meta_leaves_neither(tmp_path, monkeypatch):
+    """A stopped worker runs `harness.remove_partial_files` and exits; stopped after the run's CSV
+    and before its meta (the stop lands in the meta's write), it must not leave the CSV behind:
+    a stop leaves only finished runs (the interrupt tests below hit this window by chance)."""
+    write = harness.atomic_write
+
+    def stopped_before_meta(path, text):
+        if path.name.endswith(".meta.json"):
+            harness.remove_partial_files()  # what the worker's SIGTERM handler does, then it exits
+            raise KeyboardInterrupt
+        write(path, text)
+
+    runs = tmp_path / "runs"
+    monkeypatch.setattr(harness, "atomic_write", stopped_before_meta)
+    with pytest.raises(KeyboardInterrupt):
+        harness.write_run(runs, "run-1", [{"a": 1}], {})
+    assert list(runs.iterdir()) == []
+    monkeypatch.setattr(harness, "atomic_write", write)
+    harness.write_run(runs, "run-1", [{"a": 1}], {})  # not stopped: both files, the meta vouching for the CSV
+    harness.remove_partial_files()  # after a finished write nothing is removed
+    assert sorted(p.name for p in runs.iterdir()) == ["run-1.csv", "run-1.meta.json"]
+    assert harness.run_problem(tmp_path, "run-1") is None
+
+
 def test_an_unreachable_ray_address_fails_in_bounded_time(tmp_path, monkeypatch):
     """``--address 127.0.0.1:1`` retried for minutes with warnings only."""
     from studies import backends
