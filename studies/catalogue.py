@@ -71,6 +71,9 @@ CATALOGUE: dict[str, Entry] = {
     "compare_wrong_qrdqn": Entry("QR-DQN beside the reference policies under the wrong sensor model (wrong_corr), "
                                  "3x3 to 10x10", "5 seeds, 256,000 env steps",
                                  "about 15 min (1,649 job-seconds measured)"),
+    "compare_rppo_models": Entry("RecurrentPPO beside the reference policies under the soft DPN (corr_soft) and the "
+                                 "wrong sensor model (wrong_corr), 3x3 and 5x5", "5 seeds, 256,000 env steps",
+                                 "about 1.5 h (estimate from compare_rppo's runs)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

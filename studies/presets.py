@@ -144,6 +144,11 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # wrong_corr rows pair with these on the same banks).
     p["compare_wrong_qrdqn"] = compare("compare_wrong_qrdqn", ("qrdqn",), 256_000, 25_600, ("wrong_corr",),
                                        linear_q=False)
+    # The fifth: RecurrentPPO under the soft DPN and the wrong sensor model, on the grids that fit
+    # one sitting on 2 cores (about 550 s a run on 3x3 and 5x5). Adding (10, 10) to its grids later
+    # leaves these parts' configs unchanged, so the harness keeps their finished runs.
+    p["compare_rppo_models"] = compare("compare_rppo_models", ("recurrent_ppo",), 256_000, 25_600,
+                                       ("corr_soft", "wrong_corr"), linear_q=False, grids=((3, 3), (5, 5)))
     return p
 
 
@@ -183,7 +188,7 @@ PRESETS: Mapping[str, list[StudyConfig]] = _Presets(_presets())
 """Preset name -> its study parts."""
 
 COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft", "compare_rppo",
-            "compare_wrong_qrdqn")
+            "compare_wrong_qrdqn", "compare_rppo_models")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 
