@@ -74,6 +74,10 @@ def _continuous(rep: str) -> bool:
     return not rep.startswith("bins_") and rep != "belief_state"
 
 
+def _not_binned(rep: str) -> bool:  # the SB3 learners' MLPs also read the reference policies' belief_state
+    return not rep.startswith("bins_")
+
+
 @dataclass(frozen=True)
 class AgentSpec:
     """How a study treats one agent."""
@@ -235,7 +239,7 @@ AGENTS: dict[str, AgentSpec] = {
         _thesis("tabular"), accepts=lambda r: r.startswith("bins_"), default_representation="bins_2",
         batches_seeds=True, options=_thesis_options,
     ),
-    **{algo: AgentSpec(_sb3(algo), options=_sb3_options(algo)) for algo in SB3_LEARNERS},
+    **{algo: AgentSpec(_sb3(algo), accepts=_not_binned, options=_sb3_options(algo)) for algo in SB3_LEARNERS},
     **{name: _no_learning(name) for name in ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")},
 }
 """Agent name -> `AgentSpec`: the thesis learners, the SB3 learners and the reference policies."""

@@ -74,6 +74,9 @@ CATALOGUE: dict[str, Entry] = {
     "compare_rppo_models": Entry("RecurrentPPO beside the reference policies under the soft DPN (corr_soft) and the "
                                  "wrong sensor model (wrong_corr), 3x3 and 5x5", "5 seeds, 256,000 env steps",
                                  "about 1.5 h (estimate from compare_rppo's runs)"),
+    "compare_belief": Entry("compare's DQN and PPO on the reference policies' observation (belief_state), "
+                            "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
+                            "about 15 min (estimate from compare's runs)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

@@ -102,11 +102,13 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
 
     def compare(prefix: str, learners: tuple[str, ...], timesteps: int, block_steps: int,
                 scenarios: tuple[str, ...], tuned: bool = False, linear_q: bool = True,
-                grids: tuple[tuple[int, int], ...] = tuple(best_rep)) -> list[StudyConfig]:
+                grids: tuple[tuple[int, int], ...] = tuple(best_rep),
+                representation: str | None = None) -> list[StudyConfig]:
         parts = []
         for g, rep in best_rep.items():
             if g not in grids:
                 continue
+            rep = representation or rep
             deadline = {"train_max_steps": sb3_deadline(*g)}
             options = {} if tuned else {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline}
                                         for a in learners}
@@ -149,6 +151,12 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # leaves these parts' configs unchanged, so the harness keeps their finished runs.
     p["compare_rppo_models"] = compare("compare_rppo_models", ("recurrent_ppo",), 256_000, 25_600,
                                        ("corr_soft", "wrong_corr"), linear_q=False, grids=((3, 3), (5, 5)))
+    # Beyond the thesis: compare's DQN and PPO on the reference policies' observation (`belief_state`:
+    # position, belief, soft-evidence log-odds and MEMS counts of every cell), which carries the
+    # stopping evidence seek-and-sense reads and the egocentric entropy features show only in part
+    # (results/README.md, "Imitation"), on the grids of the section 3 goal.
+    p["compare_belief"] = compare("compare_belief", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",),
+                                  linear_q=False, grids=((3, 3), (5, 5)), representation="belief_state")
     return p
 
 
@@ -188,7 +196,7 @@ PRESETS: Mapping[str, list[StudyConfig]] = _Presets(_presets())
 """Preset name -> its study parts."""
 
 COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft", "compare_rppo",
-            "compare_wrong_qrdqn", "compare_rppo_models")
+            "compare_wrong_qrdqn", "compare_rppo_models", "compare_belief")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 
