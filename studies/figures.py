@@ -188,12 +188,15 @@ def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes) -> None:
             colour, ls = _LEVEL_STYLE[level["kind"]]
             ax.axhline(level[y], color=colour, ls=ls, lw=1.0)
             value = f"{level[y]:,.0f}" if y == "mean_return" else f"{level[y]:.2f}"
-            # The abort is the lowest return there is and the curves of agents that abort lie on
-            # its line: its label goes below the line, the others above theirs.
-            below = level["kind"] == "abort"
+            # The ceiling is the highest return there is, the abort the lowest, and report at once
+            # lies close below the ceiling on the larger grids: the ceiling's label goes above its
+            # line, the others below theirs, so that no two overlap; a light box keeps each
+            # readable where a curve crosses it.
+            below = level["kind"] != "ceiling"
             ax.annotate(f"{_LEVEL_TEXT[level['kind']]} {value}", (0.01, level[y]), xycoords=text,
-                        xytext=(0, -3 if below else 1), textcoords="offset points", fontsize="x-small",
-                        color=colour, va="top" if below else "bottom", ha="left")
+                        xytext=(0, -2 if below else 1), textcoords="offset points", fontsize="x-small",
+                        color=colour, va="top" if below else "bottom", ha="left", zorder=5,
+                        bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.75})
 
 
 def reference_levels(summary: pd.DataFrame, max_steps: int, latents: str = "episode") -> pd.DataFrame:

@@ -186,20 +186,28 @@ def test_recorded_episodes_rank_each_gamma_as_its_own_setting():
     assert sorted(seed for _, _, seed in found) == sorted(expected["run_seed"].tolist())
 
 
-def test_the_abort_label_sits_below_its_line_and_the_other_labels_above_theirs():
-    """Agents that abort lie on the abort line: its label must not sit on their curves."""
+@pytest.mark.parametrize(("report", "ceiling"), [(-889.0, -571.0), (-990.0, -863.0)])
+def test_level_labels_sit_beside_their_lines_and_apart(report, ceiling):
+    """Agents that abort lie on the abort line: its label must not sit on their curves; the
+    ceiling's label sits above its line, report at once's below its own, so on 10x10 (where the
+    two levels are -990 and -863 on a y axis down to -3,000) the two labels do not overlap."""
+    levels = LEVELS.assign(mean_return=LEVELS["kind"].map(
+        {"reference": -620.0 if ceiling > -620 else -930.0, "report_at_once": report, "ceiling": ceiling,
+         "abort": -3000.0}))
     fig, ax = plt.subplots()
     ax.plot([0, 10_000], [-3000, -700])
-    figures._draw_levels(LEVELS, "mean_return", ax)
+    figures._draw_levels(levels, "mean_return", ax)
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
     labels = {t.get_text().split(" ")[0]: t for t in ax.texts}
     assert set(labels) == {"abort", "report", "information"}
-    for word, value in (("abort", -3000.0), ("report", -889.0), ("information", -571.0)):
-        box = labels[word].get_window_extent(renderer)
+    boxes = {word: text.get_window_extent(renderer) for word, text in labels.items()}
+    for word, value in (("abort", -3000.0), ("report", report), ("information", ceiling)):
         line_y = ax.transData.transform((0, value))[1]
-        if word == "abort":
-            assert box.y1 <= line_y and ax.get_ylim()[0] < -3000, (box, line_y)
+        if word == "information":
+            assert boxes[word].y0 >= line_y, (word, boxes[word], line_y)
         else:
-            assert box.y0 >= line_y, (word, box, line_y)
+            assert boxes[word].y1 <= line_y, (word, boxes[word], line_y)
+    assert ax.get_ylim()[0] < -3000
+    assert not boxes["report"].overlaps(boxes["information"]), (boxes["report"], boxes["information"])
     plt.close(fig)
