@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
+import io
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -241,14 +241,14 @@ def check_run(teacher: str, steps: int, run_seed: int, episodes: int, epochs: in
 
 
 def write_rows(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    """Write the rows as CSV in one step (a temporary file renamed over ``path``): never half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=COLUMNS, lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(tmp, path)
+    """Write the rows as CSV in one step (`studies.harness.atomic_write`): never half a file."""
+    from studies.harness import atomic_write  # imported here: studies import baselines, not the reverse
+
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write(path, text.getvalue())
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:

@@ -161,8 +161,9 @@ def main(argv: Sequence[str] | None = None) -> None:
         "all_trials": [{"value": t.value, "params": t.params, "wall_s": t.user_attrs.get("wall_s")}
                        for t in study.trials],
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(record, indent=2) + "\n")
+    from studies.harness import atomic_write  # imported here: studies import baselines, not the reverse
+
+    atomic_write(args.out, json.dumps(record, indent=2) + "\n")  # a stopped tuner leaves no half file
     print(f"best {best.value:.1f}: {best.params} -> {args.out}")
 
 
