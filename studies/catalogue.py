@@ -76,7 +76,7 @@ CATALOGUE: dict[str, Entry] = {
                                  "about 1.5 h (estimate from compare_rppo's runs)"),
     "compare_belief": Entry("compare's DQN and PPO on the reference policies' observation (belief_state), "
                             "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
-                            "about 15 min (estimate from compare's runs)"),
+                            "about 23 min (2,739 job-seconds measured)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

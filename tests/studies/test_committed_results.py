@@ -161,18 +161,22 @@ PPO_JOBS = [
     pytest.param("compare_soft_3x3", "ppo", id="compare_soft_3x3-ppo"),
     pytest.param("compare_rppo_3x3", "recurrent_ppo", id="compare_rppo_3x3-recurrent_ppo", marks=pytest.mark.slow),
     pytest.param("compare_rppo_5x5", "recurrent_ppo", id="compare_rppo_5x5-recurrent_ppo", marks=pytest.mark.slow),
+    pytest.param("compare_belief_3x3", "ppo", id="compare_belief_3x3-ppo"),
+    pytest.param("compare_rppo_models_3x3", "recurrent_ppo", id="compare_rppo_models_3x3-recurrent_ppo",
+                 marks=pytest.mark.slow),
 ]
 """Committed (part, PPO learner) jobs that are re-run: on 3x3, PPO tuned (baselines/configs/
-ppo_3x3_ego_0.json) under corr_corr on an Intel Xeon, PPO's defaults under corr_soft and
-RecurrentPPO's under corr_corr on an AMD EPYC with AVX2; RecurrentPPO's on 5x5 too (its blocks
-take one to two minutes)."""
+ppo_3x3_ego_0.json) under corr_corr on an Intel Xeon, PPO's defaults under corr_soft and on
+belief_state, and RecurrentPPO's under corr_corr, corr_soft and wrong_corr on an AMD EPYC with
+AVX2; RecurrentPPO's on 5x5 too (its blocks take one to two minutes)."""
 
 
 @pytest.fixture(scope="module")
 def ppo_block_1(tmp_path_factory):
     """(part, agent) -> that PPO learner's job, run seed 0, first test block (25,600 env steps;
     the constant schedules of PPO and RecurrentPPO make the first block of a shorter run the
-    same), re-run here once: (folder, its curve lines as the committed curves.csv writes them)."""
+    same), under the part's first scenario, re-run here once: (folder, its curve lines as the
+    committed curves.csv writes them)."""
     from studies.summary import curves_table, load_all_tests
 
     done: dict[tuple[str, str], tuple[Path, list[str]]] = {}
@@ -182,7 +186,8 @@ def ppo_block_1(tmp_path_factory):
             committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
             options = {k: v for k, v in committed.agent_options.items() if k == agent}
             config = committed.replace(agents=(agent,), seeds=(0,), timesteps=committed.block_steps,
-                                       final_test_episodes=0, agent_options=options)
+                                       final_test_episodes=0, agent_options=options,
+                                       scenarios=committed.scenarios[:1])
             folder = run_study(config, tmp_path_factory.mktemp(part), backend="serial", quiet=True)
             done[part, agent] = folder, curves_table(load_all_tests(folder)).to_csv(
                 index=False, float_format="%.6g").splitlines()
@@ -190,10 +195,17 @@ def ppo_block_1(tmp_path_factory):
     return run
 
 
+def _first_scenario(part: str) -> str:
+    """The first scenario of a committed part (the one `ppo_block_1` re-runs)."""
+    return StudyConfig.from_json((RESULTS / part / "config.json").read_text()).scenarios[0]
+
+
 def _committed_block(part: str, agent: str, block: str) -> dict[str, dict[str, str]]:
-    """Run seed -> the committed curve row of ``agent`` at ``block`` (200 episodes) in ``part``."""
+    """Run seed -> the committed curve row of ``agent`` at ``block`` (200 episodes) in ``part``,
+    under its first scenario."""
+    scenario = _first_scenario(part)
     return {r["run_seed"]: r for r in read_csv(RESULTS / part / "curves.csv")
-            if r["agent"] == agent and r["block"] == block and r["bank"] == "block"}
+            if r["agent"] == agent and r["block"] == block and r["bank"] == "block" and r["scenario"] == scenario}
 
 
 def _prediction_half_width(runs) -> float:
@@ -235,15 +247,15 @@ def test_a_committed_ppo_job_regenerates_on_the_recorded_cpu(ppo_block_1, part, 
     folder, ours = ppo_block_1(part, agent)
     # the committed curves have a ``bank`` column (block / final); a run without a final bank has none
     theirs = [line.split(",") for line in (RESULTS / part / "curves.csv").read_text().splitlines()]
-    bank = theirs[0].index("bank")
+    bank, scenario = theirs[0].index("bank"), _first_scenario(part)
     mine = [",".join(f for i, f in enumerate(line) if i != bank) for line in theirs
-            if line is theirs[0] or (line[0] in (agent, f"{agent}_sampled") and line[6] == "0" and line[7] == "1"
-                                     and line[bank] == "block")]
+            if line is theirs[0] or (line[0] in (agent, f"{agent}_sampled") and line[5] == scenario and line[6] == "0"
+                                     and line[7] == "1" and line[bank] == "block")]
     assert len(ours) == len(mine) == 3
     assert ours == mine
     ours_learning = read_csv(folder / "learning.csv")
     theirs_learning = [r for r in read_csv(RESULTS / part / "learning.csv")
-                       if r["agent"] == agent and r["run_seed"] == "0" and r["block"] == "1"]
+                       if (r["agent"], r["scenario"], r["run_seed"], r["block"]) == (agent, scenario, "0", "1")]
     assert len(ours_learning) == len(theirs_learning) == 1
     # The committed file also has the columns of the part's other agents (linear Q's), empty here.
     extra = {k: v for k, v in theirs_learning[0].items() if k not in ours_learning[0] and k != "bank"}
