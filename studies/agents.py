@@ -70,12 +70,12 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
     return {k: tuple(v) if isinstance(v, list) else v for k, v in fields if k not in ("algo", "gamma")}
 
 
-def _continuous(rep: str) -> bool:
-    return not rep.startswith("bins_") and rep != "belief_state"
-
-
 def _not_binned(rep: str) -> bool:  # the SB3 learners' MLPs also read the reference policies' belief_state
     return not rep.startswith("bins_")
+
+
+def _continuous(rep: str) -> bool:
+    return _not_binned(rep) and rep != "belief_state"
 
 
 @dataclass(frozen=True)
