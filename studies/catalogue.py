@@ -72,8 +72,9 @@ CATALOGUE: dict[str, Entry] = {
                                  "3x3 to 10x10", "5 seeds, 256,000 env steps",
                                  "about 15 min (1,649 job-seconds measured)"),
     "compare_rppo_models": Entry("RecurrentPPO beside the reference policies under the soft DPN (corr_soft) and the "
-                                 "wrong sensor model (wrong_corr), 3x3 and 5x5", "5 seeds, 256,000 env steps",
-                                 "about 1.8 h (12,541 job-seconds measured, partly beside another study)"),
+                                 "wrong sensor model (wrong_corr), 3x3 to 10x10", "5 seeds, 256,000 env steps",
+                                 "about 3.4 h (3x3 and 5x5: 12,541 job-seconds measured; 10x10: about "
+                                 "11,600 more, from compare_rppo's 10x10 runs)"),
     "compare_belief": Entry("compare's DQN and PPO on the reference policies' observation (belief_state), "
                             "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
                             "about 23 min (2,739 job-seconds measured)"),

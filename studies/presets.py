@@ -146,11 +146,11 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # wrong_corr rows pair with these on the same banks).
     p["compare_wrong_qrdqn"] = compare("compare_wrong_qrdqn", ("qrdqn",), 256_000, 25_600, ("wrong_corr",),
                                        linear_q=False)
-    # The fifth: RecurrentPPO under the soft DPN and the wrong sensor model, on the grids that fit
-    # one sitting on 2 cores (about 550 s a run on 3x3 and 5x5). Adding (10, 10) to its grids later
-    # leaves these parts' configs unchanged, so the harness keeps their finished runs.
+    # The fifth: RecurrentPPO under the soft DPN and the wrong sensor model (about 550 s a run on
+    # 3x3 and 5x5, 1,000-1,300 s on 10x10). Its 10x10 part was added a sitting after the others;
+    # their configs did not change, so the harness kept their finished runs.
     p["compare_rppo_models"] = compare("compare_rppo_models", ("recurrent_ppo",), 256_000, 25_600,
-                                       ("corr_soft", "wrong_corr"), linear_q=False, grids=((3, 3), (5, 5)))
+                                       ("corr_soft", "wrong_corr"), linear_q=False)
     # Beyond the thesis: compare's DQN and PPO on the reference policies' observation (`belief_state`:
     # position, belief, soft-evidence log-odds and MEMS counts of every cell), which carries the
     # stopping evidence seek-and-sense reads and the egocentric entropy features show only in part
