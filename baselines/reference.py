@@ -20,7 +20,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from leak_env.actions import EAST, NORTH, REPORT, SENSE, SOUTH, WEST
-from leak_env.core import check_grid, distance_matrix
+from leak_env.core import check_grid, distance_matrix, nearest_argmax
 from leak_env.model import ModelParams
 
 
@@ -58,13 +58,6 @@ def step_toward(pos: np.ndarray, target: np.ndarray, cols: int) -> np.ndarray:
     vertical = np.abs(dy) >= np.abs(dx)
     act = np.where(vertical, np.where(dy < 0, NORTH, SOUTH), np.where(dx > 0, EAST, WEST))
     return np.where((dy == 0) & (dx == 0), SENSE, act).astype(np.int64)
-
-
-def nearest_argmax(belief: np.ndarray, pos: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """The cell of largest belief, ties (uniform belief at reset) broken by distance to ``pos``."""
-    top = belief.max(axis=1, keepdims=True)
-    far = np.where(belief >= top, dist[pos], np.iinfo(np.int64).max)
-    return np.argmin(far, axis=1)
 
 
 class ReferencePolicy:

@@ -59,6 +59,17 @@ def distance_matrix(rows: int, cols: int) -> np.ndarray:
     return np.abs(y[:, None] - y[None, :]) + np.abs(x[:, None] - x[None, :])
 
 
+def nearest_argmax(belief: np.ndarray, pos: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """The cell of largest belief, ties (uniform belief at reset) broken by distance to ``pos``.
+
+    ``belief`` (n, cells), ``pos`` (n,) flat helicopter cells, ``dist`` `distance_matrix`; the
+    (n,) flat cells. Among equally near tied cells the lowest index wins.
+    """
+    top = belief.max(axis=1, keepdims=True)
+    far = np.where(belief >= top, dist[pos], np.iinfo(np.int64).max)
+    return np.argmin(far, axis=1)
+
+
 
 def sensor_params(model: SensorModel) -> np.ndarray:
     """The (3, 9) per-sensor numbers of a DPN sensor model for `kernels.sensor_llr`."""

@@ -156,7 +156,8 @@ class LeakDetectionEnv(gym.Env):
     ## Observation Space
     Chosen by ``representation`` (thesis Section 6.1): ``prob``, ``entropy``, ``ego_full``,
     ``ego_<v>`` are flat float32 ``Box(0, 1)`` vectors; ``bins_<k>`` is a ``MultiDiscrete``
-    vector (y, x, then a bin index per cell). See `leak_env.representations`.
+    vector (y, x, then a bin index per cell); ``belief_state`` and a ``+argmax`` name are
+    ``Box`` vectors too (``(-inf, inf)`` and ``(-1, 1)``). See `leak_env.representations`.
 
     ## Rewards
     ``step_reward`` (-1) for a move or sense; a report gives ``correct_report_reward`` (0) if

@@ -4,7 +4,8 @@ Each representation is a small observation function: ``rep.observe(state)`` maps
 to a batch of observations. Names: ``prob``, ``entropy``, ``ego_full``, ``ego_<v>`` (v >= 0) and
 ``bins_<k>`` (k >= 2), and ``belief_state`` (not the thesis's: the model-based state reference
 policies read); beyond the thesis, a continuous name followed by ``+t`` (e.g. ``ego_0+t``)
-appends the evidence feature ``log2(1 + t) / log2(1 + max_steps)`` of the actions taken (`WithTime`).
+appends the evidence feature ``log2(1 + t) / log2(1 + max_steps)`` of the actions taken (`WithTime`),
+and ``+argmax`` (e.g. ``ego_2+argmax``) the stopping evidence at the belief's argmax cell (`WithArgmax`).
 
 The continuous ones are computed by compiled code from their tables (`tables`, evaluated by
 `leak_env.observations.features`, the same code the thesis learners inline). ``rep(belief,
@@ -19,7 +20,7 @@ import re
 import numpy as np
 from gymnasium import spaces
 
-from leak_env.core import BatchState, check_grid
+from leak_env.core import BatchState, check_grid, distance_matrix, nearest_argmax
 from leak_env.observations import (
     ObservationTables,
     features_packed,
@@ -337,9 +338,52 @@ class WithTime(_Continuous):
         return np.concatenate([self.base(belief, pos), feature[:, None].astype(np.float32)], axis=1)
 
 
-_PATTERN = re.compile(r"^(prob|entropy|ego_full|belief_state|ego_(\d+)|bins_(\d+))(\+t)?$")
+class WithArgmax(Representation):
+    """Beyond the thesis: a continuous representation followed by the stopping evidence at the argmax.
+
+    Five features after the base's: the largest leak belief; the offset ``(dy, dx)`` from the
+    helicopter to the belief's argmax cell (ties broken by distance, `leak_env.core.nearest_argmax`),
+    divided by ``rows - 1`` and ``cols - 1`` (0 on a one-cell axis); and that cell's cumulative
+    true and false MEMS readings, each as ``log2(1 + n) / log2(1 + max_steps)`` (the ``+t``
+    feature's scale; at most one MEMS reading a step). That is everything seek-and-sense reads
+    (`baselines.reference.SeekAndSense`: fly to the argmax, sense, report once the largest belief
+    or the argmax cell's MEMS readings are high enough), in a fixed place of the vector: the
+    entropy features show the belief's spread but not whether the argmax cell was sensed, and
+    ``belief_state`` has the counts at a cell that moves. NumPy (not compiled): for the SB3
+    learners, not the thesis learners. Name: the base's name and ``+argmax``, e.g. ``ego_2+argmax``.
+    """
+
+    def __init__(self, base: Representation, rows: int, cols: int, max_steps: int) -> None:
+        self.name, self.size = f"{base.name}+argmax", base.size + 5
+        self.base, self.rows, self.cols, self.max_steps = base, rows, cols, max_steps
+        self.dist = distance_matrix(rows, cols)
+        self.space = spaces.Box(-1.0, 1.0, shape=(self.size,), dtype=np.float32)
+
+    def __call__(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
+        """Needs the MEMS counts: use `observe`."""
+        raise TypeError(f"{self.name} needs the MEMS counts: call observe(state)")
+
+    def observe(self, state: BatchState) -> np.ndarray:
+        """See `Representation.observe`."""
+        batch = state.belief.shape[0]
+        here = state.pos[:, 0] * self.cols + state.pos[:, 1]
+        target = nearest_argmax(state.belief, here, self.dist)
+        rows = np.arange(batch)
+        scale = np.log2(1.0 + self.max_steps)
+        out = np.empty((batch, self.size), np.float32)
+        out[:, : self.base.size] = self.base.observe(state)
+        out[:, -5] = state.belief[rows, target]
+        out[:, -4] = (target // self.cols - state.pos[:, 0]) / max(self.rows - 1, 1)
+        out[:, -3] = (target % self.cols - state.pos[:, 1]) / max(self.cols - 1, 1)
+        out[:, -2] = np.log2(1.0 + state.counts[rows, 2, 0, target]) / scale
+        out[:, -1] = np.log2(1.0 + state.counts[rows, 2, 1, target]) / scale
+        return out
+
+
+_PATTERN = re.compile(r"^(prob|entropy|ego_full|belief_state|ego_(\d+)|bins_(\d+))(\+t|\+argmax)?$")
 REPRESENTATION_NAMES = ("prob, entropy, ego_full, ego_<v> (v >= 0), bins_<k> (k >= 2), belief_state; "
-                        "a continuous one followed by '+t' appends log2(1 + t) / log2(1 + max_steps), e.g. ego_0+t")
+                        "a continuous one followed by '+t' appends log2(1 + t) / log2(1 + max_steps), e.g. ego_0+t, "
+                        "or by '+argmax' the argmax cell's stopping evidence, e.g. ego_2+argmax")
 
 
 def make_representation(name: str, rows: int, cols: int, max_steps: int | None = None) -> Representation:
@@ -351,15 +395,17 @@ def make_representation(name: str, rows: int, cols: int, max_steps: int | None =
     match = _PATTERN.match(name) if isinstance(name, str) else None
     if match is None:
         raise ValueError(f"representation {name!r} is unknown; choose one of {REPRESENTATION_NAMES}")
-    if match.group(4):
-        base = make_representation(name[:-2], rows, cols)
+    suffix = match.group(4)
+    if suffix:
+        base = make_representation(name[: -len(suffix)], rows, cols)
         if not isinstance(base, _Continuous):
-            raise ValueError(f"representation {name!r}: '+t' follows a continuous representation "
+            raise ValueError(f"representation {name!r}: {suffix!r} follows a continuous representation "
                              f"(prob, entropy, ego_full, ego_<v>); got {base.name!r}")
         if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+            counted = "log2(1 + t)" if suffix == "+t" else "log2(1 + MEMS readings)"
             raise ValueError(f"representation {name!r} needs max_steps, an integer >= 1 (it scales "
-                             f"log2(1 + t) by log2(1 + max_steps)); got {max_steps!r}")
-        return WithTime(base, max_steps)
+                             f"{counted} by log2(1 + max_steps)); got {max_steps!r}")
+        return WithTime(base, max_steps) if suffix == "+t" else WithArgmax(base, rows, cols, max_steps)
     if name == "prob":
         return Prob(rows, cols)
     if name == "entropy":
@@ -380,7 +426,8 @@ def representation_size(name: str, rows: int, cols: int) -> int:
     """Length of the observation vector of ``name`` on a grid, without building an env.
 
     ``prob``/``entropy``: ``2N``; ``ego_full``: ``N + ((4n-3)**2 - 1)/2 + 1`` on an n x n grid;
-    ``ego_v``: ``9 + (2v+1)**2 + 8``; ``bins_k``: ``2 + N`` (position, then one bin per cell); a ``+t`` name adds 1.
+    ``ego_v``: ``9 + (2v+1)**2 + 8``; ``bins_k``: ``2 + N`` (position, then one bin per cell); a ``+t`` name adds 1,
+    a ``+argmax`` name 5.
     """
     return make_representation(name, rows, cols, max_steps=1).size  # the size does not depend on max_steps
 

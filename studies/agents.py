@@ -70,12 +70,12 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
     return {k: tuple(v) if isinstance(v, list) else v for k, v in fields if k not in ("algo", "gamma")}
 
 
-def _not_binned(rep: str) -> bool:  # the SB3 learners' MLPs also read the reference policies' belief_state
+def _not_binned(rep: str) -> bool:  # the SB3 learners' MLPs also read belief_state and the '+argmax' names
     return not rep.startswith("bins_")
 
 
-def _continuous(rep: str) -> bool:
-    return _not_binned(rep) and rep != "belief_state"
+def _continuous(rep: str) -> bool:  # the thesis learners read the compiled features (`Representation.tables`)
+    return _not_binned(rep) and rep != "belief_state" and not rep.endswith("+argmax")
 
 
 @dataclass(frozen=True)

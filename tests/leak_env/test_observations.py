@@ -142,10 +142,55 @@ def test_the_evidence_feature_passes_gymnasiums_checker():
         make_representation("entropy+t", 2, 3)
 
 
-@pytest.mark.parametrize("name", ["bins_2+t", "belief_state+t", "ego_0+t+t", "ego_0t"])
+@pytest.mark.parametrize("name", ["bins_2+t", "belief_state+t", "ego_0+t+t", "ego_0t", "bins_2+argmax",
+                                  "belief_state+argmax", "ego_0+argmax+t", "ego_0+t+argmax"])
 def test_the_evidence_feature_follows_continuous_representations_only(name):
     with pytest.raises(ValueError, match="representation"):
         make_representation(name, 3, 3, max_steps=3000)
+
+
+def _argmax_features_by_hand(info: dict, rows: int, cols: int, max_steps: int) -> list[float]:
+    """``+argmax``'s five features from the env's info, with loops over the cells."""
+    belief, (y, x) = info["leak_belief"], info["position"]
+    mems = info["reading_counts"]["mems"]
+    top = belief.max()
+    cells = [(abs(cy - y) + abs(cx - x), cy * cols + cx, cy, cx)
+             for cy in range(rows) for cx in range(cols) if belief[cy, cx] >= top]
+    _, _, ty, tx = min(cells)  # the nearest tied cell, the lowest index among equally near ones
+    scale = np.log2(1 + max_steps)
+    return [belief[ty, tx], (ty - y) / max(rows - 1, 1), (tx - x) / max(cols - 1, 1),
+            np.log2(1 + mems[0, ty, tx]) / scale, np.log2(1 + mems[1, ty, tx]) / scale]
+
+
+@pytest.mark.parametrize(("rows", "cols"), [(3, 3), (2, 5), (1, 4)])
+def test_the_argmax_features_are_the_stopping_evidence_at_the_nearest_argmax_cell(rows, cols):
+    """``+argmax`` appends the largest belief, the offset to the argmax cell and that cell's MEMS
+    true and false readings (log2(1 + n) / log2(1 + max_steps)), computed here from the info by
+    loops; the base observation is untouched. At a reset the belief is uniform, so the target is
+    the helicopter's own cell: [1/N, 0, 0, 0, 0]."""
+    env = LeakDetectionEnv(rows=rows, cols=cols, representation="ego_0+argmax", max_steps=15)
+    base = LeakDetectionEnv(rows=rows, cols=cols, representation="ego_0", max_steps=15)
+    assert env.observation_space.shape == (base.observation_space.shape[0] + 5,)
+    obs, info = env.reset(seed=5)
+    plain, _ = base.reset(seed=5)
+    np.testing.assert_array_equal(obs[-5:], np.float32([1 / (rows * cols), 0, 0, 0, 0]))
+    rng = np.random.default_rng(rows * cols)
+    offsets: set[tuple[float, float]] = set()
+    readings: set[float] = set()
+    for _ in range(300):
+        action = int(rng.integers(0, 5)) if rng.random() > 0.1 else 5
+        obs, _, terminated, _, info = env.step(action)
+        plain, *_ = base.step(action)
+        np.testing.assert_array_equal(obs[:-5], plain)
+        np.testing.assert_allclose(obs[-5:], _argmax_features_by_hand(info, rows, cols, 15), rtol=1e-6, atol=1e-7)
+        assert env.observation_space.contains(obs)
+        offsets.add((float(obs[-4]), float(obs[-3])))
+        readings.update(np.round(obs[-2:] * 4, 4))  # log2(1 + n): max_steps 15 scales by log2(16) = 4
+        if terminated:
+            env.reset()
+            base.reset()
+    assert len(offsets) > 2  # the target did move away from the helicopter
+    assert {0.0, 1.0} <= readings and max(readings) > 1.0  # 0, 1 and more readings at the target were seen
 
 
 def test_an_evidence_representation_asks_for_t():

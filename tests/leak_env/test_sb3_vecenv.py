@@ -16,7 +16,7 @@ from leak_env.sb3 import LeakDetectionVecEnv  # noqa: E402
 
 
 @pytest.mark.parametrize("info_mode", ["full", "lean"])
-@pytest.mark.parametrize("representation", ["ego_1", "bins_3", "ego_1+t"])
+@pytest.mark.parametrize("representation", ["ego_1", "bins_3", "ego_1+t", "ego_1+argmax"])
 def test_matches_dummy_vec_env(representation, info_mode):
     kw = dict(rows=3, cols=3, representation=representation, max_steps=25, info=info_mode)
     ours = LeakDetectionVecEnv(4, **kw)

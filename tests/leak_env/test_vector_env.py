@@ -27,7 +27,8 @@ def test_make_vec_is_the_native_vector_env():
 
 
 @pytest.mark.parametrize(("num_envs", "representation"),
-                         [(1, "ego_1"), (4, "ego_1"), (4, "belief_state"), (4, "bins_4"), (4, "ego_1+t")])
+                         [(1, "ego_1"), (4, "ego_1"), (4, "belief_state"), (4, "bins_4"), (4, "ego_1+t"),
+                          (4, "ego_1+argmax")])
 def test_vector_env_equals_single_envs(num_envs, representation):
     """Also checks the observations and infos of the envs that the vector env auto-resets: it
     computes those for the reset envs alone and splices them into the batch."""

@@ -124,13 +124,14 @@ def test_the_python_api_and_the_example_script(tmp_path):
 
 
 def test_each_agent_runs_on_the_representations_it_can_read():
-    """The SB3 learners' MLPs read belief_state (compare_belief) as well as the continuous
-    representations; linear Q reads only the continuous ones, the reference policies only
-    belief_state, and nobody but tabular Q a binned one."""
+    """The SB3 learners' MLPs read belief_state (compare_belief) and the '+argmax' names
+    (compare_argmax) as well as the continuous representations; linear Q reads only the
+    compiled continuous ones, the reference policies only belief_state, and nobody but tabular Q
+    a binned one."""
     config = StudyConfig(**{**TINY, "agents": ("ppo", "dqn", "linear_q", "tabular_q", "seek"),
-                            "representations": ("ego_0", "belief_state", "bins_2")})
+                            "representations": ("ego_0", "belief_state", "ego_0+argmax", "bins_2")})
     reps: dict[str, set[str]] = {}
     for run in config.runs():
         reps.setdefault(run.agent, set()).add(run.representation)
-    assert reps == {"ppo": {"ego_0", "belief_state"}, "dqn": {"ego_0", "belief_state"}, "linear_q": {"ego_0"},
-                    "tabular_q": {"bins_2"}, "seek": {"belief_state"}}
+    mlp = {"ego_0", "belief_state", "ego_0+argmax"}
+    assert reps == {"ppo": mlp, "dqn": mlp, "linear_q": {"ego_0"}, "tabular_q": {"bins_2"}, "seek": {"belief_state"}}
