@@ -78,6 +78,9 @@ CATALOGUE: dict[str, Entry] = {
     "compare_belief": Entry("compare's DQN and PPO on the reference policies' observation (belief_state), "
                             "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
                             "about 23 min (2,739 job-seconds measured)"),
+    "compare_argmax": Entry("compare's DQN and PPO on its egocentric features followed by the stopping evidence "
+                            "at the belief's argmax (ego_0+argmax, ego_2+argmax), 3x3 and 5x5 corr_corr",
+                            "5 seeds, 256,000 env steps", "about 25 min (estimated from compare_belief)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

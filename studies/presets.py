@@ -103,12 +103,12 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     def compare(prefix: str, learners: tuple[str, ...], timesteps: int, block_steps: int,
                 scenarios: tuple[str, ...], tuned: bool = False, linear_q: bool = True,
                 grids: tuple[tuple[int, int], ...] = tuple(best_rep),
-                representation: str | None = None) -> list[StudyConfig]:
+                representation: str | None = None, suffix: str = "") -> list[StudyConfig]:
         parts = []
         for g, rep in best_rep.items():
             if g not in grids:
                 continue
-            rep = representation or rep
+            rep = representation or rep + suffix
             deadline = {"train_max_steps": sb3_deadline(*g)}
             options = {} if tuned else {a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline}
                                         for a in learners}
@@ -157,6 +157,12 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # (results/README.md, "Imitation"), on the grids of the section 3 goal.
     p["compare_belief"] = compare("compare_belief", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",),
                                   linear_q=False, grids=((3, 3), (5, 5)), representation="belief_state")
+    # Beyond the thesis: the same, on compare's egocentric features followed by the stopping
+    # evidence at the belief's argmax (`ego_0+argmax`, `ego_2+argmax`: the largest belief, the
+    # offset to its cell, that cell's MEMS readings), the five numbers seek-and-sense acts on, in
+    # a fixed place of the vector (`leak_env.representations.WithArgmax`).
+    p["compare_argmax"] = compare("compare_argmax", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",),
+                                  linear_q=False, grids=((3, 3), (5, 5)), suffix="+argmax")
     return p
 
 
@@ -196,7 +202,8 @@ PRESETS: Mapping[str, list[StudyConfig]] = _Presets(_presets())
 """Preset name -> its study parts."""
 
 COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft", "compare_rppo",
-            "compare_wrong_qrdqn", "compare_rppo_models", "compare_belief")
+            "compare_wrong_qrdqn", "compare_rppo_models", "compare_belief",
+            "compare_argmax")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 
