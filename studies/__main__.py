@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from leak_env.cli_help import HelpFormatter as _HelpFormatter
     from studies.harness import BACKENDS, run_studies
-    from studies.presets import COMBINED, PRESETS, preset
+    from studies.presets import ASSEMBLED, COMBINED, PRESETS, assembled_parts, preset
 
     parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__, formatter_class=_HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -77,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     summ = sub.add_parser("summarise", formatter_class=_HelpFormatter,
                           help="rewrite summary.csv, paired.csv, aggregate.csv of study folders")
     summ.add_argument("folders", nargs="+", help="study folders; a combined preset's folder (e.g. results/compare) "
-                      "is combined from its parts beside it")
+                      "is combined from its parts beside it, an assembled ranking's (results/compare_full_parts: "
+                      "compare_full from the presets that ran it) from those presets' parts")
     anim = sub.add_parser("animate", help="GIF of one recorded test episode of a study's best learner",
                           formatter_class=_HelpFormatter)
     anim.add_argument("folder")
@@ -110,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         from studies.figures import draw_combined, draw_study
 
         folder = Path(args.folder)
-        for path in (draw_combined(folder) if folder.name in COMBINED else draw_study(folder)):
+        for path in (draw_combined(folder) if folder.name in (*COMBINED, *ASSEMBLED) else draw_study(folder)):
             print(path)
         return 0
     if args.command == "summarise":
@@ -119,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
         for folder in map(Path, args.folders):
             if folder.name in COMBINED:
                 combine([folder.parent / p.name for p in preset(folder.name)], folder)
+            elif folder.name in ASSEMBLED:
+                combine([folder.parent / name for name in assembled_parts(folder.name)], folder)
             elif (folder / "tests.csv").exists():
                 summarise(folder)
             else:

@@ -206,6 +206,20 @@ COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compar
             "compare_argmax")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
+ASSEMBLED = {"compare_full_parts": ("compare", "compare_qrdqn", "compare_soft", "compare_wrong_qrdqn", "compare_rppo",
+                                    "compare_rppo_models")}
+"""Rankings across the parts of several presets: folder name -> the presets. ``compare_full_parts``
+is `compare_full`'s ranking from the presets that ran it a part at a time on 2 cores (their
+settings together are compare_full's, a test checks), written by ``python -m studies summarise
+results/compare_full_parts`` from their committed folders, without running anything."""
+
+
+def assembled_parts(name: str) -> list[str]:
+    """The study folders (part names) whose ranking `ASSEMBLED` calls ``name``."""
+    if name not in ASSEMBLED:
+        raise ValueError(f"{name!r} is not an assembled ranking; choose one of {', '.join(ASSEMBLED)}")
+    return [part.name for p in ASSEMBLED[name] for part in preset(p)]
+
 
 def preset(name: str) -> list[StudyConfig]:
     """The parts of a preset; a ValueError names the valid presets."""

@@ -325,22 +325,46 @@ def summarise(folder: Path) -> None:
 def combine(folders: Sequence[Path], out: Path) -> None:
     """Write one ranking across the parts of a preset (e.g. the grids of ``compare``) into ``out``.
 
+    Or across the parts of several presets (`studies.presets.ASSEMBLED`): an agent that two
+    parts ran on the same setting is counted once (`_one_copy`).
+
     ``summary.csv`` stacks the parts' summaries; ``scores.csv`` holds every run's normalised
     score (for the performance profiles); ``aggregate.csv`` is `aggregate_table` over
     every setting of every part, an agent counted as one whatever representation each part
     gave it (``representation`` reads "per part" where a part ran the agent on one only).
     """
+    missing = [str(f) for f in folders if not (Path(f) / "summary.csv").exists()]
+    if missing:
+        raise ValueError(f"combine: {', '.join(missing)} hold(s) no finished study (no summary.csv); run it first")
     out.mkdir(parents=True, exist_ok=True)
     parts = []
     for folder in map(Path, folders):
         runs = per_run_of_folder(folder)
         single = runs.groupby("agent")["representation"].transform("nunique") == 1
         parts.append(runs.assign(representation=runs["representation"].where(~single, "per part")))
-    runs = pd.concat(parts, ignore_index=True)
-    summary = pd.concat([pd.read_csv(Path(f) / "summary.csv") for f in folders], ignore_index=True)
+    runs = _one_copy(pd.concat(parts, ignore_index=True), AGENT + SETTING + ["run_seed"], folders)
+    summary = _one_copy(pd.concat([pd.read_csv(Path(f) / "summary.csv") for f in folders], ignore_index=True),
+                        AGENT + SETTING, folders)
     for name, table in (("summary", summary), ("aggregate", aggregate_table(runs)),
                         (COMBINED_RUNS[:-4], runs)):
         atomic_write(out / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
+
+
+def _one_copy(table: pd.DataFrame, keys: list[str], folders: Sequence[Path]) -> pd.DataFrame:
+    """``table`` with one row per ``keys``; a ValueError where two of ``folders`` disagree on one.
+
+    Parts of different presets can hold the same agent on the same setting (a reference policy
+    beside each part's learners, on the same bank): their rows are the same, and counting them
+    once keeps every agent's weight in the ranking equal.
+    """
+    copies = table[table.duplicated(keys, keep=False)]
+    differ = copies.drop_duplicates()
+    differ = differ[differ.duplicated(keys, keep=False)]
+    if len(differ):
+        first = differ.iloc[0]
+        raise ValueError(f"combine: the parts {', '.join(map(str, folders))} hold different rows of "
+                         f"{', '.join(f'{k}={first[k]}' for k in keys)}; run them with the same code and config")
+    return table.drop_duplicates(keys, ignore_index=True)
 
 
 def per_run_of_folder(folder: Path) -> pd.DataFrame:

@@ -343,3 +343,22 @@ def test_a_committed_imitation_run_lands_in_the_committed_spread_on_any_cpu():
     assert abs(-1000 * (1 - 1 / 9) - runs.mean()) > half, (runs.mean(), half)
     assert abs(ours["clone_return"] - runs.mean()) <= half, (ours["clone_return"], runs.mean(), half)
     assert ours["teacher_return"] == float(committed[0]["teacher_return"])
+
+
+def test_the_committed_compare_full_ranking_is_what_its_committed_parts_give(tmp_path):
+    """``results/compare_full_parts`` (`studies.presets.ASSEMBLED`) is `combine` of the committed
+    parts of the presets that ran compare_full, re-run here: the same numbers (it reads CSVs only;
+    to 6 digits, as written: a bootstrap mean may differ in its last bit on another CPU), and
+    every agent on every setting once (nine settings of five runs)."""
+    import pandas as pd
+
+    from studies.presets import assembled_parts
+    from studies.summary import combine
+
+    combine([RESULTS / name for name in assembled_parts("compare_full_parts")], tmp_path / "compare_full_parts")
+    for name in ("summary.csv", "aggregate.csv", "scores.csv"):
+        ours, theirs = (pd.read_csv(folder / "compare_full_parts" / name, keep_default_na=False, na_values=[""])
+                        for folder in (tmp_path, RESULTS))
+        pd.testing.assert_frame_equal(ours, theirs, rtol=1e-5, obj=name)
+    scores = pd.read_csv(RESULTS / "compare_full_parts" / "scores.csv")
+    assert set(scores.groupby("agent").size()) == {9 * 5}

@@ -110,6 +110,43 @@ def test_parts_of_a_preset_are_ranked_together(tmp_path):
                                                                   "improvement.png"]
 
 
+def test_an_agent_two_parts_ran_on_the_same_setting_is_ranked_once(tmp_path):
+    """Parts of different presets can hold the same reference policy on the same setting (the
+    ``compare_full_parts`` ranking): `combine` counts its runs once, and refuses parts whose
+    copies of it differ."""
+    from studies.summary import combine
+
+    first = run_study(StudyConfig(**{**TINY, "name": "first"}), tmp_path, backend="serial", quiet=True,
+                      summarise=summarise)
+    second = run_study(StudyConfig(**{**TINY, "name": "second", "agents": ("seek",)}), tmp_path, backend="serial",
+                       quiet=True, summarise=summarise)
+    combine([first, second], tmp_path / "both")
+    scores = pd.read_csv(tmp_path / "both" / "scores.csv")
+    assert sorted(scores.groupby("agent").size().items()) == [("report_at_once", 3), ("seek", 3)]  # not 6 of seek
+    assert len(pd.read_csv(tmp_path / "both" / "summary.csv")) == 2
+    summary = pd.read_csv(second / "summary.csv")
+    summary.loc[0, "mean_return_mean"] += 1.0  # a copy of seek that another run of it would not give
+    summary.to_csv(second / "summary.csv", index=False)
+    with pytest.raises(ValueError, match="hold different rows of agent=seek"):
+        combine([first, second], tmp_path / "refused")
+    with pytest.raises(ValueError, match="no finished study"):
+        combine([first, tmp_path / "absent"], tmp_path / "refused")
+
+
+def test_the_assembled_compare_full_ranking_holds_every_setting_of_compare_full():
+    """``compare_full_parts`` ranks compare_full from the presets that ran it on 2 cores: together
+    they hold each of its runs (agent, setting, options, budget, seed) once, and nothing else."""
+    from studies.harness import _setting
+    from studies.presets import ASSEMBLED, preset
+
+    full = [_setting(spec) for part in preset("compare_full") for spec in part.runs()]
+    parts = {_setting(spec) for name in ASSEMBLED["compare_full_parts"] for part in preset(name)
+             for spec in part.runs()}
+    assert len(set(full)) == len(full) == 9 * (1 + 4 * 5 + 4)  # settings x (linear Q, its seeds one job; 4 SB3
+    # learners x 5 seeds; 4 reference policies)
+    assert parts == set(full)
+
+
 def test_resume_skips_finished_runs(tmp_path, monkeypatch):
     config = StudyConfig(**TINY)
     folder = run_study(config, tmp_path, backend="serial", quiet=True)
