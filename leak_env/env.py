@@ -61,6 +61,10 @@ def setup_env(owner: str, kwargs: Mapping[str, Any]) -> EnvSetup:
         dpn=resolve_scenario(args["scenario"]), nature=NATURE if args["nature"] is None else args["nature"],
         **{k: kwargs[k] for k in MODEL_ARGS if k in kwargs},
     )
+    if horizon is not None and horizon < params.max_steps:
+        raise ValueError(f"time_horizon must be None or at least max_steps ({params.max_steps}); got {horizon}: the "
+                         "'+t' and '+argmax' features, log2(1 + n) / log2(1 + time_horizon) of at most max_steps "
+                         "actions, stay within [0, 1]")
     return EnvSetup(
         int(rows), int(cols), params, core.make_tables(params, rows, cols),
         make_representation(args["representation"], rows, cols, horizon or params.max_steps), args["info"],
@@ -198,7 +202,8 @@ class LeakDetectionEnv(gym.Env):
     (default), ``corr_soft``, ``corr_hard``, ``wrong_corr``, ``wrong_soft``, ``wrong_hard`` or
     a `SensorModel`. representation: see above (default ``ego_2``). nature: Mother Nature's
     causal `SensorModel` (default: thesis Tables 1-4, the same in every scenario). info:
-    ``"full"`` or ``"lean"``, see Info. time_horizon: the ``+t`` representations' scale,
+    ``"full"`` or ``"lean"``, see Info. time_horizon: the ``+t`` and ``+argmax`` representations' scale
+    (>= max_steps),
     ``log2(1 + t) / log2(1 + time_horizon)`` (default None: ``max_steps``; `with_deadline`
     keeps the test episodes' for learning episodes cut shorter). The other keywords are the fields of
     `leak_env.model.ModelParams`, with its defaults: max_steps (1000), p (1.0) and rho (0.2)

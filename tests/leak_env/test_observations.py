@@ -221,3 +221,5 @@ def test_learning_episodes_cut_shorter_keep_the_test_episodes_scale():
     assert with_deadline({**kw, "time_horizon": 50}, 30)["time_horizon"] == 50
     with pytest.raises(ValueError, match="time_horizon must be None"):
         LeakDetectionEnv(**{**kw, "time_horizon": 0})
+    with pytest.raises(ValueError, match=r"at least max_steps \(1000\); got 50"):  # the feature would pass 1
+        LeakDetectionEnv(**{**kw, "time_horizon": 50})
