@@ -57,7 +57,7 @@ CATALOGUE: dict[str, Entry] = {
                      "5 seeds, 256,000 env steps", "about 1.7 h (12,157 job-seconds measured)"),
     "compare_full": Entry("compare with QR-DQN, recurrent PPO and corr_soft too (for Ray)",
                           "5 seeds, 256,000 env steps",
-                          "about 7.7 h (estimate from its measured parts; use --backend ray)"),
+                          "about 7.5 h (53,787 job-seconds, its parts measured; use --backend ray)"),
     "compare_tuned": Entry("compare's DQN and PPO with their Optuna-tuned configs (baselines/configs), "
                            "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
                            "about 26 min (3,067 job-seconds measured)"),
@@ -73,14 +73,13 @@ CATALOGUE: dict[str, Entry] = {
                                  "about 15 min (1,649 job-seconds measured)"),
     "compare_rppo_models": Entry("RecurrentPPO beside the reference policies under the soft DPN (corr_soft) and the "
                                  "wrong sensor model (wrong_corr), 3x3 to 10x10", "5 seeds, 256,000 env steps",
-                                 "about 3.4 h (3x3 and 5x5: 12,541 job-seconds measured; 10x10: about "
-                                 "11,600 more, from compare_rppo's 10x10 runs)"),
+                                 "about 3 h (21,254 job-seconds measured, partly beside another study)"),
     "compare_belief": Entry("compare's DQN and PPO on the reference policies' observation (belief_state), "
                             "3x3 and 5x5 corr_corr", "5 seeds, 256,000 env steps",
                             "about 23 min (2,739 job-seconds measured)"),
     "compare_argmax": Entry("compare's DQN and PPO on its egocentric features followed by the stopping evidence "
                             "at the belief's argmax (ego_0+argmax, ego_2+argmax), 3x3 and 5x5 corr_corr",
-                            "5 seeds, 256,000 env steps", "about 25 min (estimated from compare_belief)"),
+                            "5 seeds, 256,000 env steps", "about 14 min (1,599 job-seconds measured)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

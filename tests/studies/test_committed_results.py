@@ -162,13 +162,14 @@ PPO_JOBS = [
     pytest.param("compare_rppo_3x3", "recurrent_ppo", id="compare_rppo_3x3-recurrent_ppo", marks=pytest.mark.slow),
     pytest.param("compare_rppo_5x5", "recurrent_ppo", id="compare_rppo_5x5-recurrent_ppo", marks=pytest.mark.slow),
     pytest.param("compare_belief_3x3", "ppo", id="compare_belief_3x3-ppo"),
+    pytest.param("compare_argmax_3x3", "ppo", id="compare_argmax_3x3-ppo"),
     pytest.param("compare_rppo_models_3x3", "recurrent_ppo", id="compare_rppo_models_3x3-recurrent_ppo",
                  marks=pytest.mark.slow),
 ]
 """Committed (part, PPO learner) jobs that are re-run: on 3x3, PPO tuned (baselines/configs/
 ppo_3x3_ego_0.json) under corr_corr on an Intel Xeon, PPO's defaults under corr_soft and on
-belief_state, and RecurrentPPO's under corr_corr, corr_soft and wrong_corr on an AMD EPYC with
-AVX2; RecurrentPPO's on 5x5 too (its blocks take one to two minutes)."""
+belief_state and on ego_0+argmax, and RecurrentPPO's under corr_corr, corr_soft and wrong_corr on
+an AMD EPYC with AVX2; RecurrentPPO's on 5x5 too (its blocks take one to two minutes)."""
 
 
 @pytest.fixture(scope="module")
