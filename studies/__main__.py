@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             if folder.name in COMBINED:
                 combine([folder.parent / p.name for p in preset(folder.name)], folder)
             elif folder.name in ASSEMBLED:
-                combine([folder.parent / name for name in assembled_parts(folder.name)], folder)
+                combine([folder.parent / name for name in assembled_parts(folder.name)], folder, committed=True)
             elif (folder / "tests.csv").exists():
                 summarise(folder)
             else:

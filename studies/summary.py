@@ -322,7 +322,7 @@ def summarise(folder: Path) -> None:
         atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
 
 
-def combine(folders: Sequence[Path], out: Path) -> None:
+def combine(folders: Sequence[Path], out: Path, committed: bool = False) -> None:
     """Write one ranking across the parts of a preset (e.g. the grids of ``compare``) into ``out``.
 
     Or across the parts of several presets (`studies.presets.ASSEMBLED`): an agent that two
@@ -332,6 +332,9 @@ def combine(folders: Sequence[Path], out: Path) -> None:
     score (for the performance profiles); ``aggregate.csv`` is `aggregate_table` over
     every setting of every part, an agent counted as one whatever representation each part
     gave it (``representation`` reads "per part" where a part ran the agent on one only).
+    ``committed=True`` reads every part's committed ``curves.csv``, not its ``tests.csv`` where
+    that is present (`per_run_of_folder`), so a clone writes the same numbers (an assembled
+    ranking: its parts' ``tests.csv`` are not committed).
     """
     missing = [str(f) for f in folders if not (Path(f) / "summary.csv").exists()]
     if missing:
@@ -339,7 +342,7 @@ def combine(folders: Sequence[Path], out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     parts = []
     for folder in map(Path, folders):
-        runs = per_run_of_folder(folder)
+        runs = per_run_of_folder(folder, committed)
         single = runs.groupby("agent")["representation"].transform("nunique") == 1
         parts.append(runs.assign(representation=runs["representation"].where(~single, "per part")))
     runs = _one_copy(pd.concat(parts, ignore_index=True), AGENT + SETTING + ["run_seed"], folders)
@@ -367,10 +370,14 @@ def _one_copy(table: pd.DataFrame, keys: list[str], folders: Sequence[Path]) -> 
     return table.drop_duplicates(keys, ignore_index=True)
 
 
-def per_run_of_folder(folder: Path) -> pd.DataFrame:
-    """`per_run` of a study folder: from ``tests.csv``, or from ``curves.csv`` where it is not committed."""
+def per_run_of_folder(folder: Path, committed: bool = False) -> pd.DataFrame:
+    """`per_run` of a study folder: from ``tests.csv``, else from ``curves.csv``.
+
+    ``tests.csv`` is not committed; ``committed=True`` reads ``curves.csv`` (its 6 digits) even
+    where a study left one.
+    """
     folder = Path(folder)
     latents = study_latents(folder)
-    if (folder / "tests.csv").exists():
+    if not committed and (folder / "tests.csv").exists():
         return per_run(last_block(load_all_tests(folder)), latents)
     return runs_from_curves(pd.read_csv(folder / "curves.csv"), latents)

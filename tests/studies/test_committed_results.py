@@ -348,15 +348,17 @@ def test_a_committed_imitation_run_lands_in_the_committed_spread_on_any_cpu():
 
 def test_the_committed_compare_full_ranking_is_what_its_committed_parts_give(tmp_path):
     """``results/compare_full_parts`` (`studies.presets.ASSEMBLED`) is `combine` of the committed
-    parts of the presets that ran compare_full, re-run here: the same numbers (it reads CSVs only;
-    to 6 digits, as written: a bootstrap mean may differ in its last bit on another CPU), and
-    every agent on every setting once (nine settings of five runs)."""
+    parts of the presets that ran compare_full, re-run here from their committed curves.csv (a
+    part's tests.csv, where a study left one, is not committed): the same numbers (to 6 digits,
+    as written: a bootstrap mean may differ in its last bit on another CPU), and every agent on
+    every setting once (nine settings of five runs)."""
     import pandas as pd
 
     from studies.presets import assembled_parts
     from studies.summary import combine
 
-    combine([RESULTS / name for name in assembled_parts("compare_full_parts")], tmp_path / "compare_full_parts")
+    combine([RESULTS / name for name in assembled_parts("compare_full_parts")], tmp_path / "compare_full_parts",
+            committed=True)
     for name in ("summary.csv", "aggregate.csv", "scores.csv"):
         ours, theirs = (pd.read_csv(folder / "compare_full_parts" / name, keep_default_na=False, na_values=[""])
                         for folder in (tmp_path, RESULTS))
