@@ -70,7 +70,6 @@ def nearest_argmax(belief: np.ndarray, pos: np.ndarray, dist: np.ndarray) -> np.
     return np.argmin(far, axis=1)
 
 
-
 def sensor_params(model: SensorModel) -> np.ndarray:
     """The (3, 9) per-sensor numbers of a DPN sensor model for `kernels.sensor_llr`."""
     reading = model.reading_table()  # (3 sensors, 2 components) P(S=T | component)

@@ -368,15 +368,15 @@ class WithArgmax(Representation):
         batch = state.belief.shape[0]
         here = state.pos[:, 0] * self.cols + state.pos[:, 1]
         target = nearest_argmax(state.belief, here, self.dist)
-        rows = np.arange(batch)
+        envs = np.arange(batch)
         scale = np.log2(1.0 + self.max_steps)
         out = np.empty((batch, self.size), np.float32)
         out[:, : self.base.size] = self.base.observe(state)
-        out[:, -5] = state.belief[rows, target]
+        out[:, -5] = state.belief[envs, target]
         out[:, -4] = (target // self.cols - state.pos[:, 0]) / max(self.rows - 1, 1)
         out[:, -3] = (target % self.cols - state.pos[:, 1]) / max(self.cols - 1, 1)
-        out[:, -2] = np.log2(1.0 + state.counts[rows, 2, 0, target]) / scale
-        out[:, -1] = np.log2(1.0 + state.counts[rows, 2, 1, target]) / scale
+        out[:, -2] = np.log2(1.0 + state.counts[envs, 2, 0, target]) / scale
+        out[:, -1] = np.log2(1.0 + state.counts[envs, 2, 1, target]) / scale
         return out
 
 
