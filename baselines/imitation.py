@@ -28,7 +28,7 @@ import io
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -50,14 +50,31 @@ COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", 
 """Columns of one row per run seed (`clone_row`); ``diff_*``: clone - teacher, paired over the bank."""
 
 
-def demonstrations(
+class Rollouts(NamedTuple):
+    """What `rollouts` recorded: one row per env step."""
+
+    observations: np.ndarray
+    """float32 (steps, features): the learner's observation of every state reached."""
+    actions: np.ndarray
+    """int64 (steps,): the teacher's action in that state (its label)."""
+    returns: np.ndarray
+    """float64 (steps,): the undiscounted return from that state to the end of its episode, as
+    played (by the teacher, or by the ``actor`` where one plays); an episode cut at ``steps`` has
+    the return of its recorded part."""
+    episodes: int
+    """How many episodes the steps came from."""
+
+
+def rollouts(
     teacher: Predictor, env_kwargs: Mapping[str, Any], representation: str, steps: int, first_seed: int,
-    batch: int = 512, actor: Predictor | None = None,
-) -> tuple[np.ndarray, np.ndarray, int]:
+    batch: int = 512, actor: Predictor | None = None, time_horizon: int | None = None,
+    whole_episodes: bool = False,
+) -> Rollouts:
     """``steps`` env steps of the teacher on episodes ``first_seed, first_seed + 1, ...``.
 
     The episodes are played ``batch`` at a time, side by side, and the recording stops where the
-    count reaches ``steps`` (cutting the last batch's episodes there).
+    count reaches ``steps`` (cutting the last batch's episodes there), or, with
+    ``whole_episodes``, where the last batch's episodes end (then it holds ``steps`` or more).
 
     Args:
         teacher: a predictor of ``belief_state`` observations (a reference policy).
@@ -66,36 +83,60 @@ def demonstrations(
         steps: env steps to record (>= 1).
         first_seed: seed of the first episode (>= 0).
         batch: episodes played side by side (>= 1).
-        actor: a predictor of ``representation`` (e.g. a clone) that plays while the teacher only
-            labels the states it reaches (DAgger's rounds); None: the teacher plays.
-
-    Returns:
-        ``(observations, actions, episodes)``: float32 (steps, features) observations, the
-        teacher's int64 (steps,) actions in those states, and how many episodes the steps came from.
+        actor: a predictor of the recorded observation (e.g. a clone) that plays while the
+            teacher only labels the states it reaches (DAgger's rounds); None: the teacher plays.
+        time_horizon: append the SB3 learners' time feature ``max(0, 1 - t / time_horizon)``
+            (`baselines.sb3_agents.time_feature`) to the recorded observation; None: none.
+        whole_episodes: play the last batch's episodes to their end (their returns are whole).
     """
     check_int("steps", steps, 1)
     check_int("first_seed", first_seed, 0)
     check_int("batch", batch, 1)
+    if time_horizon is not None:
+        check_int("time_horizon", time_horizon, 1)
     env = LeakDetectionEnv(**{**env_kwargs, "representation": "belief_state"})
     learner = LeakDetectionEnv(**{**env_kwargs, "representation": representation}).representation
-    obs, actions, ids, start = [], [], [], first_seed
+    obs, actions, ids, rewards, start = [], [], [], [], first_seed
     taken = 0
     while taken < steps:
         state = bank_state(env.tables, range(start, start + batch), 1)
         running = np.ones(batch, np.bool_)
-        while running.any() and taken < steps:
+        while running.any() and (taken < steps or whole_episodes):
             label = np.asarray(teacher.predict(env.representation.observe(state))[0], np.int64)
             seen = learner.observe(state).astype(np.float32)
+            if time_horizon is not None:
+                feature = np.maximum(0.0, 1.0 - state.t / time_horizon).astype(np.float32)
+                seen = np.concatenate([seen, feature[:, None]], axis=1)
             obs.append(seen[running])
             actions.append(label[running])
             ids.append(start + np.flatnonzero(running))
             taken += int(running.sum())
             act = label if actor is None else np.asarray(actor.predict(seen)[0], np.int64)
-            core.step(env.tables, state, np.where(running, act, REPORT))
+            rewards.append(core.step(env.tables, state, np.where(running, act, REPORT))[running])
             running &= state.outcome == 0
         start += batch
-    episodes = np.unique(np.concatenate(ids)[:steps]).size
-    return np.concatenate(obs)[:steps], np.concatenate(actions)[:steps], int(episodes)
+    keep = taken if whole_episodes else steps
+    episode = np.concatenate(ids)[:keep]
+    reward = np.concatenate(rewards)[:keep]
+    # Return to go: the rows of an episode lie in step order, so a stable sort by episode groups
+    # them in order; a reversed cumulative sum within each group is the return from each step.
+    order = np.argsort(episode, kind="stable")
+    grouped, total = episode[order], np.cumsum(reward[order][::-1])[::-1]
+    last = np.r_[np.flatnonzero(grouped[1:] != grouped[:-1]) + 1, grouped.size]  # one past each group's end
+    after = np.r_[total[last[:-1]], 0.0]  # the sum of every later group
+    returns = np.empty(keep)
+    returns[order] = total - np.repeat(after, np.diff(np.r_[0, last]))
+    return Rollouts(np.concatenate(obs)[:keep], np.concatenate(actions)[:keep], returns,
+                    int(np.unique(episode).size))
+
+
+def demonstrations(
+    teacher: Predictor, env_kwargs: Mapping[str, Any], representation: str, steps: int, first_seed: int,
+    batch: int = 512, actor: Predictor | None = None,
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """`rollouts`'s ``(observations, actions, episodes)``, cut at ``steps``: the pairs behaviour cloning fits."""
+    recorded = rollouts(teacher, env_kwargs, representation, steps, first_seed, batch, actor)
+    return recorded.observations, recorded.actions, recorded.episodes
 
 
 class ClonedPolicy:
@@ -178,6 +219,90 @@ def fit(observations: np.ndarray, actions: np.ndarray, seed: int, epochs: int = 
     with torch.no_grad():
         accuracy = float((net(x).argmax(1) == y).double().mean())
     return ClonedPolicy(net), accuracy
+
+
+class _Greedy:
+    """An SB3 model's greedy actions (its ``predict`` samples unless told otherwise)."""
+
+    def __init__(self, model: Any) -> None:
+        self.model = model
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """The model's greedy actions for a (n, features) batch; ``state`` is passed through."""
+        return self.model.predict(observation, deterministic=True)[0], state
+
+
+def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: int, run_seed: int,
+               rounds: int = 3, epochs: int = 10, time_horizon: int | None = None,
+               reward_scale: float = 1.0) -> dict[str, Any]:
+    """Initialise an SB3 actor-critic (PPO) from a teacher's play, before it learns from the reward.
+
+    Like `clone_row`'s DAgger, on the env the model learns on: ``steps`` env steps are split
+    evenly over ``1 + rounds`` collections (`rollouts`, whole episodes): the teacher plays, then
+    the model's greedy policy plays while the teacher labels. After each collection the model's
+    policy is fitted to the teacher's actions on all the pairs so far (cross-entropy) and its
+    value net to the return from each state as played, times ``reward_scale`` (squared error),
+    so that PPO's first advantages measure the cloned policy, not a random critic. Adam (step
+    1e-3, minibatches of 256, ``epochs`` passes), its minibatch order drawn from a generator
+    seeded from ``run_seed``: the same arguments give the same model on the same machine type.
+    The episodes are the demonstration seeds of ``run_seed`` (`DEMONSTRATION_BANK_START`).
+
+    Args:
+        model: an SB3 PPO model (its ``policy.evaluate_actions`` gives values and log-probabilities).
+        teacher: a deterministic reference policy (`POLICY_NAMES` but random).
+        env_kwargs: the learning episodes' `LeakDetectionEnv` arguments, the representation included.
+        steps: env steps to play (>= 1); whole episodes, 64 side by side, so a few more are played.
+        run_seed: the run seed (0..9999).
+        rounds: DAgger rounds after the teacher's own play (>= 0).
+        epochs: passes over the pairs after each collection (>= 1).
+        time_horizon: the learner's time feature's horizon (`rollouts`); None: no feature.
+        reward_scale: the learner's reward scale (its value net's units).
+
+    Returns:
+        ``warm_start_steps`` (env steps played), ``warm_start_episodes`` and
+        ``warm_start_accuracy`` (the last fit's share of the teacher's actions it picks, greedy).
+    """
+    import torch
+
+    from baselines.sb3_agents import single_thread
+
+    check_run(teacher, steps, run_seed, 2, epochs, rounds)
+    single_thread()
+    kwargs = {k: v for k, v in env_kwargs.items() if k != "representation"}
+    policy = make_policy(teacher, kwargs["rows"], kwargs["cols"],
+                         env_params({**kwargs, "representation": "belief_state"}))
+    first = DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * run_seed
+    optimiser = torch.optim.Adam(model.policy.parameters(), lr=1e-3)
+    generator = torch.Generator().manual_seed(int(run_seed))
+    parts: list[Rollouts] = []
+    played = episodes = 0
+    for part in np.diff(np.linspace(0, steps, rounds + 2).round().astype(int)):
+        actor = _Greedy(model) if parts else None
+        parts.append(rollouts(policy, kwargs, env_kwargs["representation"], max(int(part), 1), first + episodes,
+                              batch=64, actor=actor, time_horizon=time_horizon, whole_episodes=True))
+        played += len(parts[-1].actions)
+        episodes += parts[-1].episodes
+        if episodes > RUN_SEED_EPISODES:
+            raise ValueError(f"steps: {steps:,} steps took more than the {RUN_SEED_EPISODES:,} demonstration "
+                             "episodes of a run seed (its episodes would be another run seed's); use fewer")
+        x = torch.from_numpy(np.concatenate([r.observations for r in parts]))
+        y = torch.from_numpy(np.concatenate([r.actions for r in parts]))
+        g = torch.from_numpy(np.concatenate([r.returns for r in parts]) * reward_scale).float()
+        model.policy.set_training_mode(True)
+        for _ in range(epochs):
+            order = torch.randperm(len(x), generator=generator)
+            for lo in range(0, len(x), 256):
+                rows = order[lo : lo + 256]
+                values, log_prob, _ = model.policy.evaluate_actions(x[rows], y[rows])
+                loss = -log_prob.mean() + torch.nn.functional.mse_loss(values.flatten(), g[rows])
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+        model.policy.set_training_mode(False)
+    with torch.no_grad():
+        accuracy = float((_Greedy(model).predict(x.numpy())[0] == y.numpy()).mean())
+    return {"warm_start_steps": played, "warm_start_episodes": episodes, "warm_start_accuracy": round(accuracy, 4)}
 
 
 def clone_row(

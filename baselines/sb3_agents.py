@@ -403,7 +403,11 @@ def train_and_evaluate(
         Every row has ``agent``, ``representation``, ``rows``, ``cols``, ``scenario``,
         ``gamma``, ``train_max_steps``, ``time_feature``, ``run_seed``, ``block`` (1-based;
         0 at start), ``learning_episodes``, ``learning_steps``, ``train_wall_s`` (learning
-        time so far, tests excluded) and ``wall_s`` (since the start, tests included).
+        time so far, tests excluded) and ``wall_s`` (since the start, tests included). A
+        warm-started PPO (``config.warm_start_steps``) is fitted to its teacher's play before
+        it learns (`baselines.imitation.warm_start`, inside ``train_wall_s``) and its rows add
+        ``warm_start_steps`` (env steps played; not in ``learning_steps``),
+        ``warm_start_episodes`` and ``warm_start_accuracy``.
         SB3's ``learn`` is one blocking call (stopping it from a callback would drop a
         transition or a rollout), so the rows come when training ends.
     """
@@ -454,6 +458,15 @@ def train_and_evaluate(
                 rows.append({"kind": "test", **info, "deterministic": deterministic, **row})
         totals["test_wall"] += time.perf_counter() - tick
 
+    if getattr(config, "warm_start_steps", 0):
+        from baselines.imitation import warm_start
+
+        warm = warm_start(
+            model, config.warm_start_teacher, {**with_deadline(env_kwargs, config.train_max_steps),
+                                               "representation": env.representation.name},
+            config.warm_start_steps, seed, config.warm_start_rounds, config.warm_start_epochs,
+            config.train_max_steps if config.time_feature else None, config.reward_scale)
+        common.update(warm)
     if eval_at_start:
         test(None)
     blocks = _Blocks(eval_every_episodes, test, block_steps, total_timesteps)

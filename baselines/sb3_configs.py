@@ -235,6 +235,40 @@ class PPOConfig(_Config):
     """``max_steps`` of learning episodes (see `DQNConfig.train_max_steps`)."""
     time_feature: bool = True
     """Append the time feature (see `DQNConfig.time_feature`)."""
+    warm_start_teacher: str = ""
+    """A deterministic reference policy (e.g. ``"seek"``) whose play initialises the policy and
+    value nets before PPO learns from the reward (behaviour cloning with DAgger rounds,
+    `baselines.imitation.warm_start`); ``""``: none, PPO starts from random weights."""
+    warm_start_steps: int = 0
+    """Env steps of the warm start's play (whole episodes: a few more are played); they are
+    not learning steps and do not count in the learning budget (rows record them apart)."""
+    warm_start_rounds: int = 3
+    """DAgger rounds of the warm start after the teacher's own play."""
+    warm_start_epochs: int = 10
+    """Passes over the warm start's pairs after each of its collections."""
+
+    _own_fields: ClassVar[tuple[str, ...]] = (
+        *ENV_FIELDS, "warm_start_teacher", "warm_start_steps", "warm_start_rounds", "warm_start_epochs")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for name, low in (("warm_start_steps", 0), ("warm_start_rounds", 0), ("warm_start_epochs", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name} must be an integer >= {low}; got {value!r}")
+        if not isinstance(self.warm_start_teacher, str):
+            raise ValueError(f"warm_start_teacher must be a reference policy's name or ''; got "
+                             f"{self.warm_start_teacher!r}")
+        if bool(self.warm_start_teacher) != bool(self.warm_start_steps):
+            raise ValueError("warm_start_teacher and warm_start_steps go together: give both (a teacher and "
+                             f"steps >= 1) or neither; got {self.warm_start_teacher!r} and {self.warm_start_steps}")
+        if self.warm_start_teacher:
+            from baselines.reference_stats import POLICY_NAMES
+
+            teachers = [n for n in POLICY_NAMES if n != "random"]
+            if self.warm_start_teacher not in teachers:
+                raise ValueError(f"warm_start_teacher {self.warm_start_teacher!r} is not a deterministic reference "
+                                 f"policy; choose one of {', '.join(teachers)}")
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,15 @@ def model_file(models: Path, agent: str, seed: int) -> Path:
 
 
 SB3_LEARNERS = ("dqn", "qrdqn", "ppo", "recurrent_ppo")
+"""The SB3 algorithms (`baselines.sb3_configs.CONFIGS`), each an agent of its own name."""
+WARM_STARTED = {"ppo_bc": ("ppo", {"warm_start_teacher": "seek", "warm_start_steps": 64_000})}
+"""SB3 agents that start from a teacher's play: agent -> (algorithm, its options under ``agent_options``).
+``ppo_bc`` is PPO whose policy and value nets are first fitted to seek-and-sense's play on the
+learner's own observation (behaviour cloning with DAgger rounds, `baselines.imitation.warm_start`),
+then learns from the reward like ``ppo``; its 64,000 env steps of demonstrations are not learning
+steps (its rows record them in ``warm_start_steps``)."""
+SB3_ALGOS = {**{algo: algo for algo in SB3_LEARNERS}, **{a: algo for a, (algo, _) in WARM_STARTED.items()}}
+"""SB3 agent -> its algorithm."""
 TUNED_CONFIGS = Path(__file__).resolve().parent.parent / "baselines" / "configs"
 """Where `StudyConfig.tuned_configs` reads the SB3 learners' tuned configs (`tuned_file`)."""
 
@@ -47,7 +56,7 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
     Every field of the tuned config but ``algo`` and ``gamma`` (the study sets the discount); a
     missing file is a ValueError naming it and the command that writes it.
     """
-    path = tuned_file(agent, rows, cols, representation)
+    path = tuned_file(SB3_ALGOS[agent], rows, cols, representation)
     if not path.is_file():
         raise ValueError(
             f"tuned_configs: {path} does not exist; write it with python -m baselines.tune --algo {agent} "
@@ -59,15 +68,16 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
 
     record = json.loads(path.read_text())  # the tuner's record (`baselines.sb3_configs.load_config`'s format)
     config = config_from_dict(record.get("config", record))
-    if config.algo != agent:
-        raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {agent!r}")
+    if config.algo != SB3_ALGOS[agent]:
+        raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {SB3_ALGOS[agent]!r}")
     tuned_on = record.get("env_kwargs", {})  # where the tuned file says what it was tuned on
     wanted = {"rows": rows, "cols": cols, "representation": representation}
     wrong = {k: tuned_on[k] for k in wanted if k in tuned_on and tuned_on[k] != wanted[k]}
     if wrong:
         raise ValueError(f"tuned_configs: {path} was tuned on {wrong}, not {({k: wanted[k] for k in wrong})}")
+    given = record.get("config", record)  # fields added to the config class later keep their defaults
     fields = config.to_dict().items()
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields if k not in ("algo", "gamma")}
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in fields if k in given and k not in ("algo", "gamma")}
 
 
 def _not_binned(rep: str) -> bool:  # the SB3 learners' MLPs also read belief_state and the '+argmax' names
@@ -97,6 +107,8 @@ class AgentSpec:
     options: Callable[[], tuple[type | None, tuple[str, ...]]] = lambda: (None, ())
     """The agent's config class (None: it takes no options) and the fields the study sets itself;
     ``agent_options`` may override the class's other fields (`check_options`)."""
+    defaults: tuple[tuple[str, Any], ...] = ()
+    """Options the agent takes unless ``agent_options`` gives others (a study's jobs record them)."""
 
     def check_options(self, agent: str, options: Any) -> None:
         """Raise a ValueError naming an unknown or invalid key of ``agent_options[agent]``."""
@@ -108,9 +120,9 @@ class AgentSpec:
         if unknown:
             raise ValueError(f"agent_options[{agent!r}] has unknown key(s) {unknown}; "
                              f"{agent} takes {', '.join(allowed) or 'no options'}")
-        if options:
+        if options or self.defaults:
             try:
-                config_cls(**options)
+                config_cls(**{**dict(self.defaults), **options})
             except (TypeError, ValueError) as err:
                 raise ValueError(f"agent_options[{agent!r}]: {err}") from None
 
@@ -195,9 +207,11 @@ def _sb3(algo: str) -> Runner:
                 Path(models).mkdir(parents=True, exist_ok=True)
                 save = model_file(models, spec.agent, seed)
                 logs = Path(models) / f"seed{seed}_logs"
+            # A warm-started learner is also tested before it learns (block 0: the clone's own play).
             yield from train_and_evaluate(
                 config, spec.env_kwargs, spec.test_seeds, seed, spec.timesteps, trace_seed=trace,
-                final_seeds=spec.final_seeds, save_path=save, log_dir=logs, **blocks,
+                final_seeds=spec.final_seeds, save_path=save, log_dir=logs,
+                eval_at_start=bool(getattr(config, "warm_start_steps", 0)), **blocks,
             )
 
     return run
@@ -240,6 +254,8 @@ AGENTS: dict[str, AgentSpec] = {
         batches_seeds=True, options=_thesis_options,
     ),
     **{algo: AgentSpec(_sb3(algo), accepts=_not_binned, options=_sb3_options(algo)) for algo in SB3_LEARNERS},
+    **{agent: AgentSpec(_sb3(algo), accepts=_not_binned, options=_sb3_options(algo), defaults=tuple(options.items()))
+       for agent, (algo, options) in WARM_STARTED.items()},
     **{name: _no_learning(name) for name in ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")},
 }
 """Agent name -> `AgentSpec`: the thesis learners, the SB3 learners and the reference policies."""

@@ -80,6 +80,9 @@ CATALOGUE: dict[str, Entry] = {
     "compare_argmax": Entry("compare's DQN and PPO on its egocentric features followed by the stopping evidence "
                             "at the belief's argmax (ego_0+argmax, ego_2+argmax), 3x3 and 5x5 corr_corr",
                             "5 seeds, 256,000 env steps", "about 14 min (1,599 job-seconds measured)"),
+    "compare_bc": Entry("PPO started from a clone of seek-and-sense (ppo_bc: 64,000 env steps of demonstrations) "
+                        "beside PPO, on compare_argmax's observations, 3x3 and 5x5 corr_corr",
+                        "5 seeds, 256,000 env steps", "about 25 min (estimated)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 
@@ -87,7 +90,9 @@ CATALOGUE: dict[str, Entry] = {
 def budget_line(parts: Sequence) -> str:
     """``"<seeds> seeds, <budget>"`` of a preset's `studies.config.StudyConfig` parts."""
     seeds = sorted({len(p.seeds) for p in parts})
-    thesis, sb3 = ("linear_q", "tabular_q"), ("dqn", "ppo", "qrdqn", "recurrent_ppo")
+    from studies.agents import SB3_ALGOS
+
+    thesis, sb3 = ("linear_q", "tabular_q"), tuple(SB3_ALGOS)
     episodes = sorted({p.learning_episodes for p in parts
                        if p.budget == "episodes" and any(a in p.agents for a in thesis)})
     steps = sorted({p.timesteps for p in parts if p.budget == "steps" or any(a in p.agents for a in sb3)})

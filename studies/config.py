@@ -17,7 +17,7 @@ from typing import Any
 
 from leak_env import SCENARIOS, make_representation
 from leak_env.model import LATENT_READINGS
-from studies.agents import AGENTS, SB3_LEARNERS, tuned_options
+from studies.agents import AGENTS, SB3_ALGOS, tuned_options
 
 BUDGETS = ("episodes", "steps")
 """What a study's learning budget counts (`StudyConfig.budget`)."""
@@ -190,8 +190,8 @@ class StudyConfig:
                     for rep in reps:
                         for gamma in gammas:
                             groups = [self.seeds] if spec.batches_seeds else [(s,) for s in self.seeds]
-                            options = self.agent_options.get(agent, {})
-                            if self.tuned_configs and agent in SB3_LEARNERS:
+                            options = {**dict(spec.defaults), **self.agent_options.get(agent, {})}
+                            if self.tuned_configs and agent in SB3_ALGOS:
                                 options = {**tuned_options(agent, rows, cols, rep), **options}
                             for seeds in groups:
                                 out.append(RunSpec(

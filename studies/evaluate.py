@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from studies.agents import model_file
+from studies.agents import SB3_ALGOS, model_file
 from studies.config import RunSpec, StudyConfig
 
 THESIS_LEARNERS = ("linear_q", "tabular_q")
@@ -78,7 +78,7 @@ def load_predictor(folder: Path, spec: RunSpec, seed: int) -> Any:
     from baselines.sb3_agents import load_model, test_predictor
     from baselines.sb3_configs import CONFIGS
 
-    config = CONFIGS[spec.agent](gamma=spec.gamma, **dict(spec.options))
+    config = CONFIGS[SB3_ALGOS[spec.agent]](gamma=spec.gamma, **dict(spec.options))
     return test_predictor(load_model(config, path), config, spec.env_kwargs)
 
 

@@ -163,6 +163,13 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # a fixed place of the vector (`leak_env.representations.WithArgmax`).
     p["compare_argmax"] = compare("compare_argmax", ("dqn", "ppo"), 256_000, 25_600, ("corr_corr",),
                                   linear_q=False, grids=((3, 3), (5, 5)), suffix="+argmax")
+    # Beyond the thesis: PPO started from a clone of seek-and-sense on that observation (``ppo_bc``:
+    # 64,000 env steps of seek's play and DAgger rounds fit its policy and value nets, then the same
+    # 256,000 env steps of PPO as ``ppo``, `studies.agents.WARM_STARTED`), beside ``ppo`` itself on
+    # the same banks: what reinforcement learning keeps of, or adds to, a policy that starts where
+    # the best reference is.
+    p["compare_bc"] = compare("compare_bc", ("ppo", "ppo_bc"), 256_000, 25_600, ("corr_corr",),
+                              linear_q=False, grids=((3, 3), (5, 5)), suffix="+argmax")
     return p
 
 
@@ -203,7 +210,7 @@ PRESETS: Mapping[str, list[StudyConfig]] = _Presets(_presets())
 
 COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft", "compare_rppo",
             "compare_wrong_qrdqn", "compare_rppo_models", "compare_belief",
-            "compare_argmax")
+            "compare_argmax", "compare_bc")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 ASSEMBLED = {"compare_full_parts": ("compare", "compare_qrdqn", "compare_soft", "compare_wrong_qrdqn", "compare_rppo",

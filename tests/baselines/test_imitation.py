@@ -172,3 +172,106 @@ def test_the_command_writes_its_rows_and_refuses_bad_input(tmp_path, capsys):
     assert "mean over 2 seeds: clone - report_at_once 0.0" in capsys.readouterr().out
     assert main(["--teacher", "wat", "--seeds", "0"]) == 2
     assert "teacher 'wat' is not a deterministic reference policy" in capsys.readouterr().err
+
+
+def test_rollouts_record_whole_episodes_with_the_time_feature_and_the_return_from_each_step():
+    """Independent path: seek in single envs cut at 12 steps (some episodes abort there), one
+    observed as ``belief_state``, one as ``ego_0``. With ``whole_episodes`` the batched recorder
+    plays every episode of its last batch to the end (here: one step asked, one batch of 4
+    episodes recorded), appends ``max(0, 1 - t / 8)`` for the t-th action of an episode (0 from
+    t = 8 on), and gives each step the sum of its episode's rewards from that step on."""
+    from baselines.imitation import rollouts
+
+    kw = {**KW, "max_steps": 12}
+    seek = make_policy("seek", 3, 3)
+    episodes = []
+    for seed in range(DEMONSTRATION_BANK_START, DEMONSTRATION_BANK_START + 4):
+        teacher_env = LeakDetectionEnv(**kw, representation="belief_state")
+        learner_env = LeakDetectionEnv(**kw, representation="ego_0")
+        (view, _), (seen, _) = teacher_env.reset(seed=seed), learner_env.reset(seed=seed)
+        steps, done = [], False
+        while not done:
+            label = int(seek.predict(view)[0])
+            feature = np.float32(max(0.0, 1.0 - len(steps) / 8))
+            steps.append([np.append(seen.astype(np.float32), feature).tobytes(), label])
+            view, reward, done, truncated, _ = teacher_env.step(label)
+            seen = learner_env.step(label)[0]
+            steps[-1].append(reward)
+            assert not truncated  # an abort terminates (SPEC.md section 2)
+        episodes.append([(obs, label, sum(r for *_, r in steps[k:])) for k, (obs, label, _) in enumerate(steps)])
+    assert any(len(e) == 12 for e in episodes) and any(len(e) < 12 for e in episodes)
+    recorded = rollouts(seek, kw, "ego_0", 1, DEMONSTRATION_BANK_START, batch=4, time_horizon=8, whole_episodes=True)
+    got = list(zip(map(bytes, recorded.observations), recorded.actions.tolist(), recorded.returns.tolist(),
+                   strict=True))
+    assert got == [pair for _, pair in _batched_order(episodes, 4)]
+    assert recorded.episodes == 4
+
+
+def _tiny_ppo(n_envs=4, **warm):
+    from baselines.sb3_agents import make_learning_env, make_model
+    from baselines.sb3_configs import PPOConfig
+
+    config = PPOConfig(n_envs=n_envs, n_steps=16, batch_size=32, n_epochs=1, train_max_steps=20, **warm)
+    env_kwargs = {**KW, "representation": "ego_0+argmax"}
+    return config, env_kwargs, make_model(config, make_learning_env(config, env_kwargs), seed=0)
+
+
+def test_a_warm_start_copies_seek_into_ppo_and_values_its_play():
+    """After 6,000 env steps of seek's own play (no DAgger round: every value target is seek's
+    return), PPO's greedy policy picks seek's action in most states seek reaches on other
+    episodes (a random net: about 1 in 6) and its value net gives their start states a value near
+    seek's mean scaled return on 20-step episodes (their returns times 1/1000; a random critic
+    outputs about 0)."""
+    import torch
+
+    from baselines.imitation import rollouts, warm_start
+
+    config, env_kwargs, model = _tiny_ppo()
+    learning = {**env_kwargs, "max_steps": 20}
+    warm = warm_start(model, "seek", learning, 6_000, run_seed=0, rounds=0, epochs=5, time_horizon=20,
+                      reward_scale=1e-3)
+    assert warm["warm_start_steps"] >= 6_000 and warm["warm_start_accuracy"] > 0.8
+    seek = make_policy("seek", 3, 3)
+    fresh = rollouts(seek, {**KW, "max_steps": 20}, "ego_0+argmax", 2_000, 5_000_000, time_horizon=20,
+                     whole_episodes=True)
+    agree = (model.predict(fresh.observations, deterministic=True)[0] == fresh.actions).mean()
+    assert agree > 0.8
+    starts = fresh.observations[:512]  # the first recorded step of each episode of the first batch (512)
+    with torch.no_grad():
+        values = model.policy.predict_values(torch.from_numpy(starts)).numpy().ravel()
+    expected = fresh.returns[:512].mean() * 1e-3
+    assert abs(values.mean() - expected) < 0.15 * abs(expected)
+
+
+def test_a_warm_start_is_deterministic():
+    """Two warm starts of the same fresh model give the same weights (the model's own seeding,
+    the run seed's demonstrations and a minibatch order from the run seed)."""
+    import torch
+
+    from baselines.imitation import warm_start
+
+    nets = []
+    for _ in range(2):
+        _, env_kwargs, model = _tiny_ppo()
+        warm_start(model, "seek", {**env_kwargs, "max_steps": 20}, 1_000, run_seed=1, rounds=1, epochs=1,
+                   time_horizon=20, reward_scale=1e-3)
+        nets.append(model.policy.state_dict())
+    for a, b in zip(nets[0].values(), nets[1].values(), strict=True):
+        assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize(("warm", "message"), [
+    ({"warm_start_teacher": "seek"}, "warm_start_teacher and warm_start_steps go together"),
+    ({"warm_start_steps": 100}, "warm_start_teacher and warm_start_steps go together"),
+    ({"warm_start_teacher": "random", "warm_start_steps": 100}, "warm_start_teacher 'random' is not a deterministic"),
+    ({"warm_start_teacher": "seek", "warm_start_steps": -1}, "warm_start_steps must be an integer >= 0"),
+    ({"warm_start_teacher": "seek", "warm_start_steps": 10, "warm_start_epochs": 0},
+     "warm_start_epochs must be an integer >= 1"),
+    ({"warm_start_teacher": "seek", "warm_start_steps": 10, "warm_start_rounds": 1.5},
+     "warm_start_rounds must be an integer >= 0"),
+])
+def test_bad_warm_start_options_are_named(warm, message):
+    from baselines.sb3_configs import PPOConfig
+
+    with pytest.raises(ValueError, match=message):
+        PPOConfig(**warm)

@@ -137,3 +137,36 @@ def test_bad_final_bank_and_keep_models_values_name_the_field():
 
     with pytest.raises(ValueError, match="final_test_episodes"):
         Protocol(final_test_episodes=-3)
+
+
+def test_ppo_bc_starts_from_seeks_play_is_tested_before_it_learns_and_its_model_reloads(tmp_path):
+    """``ppo_bc``: its jobs record the warm start's options (seek, and the study's steps), every row
+    the demonstration steps played (not learning steps), block 0 tests the clone before PPO learns,
+    and the kept model replays its final rows."""
+    from studies.evaluate import evaluate_kept, kept_run
+
+    config = StudyConfig(name="bc", agents=("ppo_bc",), seeds=(3,), budget="steps", timesteps=64, block_steps=64,
+                         agent_options={"ppo_bc": {**PPO, "warm_start_steps": 300, "warm_start_rounds": 1}},
+                         keep_models=True, **ENV)
+    (spec,) = config.runs()
+    assert dict(spec.options)["warm_start_teacher"] == "seek" and dict(spec.options)["warm_start_steps"] == 300
+    folder = run_study(config, tmp_path, backend="serial", quiet=True, summarise=summarise)
+    tests = _tests(folder)
+    blocks = tests[tests["bank"] != FINAL_BANK]
+    assert sorted(set(blocks.block)) == [0, 1] and sorted(set(blocks.learning_steps)) == [0, 64]
+    assert set(tests.warm_start_steps) == {tests.warm_start_steps.iloc[0]} and tests.warm_start_steps.iloc[0] >= 300
+    assert set(pd.read_csv(folder / "summary.csv").agent) == {"ppo_bc", "ppo_bc_sampled"}
+    greedy = tests[(tests["bank"] == FINAL_BANK) & (tests["deterministic"].astype(str) != "False")]
+    columns = ["return", "length", "outcome", "sense", "move"]
+    replayed = pd.DataFrame(evaluate_kept(folder, kept_run(folder, "ppo_bc", 3, 3, "corr_corr", 3), 3))[columns]
+    pd.testing.assert_frame_equal(replayed, greedy[columns].reset_index(drop=True), check_dtype=False)
+
+
+def test_ppo_bc_options_override_its_defaults_and_bad_ones_are_named():
+    base = dict(name="bc", agents=("ppo_bc",), seeds=(0,), budget="steps", timesteps=64, block_steps=64, **ENV)
+    (spec,) = StudyConfig(**base, agent_options={"ppo_bc": {"warm_start_teacher": "infotaxis"}}).runs()
+    assert dict(spec.options)["warm_start_teacher"] == "infotaxis" and dict(spec.options)["warm_start_steps"] == 64_000
+    with pytest.raises(ValueError, match=r"agent_options\['ppo_bc'\]: warm_start_teacher and warm_start_steps go"):
+        StudyConfig(**base, agent_options={"ppo_bc": {"warm_start_teacher": ""}})
+    with pytest.raises(ValueError, match=r"agent_options\['ppo_bc'\]: warm_start_teacher 'wat' is not a deterministic"):
+        StudyConfig(**base, agent_options={"ppo_bc": {"warm_start_teacher": "wat"}})
