@@ -59,7 +59,7 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
     path = tuned_file(SB3_ALGOS[agent], rows, cols, representation)
     if not path.is_file():
         raise ValueError(
-            f"tuned_configs: {path} does not exist; write it with python -m baselines.tune --algo {agent} "
+            f"tuned_configs: {path} does not exist; write it with python -m baselines.tune --algo {SB3_ALGOS[agent]} "
             f"--rows {rows} --cols {cols} --representation {representation} --out {path}, "
             f"or set tuned_configs to false")
     import json

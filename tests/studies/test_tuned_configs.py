@@ -107,3 +107,13 @@ def test_a_missing_tuned_file_fails_compare_tuned_alone(tmp_path, monkeypatch):
     assert [part.name for part in presets["compare"]] == ["compare_3x3", "compare_5x5", "compare_10x10"]
     with pytest.raises(ValueError, match=r"tuned_configs: .*dqn_3x3_ego_0\.json does not exist"):
         presets["compare_tuned"]
+
+
+def test_ppo_bc_starts_from_ppos_tuned_file_and_keeps_its_warm_start(tuned):
+    """The warm-started PPO reads PPO's tuned file; the tuned file (PPO's own fields) leaves its
+    warm start as it is."""
+    _write(tuned, "ppo_3x3_ego_0.json", PPOConfig(n_steps=64, learning_rate=1e-4))
+    runs = StudyConfig(**{**BASE, "agents": ("ppo_bc",)}, tuned_configs=True).runs()
+    options = dict(runs[0].options)
+    assert options["learning_rate"] == 1e-4 and options["n_steps"] == 64
+    assert options["warm_start_teacher"] == "seek" and options["warm_start_steps"] == 64_000
