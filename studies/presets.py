@@ -167,9 +167,10 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # 64,000 env steps of seek's play and DAgger rounds fit its policy and value nets, then the same
     # 256,000 env steps of PPO as ``ppo``, `studies.agents.WARM_STARTED`), beside ``ppo`` itself on
     # the same banks: what reinforcement learning keeps of, or adds to, a policy that starts where
-    # the best reference is.
+    # the best reference is. Its 10x10 part (ego_5+argmax) was added after the others had run; their
+    # configs did not change, so the harness kept their finished runs.
     p["compare_bc"] = compare("compare_bc", ("ppo", "ppo_bc"), 256_000, 25_600, ("corr_corr",),
-                              linear_q=False, grids=((3, 3), (5, 5)), suffix="+argmax")
+                              linear_q=False, suffix="+argmax")
     return p
 
 
