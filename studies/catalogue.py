@@ -82,7 +82,7 @@ CATALOGUE: dict[str, Entry] = {
                             "5 seeds, 256,000 env steps", "about 14 min (1,599 job-seconds measured)"),
     "compare_bc": Entry("PPO started from a clone of seek-and-sense (ppo_bc: 64,000 env steps of demonstrations) "
                         "beside PPO, on the egocentric features with the argmax evidence, 3x3 to 10x10 corr_corr",
-                        "5 seeds, 256,000 env steps", "about 25 min (estimated)"),
+                        "5 seeds, 256,000 env steps", "about 28 min (3,362 job-seconds measured)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

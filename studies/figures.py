@@ -54,7 +54,7 @@ AGENT_COLOURS: dict[str, str] = {
     "linear_q": "#1f77b4", "tabular_q": "#17becf",
     "dqn": "#d62728", "qrdqn": "#ff7f0e", "ppo": "#2ca02c", "ppo_sampled": "#98df8a",
     "recurrent_ppo": "#9467bd", "recurrent_ppo_sampled": "#c5b0d5",
-    "ppo_bc": "#006d2c", "ppo_bc_sampled": "#74c476",
+    "ppo_bc": "#393b79", "ppo_bc_sampled": "#9c9ede",
     "report_at_once": "#7f7f7f", "random": "#c7c7c7", "wait": "#bcbd22", "seek": "#8c564b",
     "centre": "#e377c2", "infotaxis": "#000000",
 }

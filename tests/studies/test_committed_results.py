@@ -163,13 +163,15 @@ PPO_JOBS = [
     pytest.param("compare_rppo_5x5", "recurrent_ppo", id="compare_rppo_5x5-recurrent_ppo", marks=pytest.mark.slow),
     pytest.param("compare_belief_3x3", "ppo", id="compare_belief_3x3-ppo"),
     pytest.param("compare_argmax_3x3", "ppo", id="compare_argmax_3x3-ppo"),
+    pytest.param("compare_bc_3x3", "ppo_bc", id="compare_bc_3x3-ppo_bc"),
     pytest.param("compare_rppo_models_3x3", "recurrent_ppo", id="compare_rppo_models_3x3-recurrent_ppo",
                  marks=pytest.mark.slow),
 ]
 """Committed (part, PPO learner) jobs that are re-run: on 3x3, PPO tuned (baselines/configs/
 ppo_3x3_ego_0.json) under corr_corr on an Intel Xeon, PPO's defaults under corr_soft and on
-belief_state and on ego_0+argmax, and RecurrentPPO's under corr_corr, corr_soft and wrong_corr on
-an AMD EPYC with AVX2; RecurrentPPO's on 5x5 too (its blocks take one to two minutes)."""
+belief_state and on ego_0+argmax, PPO warm-started from seek's play (its warm start re-run too),
+and RecurrentPPO's under corr_corr, corr_soft and wrong_corr on an AMD EPYC with AVX2;
+RecurrentPPO's on 5x5 too (its blocks take one to two minutes)."""
 
 
 @pytest.fixture(scope="module")
@@ -246,6 +248,7 @@ def test_a_committed_ppo_job_regenerates_on_the_recorded_cpu(ppo_block_1, part, 
     the model and flags the part's ``meta.json`` records."""
     _skip_unless_recorded_cpu(part)
     folder, ours = ppo_block_1(part, agent)
+    ours = [ours[0], *(line for line in ours[1:] if line.split(",")[7] == "1")]  # a warm start's block 0 too
     # the committed curves have a ``bank`` column (block / final); a run without a final bank has none
     theirs = [line.split(",") for line in (RESULTS / part / "curves.csv").read_text().splitlines()]
     bank, scenario = theirs[0].index("bank"), _first_scenario(part)
