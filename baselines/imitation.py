@@ -58,9 +58,9 @@ class Rollouts(NamedTuple):
     actions: np.ndarray
     """int64 (steps,): the teacher's action in that state (its label)."""
     returns: np.ndarray
-    """float64 (steps,): the undiscounted return from that state to the end of its episode, as
-    played (by the teacher, or by the ``actor`` where one plays); an episode cut at ``steps`` has
-    the return of its recorded part."""
+    """float64 (steps,): the return (discounted by ``gamma``) from that state to the end of its
+    episode, as played (by the teacher, or by the ``actor`` where one plays); an episode cut at
+    ``steps`` has the return of its recorded part."""
     episodes: int
     """How many episodes the steps came from."""
 
@@ -68,7 +68,7 @@ class Rollouts(NamedTuple):
 def rollouts(
     teacher: Predictor, env_kwargs: Mapping[str, Any], representation: str, steps: int, first_seed: int,
     batch: int = 512, actor: Predictor | None = None, time_horizon: int | None = None,
-    whole_episodes: bool = False,
+    whole_episodes: bool = False, gamma: float = 1.0,
 ) -> Rollouts:
     """``steps`` env steps of the teacher on episodes ``first_seed, first_seed + 1, ...``.
 
@@ -88,12 +88,16 @@ def rollouts(
         time_horizon: append the SB3 learners' time feature ``max(0, 1 - t / time_horizon)``
             (`baselines.sb3_agents.time_feature`) to the recorded observation; None: none.
         whole_episodes: play the last batch's episodes to their end (their returns are whole).
+        gamma: the discount of the returns (``r_t + gamma * r_{t+1} + ...``), in [0, 1].
     """
     check_int("steps", steps, 1)
     check_int("first_seed", first_seed, 0)
     check_int("batch", batch, 1)
     if time_horizon is not None:
         check_int("time_horizon", time_horizon, 1)
+        from baselines.sb3_agents import time_feature  # the SB3 learners' own feature
+    if isinstance(gamma, bool) or not isinstance(gamma, float | int) or not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be a number in [0, 1]; got {gamma!r}")
     env = LeakDetectionEnv(**{**env_kwargs, "representation": "belief_state"})
     learner = LeakDetectionEnv(**{**env_kwargs, "representation": representation}).representation
     obs, actions, ids, rewards, start = [], [], [], [], first_seed
@@ -105,8 +109,7 @@ def rollouts(
             label = np.asarray(teacher.predict(env.representation.observe(state))[0], np.int64)
             seen = learner.observe(state).astype(np.float32)
             if time_horizon is not None:
-                feature = np.maximum(0.0, 1.0 - state.t / time_horizon).astype(np.float32)
-                seen = np.concatenate([seen, feature[:, None]], axis=1)
+                seen = time_feature(seen, state.t, time_horizon)
             obs.append(seen[running])
             actions.append(label[running])
             ids.append(start + np.flatnonzero(running))
@@ -119,13 +122,12 @@ def rollouts(
     episode = np.concatenate(ids)[:keep]
     reward = np.concatenate(rewards)[:keep]
     # Return to go: the rows of an episode lie in step order, so a stable sort by episode groups
-    # them in order; a reversed cumulative sum within each group is the return from each step.
-    order = np.argsort(episode, kind="stable")
-    grouped, total = episode[order], np.cumsum(reward[order][::-1])[::-1]
-    last = np.r_[np.flatnonzero(grouped[1:] != grouped[:-1]) + 1, grouped.size]  # one past each group's end
-    after = np.r_[total[last[:-1]], 0.0]  # the sum of every later group
+    # them in order, and each group is summed backwards from its last step.
     returns = np.empty(keep)
-    returns[order] = total - np.repeat(after, np.diff(np.r_[0, last]))
+    later, previous = 0.0, -1
+    for i in np.argsort(episode, kind="stable")[::-1]:
+        later = reward[i] + (gamma * later if episode[i] == previous else 0.0)
+        returns[i], previous = later, episode[i]
     return Rollouts(np.concatenate(obs)[:keep], np.concatenate(actions)[:keep], returns,
                     int(np.unique(episode).size))
 
@@ -235,15 +237,16 @@ class _Greedy:
 
 def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: int, run_seed: int,
                rounds: int = 3, epochs: int = 10, time_horizon: int | None = None,
-               reward_scale: float = 1.0) -> dict[str, Any]:
+               reward_scale: float = 1.0, gamma: float = 1.0) -> dict[str, Any]:
     """Initialise an SB3 actor-critic (PPO) from a teacher's play, before it learns from the reward.
 
     Like `clone_row`'s DAgger, on the env the model learns on: ``steps`` env steps are split
     evenly over ``1 + rounds`` collections (`rollouts`, whole episodes): the teacher plays, then
     the model's greedy policy plays while the teacher labels. After each collection the model's
     policy is fitted to the teacher's actions on all the pairs so far (cross-entropy) and its
-    value net to the return from each state as played, times ``reward_scale`` (squared error),
-    so that PPO's first advantages measure the cloned policy, not a random critic. Adam (step
+    value net to the return from each state as played, discounted by ``gamma`` and times
+    ``reward_scale`` (squared error), so that PPO's first advantages measure the played policy,
+    not a random critic. Adam (step
     1e-3, minibatches of 256, ``epochs`` passes), its minibatch order drawn from a generator
     seeded from ``run_seed``: the same arguments give the same model on the same machine type.
     The episodes are the demonstration seeds of ``run_seed`` (`DEMONSTRATION_BANK_START`).
@@ -252,12 +255,15 @@ def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: i
         model: an SB3 PPO model (its ``policy.evaluate_actions`` gives values and log-probabilities).
         teacher: a deterministic reference policy (`POLICY_NAMES` but random).
         env_kwargs: the learning episodes' `LeakDetectionEnv` arguments, the representation included.
-        steps: env steps to play (>= 1); whole episodes, 64 side by side, so a few more are played.
+        steps: env steps to play (>= 1 + rounds); whole episodes, 64 side by side, so each of the
+            ``1 + rounds`` collections plays at least 64 episodes and ends its last batch: a few
+            per cent more at tens of thousands of steps, several times more at a few hundred.
         run_seed: the run seed (0..9999).
         rounds: DAgger rounds after the teacher's own play (>= 0).
         epochs: passes over the pairs after each collection (>= 1).
         time_horizon: the learner's time feature's horizon (`rollouts`); None: no feature.
         reward_scale: the learner's reward scale (its value net's units).
+        gamma: the learner's discount (its value net's returns).
 
     Returns:
         ``warm_start_steps`` (env steps played), ``warm_start_episodes`` and
@@ -270,22 +276,25 @@ def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: i
     check_run(teacher, steps, run_seed, 2, epochs, rounds)
     single_thread()
     kwargs = {k: v for k, v in env_kwargs.items() if k != "representation"}
-    policy = make_policy(teacher, kwargs["rows"], kwargs["cols"],
-                         env_params({**kwargs, "representation": "belief_state"}))
+    learner = LeakDetectionEnv(**env_kwargs)
+    width = learner.observation_space.shape[0] + (time_horizon is not None)
+    if model.observation_space.shape != (width,):
+        raise ValueError(f"the model observes {model.observation_space.shape} features; env_kwargs' representation "
+                         f"{learner.representation.name!r}{' with the time feature' if time_horizon else ''} "
+                         f"gives ({width},): pass the env_kwargs and time_horizon the model learns with")
+    policy = make_policy(teacher, learner.rows, learner.cols, env_params(kwargs))
     first = DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * run_seed
     optimiser = torch.optim.Adam(model.policy.parameters(), lr=1e-3)
     generator = torch.Generator().manual_seed(int(run_seed))
     parts: list[Rollouts] = []
     played = episodes = 0
-    for part in np.diff(np.linspace(0, steps, rounds + 2).round().astype(int)):
+    for part in collection_steps(steps, rounds):
         actor = _Greedy(model) if parts else None
-        parts.append(rollouts(policy, kwargs, env_kwargs["representation"], max(int(part), 1), first + episodes,
-                              batch=64, actor=actor, time_horizon=time_horizon, whole_episodes=True))
+        parts.append(rollouts(policy, kwargs, learner.representation.name, part, first + episodes, batch=64,
+                              actor=actor, time_horizon=time_horizon, whole_episodes=True, gamma=gamma))
         played += len(parts[-1].actions)
         episodes += parts[-1].episodes
-        if episodes > RUN_SEED_EPISODES:
-            raise ValueError(f"steps: {steps:,} steps took more than the {RUN_SEED_EPISODES:,} demonstration "
-                             "episodes of a run seed (its episodes would be another run seed's); use fewer")
+        check_episodes(steps, episodes)
         x = torch.from_numpy(np.concatenate([r.observations for r in parts]))
         y = torch.from_numpy(np.concatenate([r.actions for r in parts]))
         g = torch.from_numpy(np.concatenate([r.returns for r in parts]) * reward_scale).float()
@@ -325,14 +334,12 @@ def clone_row(
     policy = make_policy(teacher, rows, cols, env_params({**env_kwargs, "representation": "belief_state"}))
     first, clone = DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * run_seed, None
     obs, actions, demo_episodes = [], [], 0
-    for part in np.diff(np.linspace(0, steps, rounds + 2).round().astype(int)):
-        more = demonstrations(policy, env_kwargs, representation, int(part), first + demo_episodes, actor=clone)
+    for part in collection_steps(steps, rounds):
+        more = demonstrations(policy, env_kwargs, representation, part, first + demo_episodes, actor=clone)
         obs.append(more[0])
         actions.append(more[1])
         demo_episodes += more[2]
-        if demo_episodes > RUN_SEED_EPISODES:
-            raise ValueError(f"steps: {steps:,} steps took more than the {RUN_SEED_EPISODES:,} demonstration "
-                             "episodes of a run seed (its episodes would be another run seed's); use fewer")
+        check_episodes(steps, demo_episodes)
         clone, accuracy = fit(np.concatenate(obs), np.concatenate(actions), run_seed, epochs)
     bank = range(TEST_BANK_START, TEST_BANK_START + episodes)
     played = evaluate(clone, {**env_kwargs, "representation": representation}, bank)
@@ -352,11 +359,28 @@ def clone_row(
     }
 
 
+def check_teacher(teacher: Any, name: str = "teacher") -> None:
+    """Raise a ValueError naming ``name`` unless ``teacher`` is a deterministic reference policy."""
+    if teacher not in POLICY_NAMES or teacher == "random":
+        raise ValueError(f"{name} {teacher!r} is not a deterministic reference policy; choose one of "
+                         f"{', '.join(n for n in POLICY_NAMES if n != 'random')}")
+
+
+def collection_steps(steps: int, rounds: int) -> list[int]:
+    """The steps of each of ``1 + rounds`` collections (the teacher's play, then DAgger's rounds): an even split."""
+    return [int(part) for part in np.diff(np.linspace(0, steps, rounds + 2).round().astype(int))]
+
+
+def check_episodes(steps: int, episodes: int) -> None:
+    """Raise a ValueError where ``steps`` took more demonstration episodes than a run seed has."""
+    if episodes > RUN_SEED_EPISODES:
+        raise ValueError(f"steps: {steps:,} steps took more than the {RUN_SEED_EPISODES:,} demonstration "
+                         "episodes of a run seed (its episodes would be another run seed's); use fewer")
+
+
 def check_run(teacher: str, steps: int, run_seed: int, episodes: int, epochs: int, rounds: int) -> None:
     """The ValueError of `clone_row`'s first bad argument, before anything runs."""
-    if teacher not in POLICY_NAMES or teacher == "random":
-        raise ValueError(f"teacher {teacher!r} is not a deterministic reference policy; choose one of "
-                         f"{', '.join(n for n in POLICY_NAMES if n != 'random')}")
+    check_teacher(teacher)
     check_int("steps", steps, 1)
     check_int("run_seed", run_seed, 0, 9999, f" (its demonstrations start at {DEMONSTRATION_BANK_START:,} "
                f"+ {RUN_SEED_EPISODES:,} * run_seed)")

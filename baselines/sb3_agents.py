@@ -465,7 +465,7 @@ def train_and_evaluate(
             model, config.warm_start_teacher, {**with_deadline(env_kwargs, config.train_max_steps),
                                                "representation": env.representation.name},
             config.warm_start_steps, seed, config.warm_start_rounds, config.warm_start_epochs,
-            config.train_max_steps if config.time_feature else None, config.reward_scale)
+            config.train_max_steps if config.time_feature else None, config.reward_scale, config.gamma)
         common.update(warm)
     if eval_at_start:
         test(None)

@@ -240,8 +240,9 @@ class PPOConfig(_Config):
     value nets before PPO learns from the reward (behaviour cloning with DAgger rounds,
     `baselines.imitation.warm_start`); ``""``: none, PPO starts from random weights."""
     warm_start_steps: int = 0
-    """Env steps of the warm start's play (whole episodes: a few more are played); they are
-    not learning steps and do not count in the learning budget (rows record them apart)."""
+    """Env steps of the warm start's play (whole episodes, at least 64 per collection: a few per
+    cent more are played at tens of thousands); they are not learning steps and do not count in
+    the learning budget (rows record the steps played apart)."""
     warm_start_rounds: int = 3
     """DAgger rounds of the warm start after the teacher's own play."""
     warm_start_epochs: int = 10
@@ -263,12 +264,12 @@ class PPOConfig(_Config):
             raise ValueError("warm_start_teacher and warm_start_steps go together: give both (a teacher and "
                              f"steps >= 1) or neither; got {self.warm_start_teacher!r} and {self.warm_start_steps}")
         if self.warm_start_teacher:
-            from baselines.reference_stats import POLICY_NAMES
+            from baselines.imitation import check_teacher
 
-            teachers = [n for n in POLICY_NAMES if n != "random"]
-            if self.warm_start_teacher not in teachers:
-                raise ValueError(f"warm_start_teacher {self.warm_start_teacher!r} is not a deterministic reference "
-                                 f"policy; choose one of {', '.join(teachers)}")
+            check_teacher(self.warm_start_teacher, "warm_start_teacher")
+            if self.warm_start_rounds >= self.warm_start_steps:
+                raise ValueError(f"warm_start_rounds must be below warm_start_steps ({self.warm_start_steps}): each "
+                                 f"of the 1 + rounds collections needs a step; got {self.warm_start_rounds}")
 
 
 @dataclass(frozen=True)

@@ -174,12 +174,14 @@ def test_the_command_writes_its_rows_and_refuses_bad_input(tmp_path, capsys):
     assert "teacher 'wat' is not a deterministic reference policy" in capsys.readouterr().err
 
 
-def test_rollouts_record_whole_episodes_with_the_time_feature_and_the_return_from_each_step():
+@pytest.mark.parametrize("gamma", [1.0, 0.5])
+def test_rollouts_record_whole_episodes_with_the_time_feature_and_the_return_from_each_step(gamma):
     """Independent path: seek in single envs cut at 12 steps (some episodes abort there), one
     observed as ``belief_state``, one as ``ego_0``. With ``whole_episodes`` the batched recorder
     plays every episode of its last batch to the end (here: one step asked, one batch of 4
     episodes recorded), appends ``max(0, 1 - t / 8)`` for the t-th action of an episode (0 from
-    t = 8 on), and gives each step the sum of its episode's rewards from that step on."""
+    t = 8 on), and gives each step the sum of its episode's rewards from that step on, the j-th
+    later one weighted by gamma ** j."""
     from baselines.imitation import rollouts
 
     kw = {**KW, "max_steps": 12}
@@ -198,19 +200,23 @@ def test_rollouts_record_whole_episodes_with_the_time_feature_and_the_return_fro
             seen = learner_env.step(label)[0]
             steps[-1].append(reward)
             assert not truncated  # an abort terminates (SPEC.md section 2)
-        episodes.append([(obs, label, sum(r for *_, r in steps[k:])) for k, (obs, label, _) in enumerate(steps)])
+        episodes.append([(obs, label, sum(gamma ** j * r for j, (*_, r) in enumerate(steps[k:])))
+                         for k, (obs, label, _) in enumerate(steps)])
     assert any(len(e) == 12 for e in episodes) and any(len(e) < 12 for e in episodes)
-    recorded = rollouts(seek, kw, "ego_0", 1, DEMONSTRATION_BANK_START, batch=4, time_horizon=8, whole_episodes=True)
-    got = list(zip(map(bytes, recorded.observations), recorded.actions.tolist(), recorded.returns.tolist(),
-                   strict=True))
-    assert got == [pair for _, pair in _batched_order(episodes, 4)]
+    recorded = rollouts(seek, kw, "ego_0", 1, DEMONSTRATION_BANK_START, batch=4, time_horizon=8, whole_episodes=True,
+                        gamma=gamma)
+    got = list(zip(map(bytes, recorded.observations), recorded.actions.tolist(), strict=True))
+    expected = [pair for _, pair in _batched_order(episodes, 4)]
+    assert got == [(obs, label) for obs, label, _ in expected]
+    assert recorded.returns == pytest.approx([ret for *_, ret in expected], rel=1e-12)
     assert recorded.episodes == 4
 
 
 def _tiny_ppo(n_envs=4, **warm):
-    from baselines.sb3_agents import make_learning_env, make_model
+    from baselines.sb3_agents import make_learning_env, make_model, single_thread
     from baselines.sb3_configs import PPOConfig
 
+    single_thread()  # as train_and_evaluate does: torch's initial weights depend on its thread count
     config = PPOConfig(n_envs=n_envs, n_steps=16, batch_size=32, n_epochs=1, train_max_steps=20, **warm)
     env_kwargs = {**KW, "representation": "ego_0+argmax"}
     return config, env_kwargs, make_model(config, make_learning_env(config, env_kwargs), seed=0)
@@ -243,21 +249,34 @@ def test_a_warm_start_copies_seek_into_ppo_and_values_its_play():
     assert abs(values.mean() - expected) < 0.15 * abs(expected)
 
 
-def test_a_warm_start_is_deterministic():
-    """Two warm starts of the same fresh model give the same weights (the model's own seeding,
-    the run seed's demonstrations and a minibatch order from the run seed)."""
+def test_a_warm_start_is_deterministic_and_leaves_the_global_random_states_alone():
+    """Two warm starts of the same fresh model with the same run seed give the same weights (the
+    run seed's demonstrations, a minibatch order from its own generator); another run seed gives
+    other weights; numpy's and torch's global states are as they were before each warm start."""
     import torch
 
     from baselines.imitation import warm_start
 
     nets = []
-    for _ in range(2):
+    for run_seed in (1, 1, 2):
         _, env_kwargs, model = _tiny_ppo()
-        warm_start(model, "seek", {**env_kwargs, "max_steps": 20}, 1_000, run_seed=1, rounds=1, epochs=1,
+        torch.manual_seed(run_seed * 7)  # a global state that differs between the runs
+        np_state, torch_state = np.random.get_state()[1].copy(), torch.get_rng_state().clone()
+        warm_start(model, "seek", {**env_kwargs, "max_steps": 20}, 1_000, run_seed=run_seed, rounds=1, epochs=1,
                    time_horizon=20, reward_scale=1e-3)
+        assert (np.random.get_state()[1] == np_state).all() and torch.equal(torch.get_rng_state(), torch_state)
         nets.append(model.policy.state_dict())
     for a, b in zip(nets[0].values(), nets[1].values(), strict=True):
         assert torch.equal(a, b)
+    assert any(not torch.equal(a, b) for a, b in zip(nets[0].values(), nets[2].values(), strict=True))
+
+
+def test_a_warm_start_refuses_an_observation_the_model_does_not_read():
+    from baselines.imitation import warm_start
+
+    _, env_kwargs, model = _tiny_ppo()
+    with pytest.raises(ValueError, match=r"the model observes \(24,\) features; .*'ego_0\+argmax' gives \(23,\)"):
+        warm_start(model, "seek", {**env_kwargs, "max_steps": 20}, 100, run_seed=0, rounds=0, time_horizon=None)
 
 
 @pytest.mark.parametrize(("warm", "message"), [
@@ -269,6 +288,8 @@ def test_a_warm_start_is_deterministic():
      "warm_start_epochs must be an integer >= 1"),
     ({"warm_start_teacher": "seek", "warm_start_steps": 10, "warm_start_rounds": 1.5},
      "warm_start_rounds must be an integer >= 0"),
+    ({"warm_start_teacher": "seek", "warm_start_steps": 3, "warm_start_rounds": 3},
+     r"warm_start_rounds must be below warm_start_steps \(3\)"),
 ])
 def test_bad_warm_start_options_are_named(warm, message):
     from baselines.sb3_configs import PPOConfig

@@ -117,3 +117,14 @@ def test_ppo_bc_starts_from_ppos_tuned_file_and_keeps_its_warm_start(tuned):
     options = dict(runs[0].options)
     assert options["learning_rate"] == 1e-4 and options["n_steps"] == 64
     assert options["warm_start_teacher"] == "seek" and options["warm_start_steps"] == 64_000
+
+
+def test_a_tuned_file_without_the_later_fields_leaves_them_out_of_the_runs(tuned):
+    """A tuned file written before the warm-start fields existed (the committed ones) gives the
+    runs its own fields only, so their options, and so their run ids, stay what they were."""
+    record = PPOConfig(n_steps=64).to_dict()
+    for later in ("warm_start_teacher", "warm_start_steps", "warm_start_rounds", "warm_start_epochs"):
+        del record[later]
+    (tuned / "ppo_3x3_ego_0.json").write_text(json.dumps({"config": record}))
+    options = dict(StudyConfig(**BASE, tuned_configs=True).runs()[0].options)
+    assert options["n_steps"] == 64 and not any(k.startswith("warm_start") for k in options)
