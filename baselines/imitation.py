@@ -83,8 +83,9 @@ def rollouts(
         steps: env steps to record (>= 1).
         first_seed: seed of the first episode (>= 0).
         batch: episodes played side by side (>= 1).
-        actor: a predictor of the recorded observation (e.g. a clone) that plays while the
-            teacher only labels the states it reaches (DAgger's rounds); None: the teacher plays.
+        actor: a predictor of the recorded observation (e.g. a clone, or an SB3 model) whose greedy
+            actions play while the teacher only labels the states it reaches (DAgger's rounds);
+            None: the teacher plays.
         time_horizon: append the SB3 learners' time feature ``max(0, 1 - t / time_horizon)``
             (`baselines.sb3_agents.time_feature`) to the recorded observation; None: none.
         whole_episodes: play the last batch's episodes to their end (their returns are whole).
@@ -114,7 +115,7 @@ def rollouts(
             actions.append(label[running])
             ids.append(start + np.flatnonzero(running))
             taken += int(running.sum())
-            act = label if actor is None else np.asarray(actor.predict(seen)[0], np.int64)
+            act = label if actor is None else np.asarray(actor.predict(seen, deterministic=True)[0], np.int64)
             rewards.append(core.step(env.tables, state, np.where(running, act, REPORT))[running])
             running &= state.outcome == 0
         start += batch
@@ -223,18 +224,6 @@ def fit(observations: np.ndarray, actions: np.ndarray, seed: int, epochs: int = 
     return ClonedPolicy(net), accuracy
 
 
-class _Greedy:
-    """An SB3 model's greedy actions (its ``predict`` samples unless told otherwise)."""
-
-    def __init__(self, model: Any) -> None:
-        self.model = model
-
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """The model's greedy actions for a (n, features) batch; ``state`` is passed through."""
-        return self.model.predict(observation, deterministic=True)[0], state
-
-
 def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: int, run_seed: int,
                rounds: int = 3, epochs: int = 10, time_horizon: int | None = None,
                reward_scale: float = 1.0, gamma: float = 1.0) -> dict[str, Any]:
@@ -246,9 +235,9 @@ def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: i
     policy is fitted to the teacher's actions on all the pairs so far (cross-entropy) and its
     value net to the return from each state as played, discounted by ``gamma`` and times
     ``reward_scale`` (squared error), so that PPO's first advantages measure the played policy,
-    not a random critic. Adam (step
-    1e-3, minibatches of 256, ``epochs`` passes), its minibatch order drawn from a generator
-    seeded from ``run_seed``: the same arguments give the same model on the same machine type.
+    not a random critic. Adam (step 1e-3, minibatches of 256, ``epochs`` passes), its minibatch
+    order drawn from a generator seeded from ``run_seed``: the same arguments give the same
+    model on the same machine type.
     The episodes are the demonstration seeds of ``run_seed`` (`DEMONSTRATION_BANK_START`).
 
     Args:
@@ -289,7 +278,7 @@ def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: i
     parts: list[Rollouts] = []
     played = episodes = 0
     for part in collection_steps(steps, rounds):
-        actor = _Greedy(model) if parts else None
+        actor = model if parts else None
         parts.append(rollouts(policy, kwargs, learner.representation.name, part, first + episodes, batch=64,
                               actor=actor, time_horizon=time_horizon, whole_episodes=True, gamma=gamma))
         played += len(parts[-1].actions)
@@ -310,7 +299,7 @@ def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: i
                 optimiser.step()
         model.policy.set_training_mode(False)
     with torch.no_grad():
-        accuracy = float((_Greedy(model).predict(x.numpy())[0] == y.numpy()).mean())
+        accuracy = float((model.predict(x.numpy(), deterministic=True)[0] == y.numpy()).mean())
     return {"warm_start_steps": played, "warm_start_episodes": episodes, "warm_start_accuracy": round(accuracy, 4)}
 
 
