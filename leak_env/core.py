@@ -306,13 +306,19 @@ def _expit_one(lam: float) -> float:
     return 0.5 * (1.0 + np.tanh(0.5 * lam))
 
 
+@nb.njit(cache=True, inline="always")
+def cell_soft_evidence(llr: np.ndarray, b: int, c: int) -> float:
+    """``z`` of cell ``c`` of env ``b`` from a state's (batch, 3, cells) log-ratios: the one formula."""
+    return _expit_one(llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c])
+
+
 @nb.njit(cache=True)
 def _z_of_llr(llr: np.ndarray) -> np.ndarray:
     batch, _, cells = llr.shape
     out = np.empty((batch, cells))
     for b in range(batch):
         for c in range(cells):
-            out[b, c] = _expit_one(llr[b, 0, c] + llr[b, 1, c] + llr[b, 2, c])
+            out[b, c] = cell_soft_evidence(llr, b, c)
     return out
 
 

@@ -7,11 +7,13 @@ from dataclasses import fields
 from typing import Any, NamedTuple
 
 import gymnasium as gym
+import numba as nb
 import numpy as np
 
-from leak_env import core
+from leak_env import core, kernels
 from leak_env.actions import ACTION_NAMES, N_ACTIONS
 from leak_env.model import NATURE, READINGS_PER_STEP, SENSORS, ModelParams, resolve_scenario
+from leak_env.observations import features_rows, unpack
 from leak_env.render import render_ansi, render_rgb
 from leak_env.representations import Representation, make_representation
 
@@ -231,30 +233,30 @@ class LeakDetectionEnv(gym.Env):
         self._seeded = False
         self._path: list[tuple[int, int]] = []
 
-    def _obs(self) -> np.ndarray:
-        return self.representation.observe(self.state)[0]
-
-    def _info(self, pos: tuple[int, int]) -> dict[str, Any]:
-        # ``pos``: `info_pos` of the state, computed once per step (the render path keeps it too).
-        state = self.state
-        ended = state.outcome[0] != 0
+    def _observed(self, out: tuple) -> tuple[np.ndarray, dict[str, Any]]:
+        # The observation and info from `_reset_one` or `_step_one`'s arrays; the path gets the new cell.
+        obs, belief, z, ion, cond, mems, y, x, t, outcome = out
+        state, pos = self.state, (y, x)
+        self._path.append(pos)
+        if self.representation.tables is None:  # not compiled with the step: bins, belief_state, +argmax
+            obs = self.representation.observe(state)[0]
         if self.info_mode == "lean":
-            return end_info(self.tables, state, 0) if ended else {}
-        # batch_info's values for a batch of one, without its batch axis (fresh arrays).
-        rows, cols = self.rows, self.cols
-        ion, cond, mems = state.counts[0].reshape(3, 2, rows, cols).copy()
-        out: dict[str, Any] = {
-            "leak_belief": state.belief[0].reshape(rows, cols).copy(),
-            "soft_evidence": core.state_soft_evidence(state)[0].reshape(rows, cols),
-            "reading_counts": {SENSORS[0]: ion, SENSORS[1]: cond, SENSORS[2]: mems},
-            "position": pos,
-            "t": int(state.t[0]),
+            return obs, end_info(self.tables, state, 0) if outcome else {}
+        info: dict[str, Any] = {
+            "leak_belief": belief, "soft_evidence": z,
+            "reading_counts": {SENSORS[0]: ion, SENSORS[1]: cond, SENSORS[2]: mems}, "position": pos, "t": t,
         }
         if self.tables.latents_per_step:
-            out["reading_histograms"] = {s: h[0] for s, h in reading_histograms(self.tables, state).items()}
-        if ended:
-            out.update(end_info(self.tables, state, 0))
-        return out
+            info["reading_histograms"] = {s: h[0] for s, h in reading_histograms(self.tables, state).items()}
+        if outcome:
+            info.update(end_info(self.tables, state, 0))
+        return obs, info
+
+    def _compiled_args(self) -> tuple:
+        # What `_reset_one` and `_step_one` take after the action: plain tuples (cheap calls, see core).
+        rep = self.representation
+        return (tuple(vars(self.state).values()), tuple(self.tables),
+                *(_NO_TABLES if rep.tables is None else rep.packed()), self.info_mode == "full")
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -267,21 +269,16 @@ class LeakDetectionEnv(gym.Env):
         elif not self._seeded:
             self.state.root_key[0] = self.np_random.integers(0, 2**63, dtype=np.uint64)
         self._seeded = True
-        core.reset(self.tables, self.state, np.ones(1, np.bool_))
-        pos = info_pos(self.state)
-        self._path = [pos]
-        return self._obs(), self._info(pos)
+        self._path = []
+        return self._observed(_reset_one(*self._compiled_args()))
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Take one action; see the class docstring for rewards and episode end."""
         if not self._seeded or self.state.outcome[0] != 0:
             raise RuntimeError("call reset() before step(): the episode has not started or has ended")
-        actions = np.array([check_action(action)], np.int64)
-        reward = float(core.step(self.tables, self.state, actions)[0])
-        pos = info_pos(self.state)
-        self._path.append(pos)
-        terminated = bool(self.state.outcome[0] != 0)
-        return self._obs(), reward, terminated, False, self._info(pos)
+        reward, out = _step_one(check_action(action), *self._compiled_args())
+        obs, info = self._observed(out)
+        return obs, reward, bool(out[-1]), False, info
 
     def render(self) -> str | np.ndarray | None:
         """Draw the grid: text for ``"ansi"``, an RGB image for ``"rgb_array"``."""
@@ -298,6 +295,51 @@ class LeakDetectionEnv(gym.Env):
         return render_rgb(belief, self._path, leak, declared_cell)
 
 
-def info_pos(state: core.BatchState) -> tuple[int, int]:
-    """The helicopter cell of a batch of one, as a tuple."""
-    return int(state.pos[0, 0]), int(state.pos[0, 1])
+_NO_TABLES = (np.zeros(0, np.int64), np.zeros(0))
+"""The packed observation tables passed for a representation that is not compiled: none."""
+
+
+@nb.njit(cache=True, inline="always")
+def _outputs(st: tuple, tb: tuple, ints: np.ndarray, weights: np.ndarray, full: bool) -> tuple:
+    # A batch of one after a reset or step, as fresh arrays: the observation (empty unless the
+    # representation is compiled: ``ints`` from `Representation.packed`), the full info's
+    # belief, soft evidence and reading counts ((rows, cols); (0, 0) unless ``full``), the
+    # position, the actions taken and the outcome. One compiled call for all of it: numba types
+    # every argument of every call from Python, and separate calls cost the single env more
+    # than the step itself (docs/performance.md).
+    rows, cols = tb.rows, tb.cols
+    if ints.shape[0]:
+        feats = unpack(ints, weights)
+        obs = np.empty((1, feats.size), np.float32)
+        features_rows(st.belief, st.pos, st.t, feats, np.zeros(rows * cols + 1), obs)
+    else:
+        obs = np.empty((1, 0), np.float32)
+    shape = (rows, cols) if full else (0, 0)
+    belief, z = np.empty(shape), np.empty(shape)
+    counts = np.empty((3, 2, *shape), np.int64)
+    if full:
+        for c in range(rows * cols):
+            y, x = c // cols, c % cols
+            belief[y, x] = st.belief[0, c]
+            z[y, x] = core.cell_soft_evidence(st.llr, 0, c)
+            for s in range(3):
+                counts[s, 0, y, x] = st.counts[0, s, 0, c]
+                counts[s, 1, y, x] = st.counts[0, s, 1, c]
+    return obs[0], belief, z, counts[0], counts[1], counts[2], st.pos[0, 0], st.pos[0, 1], st.t[0], st.outcome[0]
+
+
+@nb.njit(cache=True)
+def _reset_one(state: tuple, tables: tuple, ints: np.ndarray, weights: np.ndarray, full: bool) -> tuple:
+    # `core.reset` of a batch of one (the same serial kernel), then `_outputs`.
+    st, tb = core.StateArrays(*state), core.Tables(*tables)
+    kernels.reset_serial(np.ones(1, np.bool_), st, tb)
+    return _outputs(st, tb, ints, weights, full)
+
+
+@nb.njit(cache=True)
+def _step_one(action: int, state: tuple, tables: tuple, ints: np.ndarray, weights: np.ndarray, full: bool) -> tuple:
+    # `core.step` of a batch of one (the same serial kernel): its reward, then `_outputs`.
+    st, tb = core.StateArrays(*state), core.Tables(*tables)
+    rewards = np.empty(1)
+    kernels.step_serial(np.full(1, action, np.int64), rewards, st, tb)
+    return rewards[0], _outputs(st, tb, ints, weights, full)

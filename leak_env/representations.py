@@ -137,7 +137,7 @@ class Representation:
         if self.tables is None:
             out[mask] = self.observe(state.take(mask))
         else:
-            features_where(state.belief, state.pos, state.t, *self._packed(), mask, out)
+            features_where(state.belief, state.pos, state.t, *self.packed(), mask, out)
 
     def compute(self, belief: np.ndarray, pos: np.ndarray, t: np.ndarray | None = None) -> np.ndarray:
         """(batch, size) observations of (batch, cells) beliefs and (batch, 2) positions.
@@ -153,13 +153,13 @@ class Representation:
         # The tables' features; only the '+t' ones pass t (`features_packed_t` says why).
         out = np.empty((belief.shape[0], self.size), np.float32)
         if self.tables.time_horizon:
-            features_packed_t(belief, pos, t, *self._packed(), out)
+            features_packed_t(belief, pos, t, *self.packed(), out)
         else:
-            features_packed(belief, pos, *self._packed(), out)
+            features_packed(belief, pos, *self.packed(), out)
         return out
 
-    def _packed(self) -> tuple[np.ndarray, np.ndarray]:
-        # `tables` packed into two arrays (`leak_env.observations.pack`: cheaper calls), once.
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """`tables` as `leak_env.observations.pack` gives them (two arrays: cheaper calls), packed once."""
         if getattr(self, "_pack", None) is None or self._pack[0] is not self.tables:
             self._pack = (self.tables, pack(self.tables))
         return self._pack[1]

@@ -328,6 +328,61 @@ def test_info_after_every_step(scenario):
                 assert not {"outcome", "declared", "leak"} & set(info)
 
 
+@pytest.mark.parametrize(("representation", "info", "latents"),
+                         [("ego_1", "full", "episode"), ("prob", "full", "step"), ("ego_0+t", "lean", "episode"),
+                          ("bins_3", "full", "episode"), ("ego_1+argmax", "lean", "step"),
+                          ("belief_state", "full", "step")])
+def test_single_env_is_the_batch_core_of_one(representation, info, latents):
+    """The single env's one compiled call per step (`_step_one`) against the batch path the
+    vector env takes: `core.step`, `Representation.observe`, `batch_info` and `end_info`,
+    array by array, with the Python types the docstring gives (float reward, int t, tuple cell)."""
+    from leak_env import core
+    from leak_env.env import batch_info, end_info
+
+    rows, cols = 2, 3
+    kwargs = dict(rows=rows, cols=cols, representation=representation, info=info, latents=latents, max_steps=9)
+    env = leak_env.LeakDetectionEnv(**kwargs)
+    rep, tables = env.representation, env.tables
+    state = core.BatchState.empty(1, rows, cols)
+
+    def same_as_batch(got: tuple, ended: bool) -> None:
+        assert_same(got[0], rep.observe(state)[0])
+        assert_same(got[1], batch_info_of_one(ended))
+
+    def batch_info_of_one(ended: bool) -> dict:
+        if info == "lean":
+            return end_info(tables, state, 0) if ended else {}
+        full = batch_info(tables, state)
+        expected = {k: v[0] for k, v in full.items() if not isinstance(v, dict)}
+        expected["position"] = (int(state.pos[0, 0]), int(state.pos[0, 1]))
+        expected["t"] = int(state.t[0])
+        for key in ("reading_counts", "reading_histograms"):
+            if key in full:
+                expected[key] = {s: a[0] for s, a in full[key].items()}
+        if ended:
+            expected.update(end_info(tables, state, 0))
+        return expected
+
+    rng = np.random.default_rng(7)
+    episodes = 0
+    state.root_key[0] = core.root_key(11)
+    core.reset(tables, state, np.ones(1, np.bool_))
+    same_as_batch(env.reset(seed=11), False)
+    for _ in range(120):
+        action = int(rng.choice(6, p=[0.15, 0.15, 0.15, 0.15, 0.25, 0.15]))
+        obs, reward, terminated, truncated, got = env.step(action)
+        expected_reward = float(core.step(tables, state, np.array([action]))[0])
+        ended = bool(state.outcome[0] != 0)
+        assert type(reward) is float and reward == expected_reward
+        assert terminated is ended and truncated is False
+        same_as_batch((obs, got), ended)
+        if ended:
+            episodes += 1
+            core.reset(tables, state, np.ones(1, np.bool_))
+            same_as_batch(env.reset(), False)
+    assert episodes >= 8, episodes
+
+
 @pytest.mark.parametrize("rows,cols", [(3, 3), (1, 1), (1, 4), (4, 1)])
 def test_moves_and_borders(rows, cols):
     env = make(rows=rows, cols=cols, max_steps=10_000)
