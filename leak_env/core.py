@@ -2,7 +2,8 @@
 
 This is the one implementation of the model. `LeakDetectionEnv` is the batch of one,
 `LeakDetectionVectorEnv` and `LeakDetectionVecEnv` are batches of many; all three are thin
-shells over `reset` and `step`.
+shells over `reset` and `step` (the single env calls their serial kernels in one compiled call
+with its observation and info, `leak_env.env._step_one`).
 """
 
 from __future__ import annotations
