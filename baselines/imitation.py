@@ -43,6 +43,9 @@ DEMONSTRATION_BANK_START = 3_000_000
 """Seed of demonstration episode 0 of run seed 0; run seed ``s`` starts at ``+ RUN_SEED_EPISODES * s``."""
 RUN_SEED_EPISODES = 100_000
 """Demonstration episodes a run seed may use, so that no two run seeds share one."""
+MAX_RUN_SEED = 9999
+"""The largest run seed `check_run` takes: the demonstration seeds of all run seeds stay below
+``DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * 10,000`` (about 1e9)."""
 
 COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", "steps", "rounds", "demo_episodes",
            "train_accuracy", "clone_return", "clone_correct_rate", "clone_abort_rate", "clone_length",
@@ -247,7 +250,7 @@ def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: i
         steps: env steps to play (>= 1 + rounds); whole episodes, 64 side by side, so each of the
             ``1 + rounds`` collections plays at least 64 episodes and ends its last batch: a few
             per cent more at tens of thousands of steps, several times more at a few hundred.
-        run_seed: the run seed (0..9999).
+        run_seed: the run seed (0..`MAX_RUN_SEED`).
         rounds: DAgger rounds after the teacher's own play (>= 0).
         epochs: passes over the pairs after each collection (>= 1).
         time_horizon: the learner's time feature's horizon (`rollouts`); None: no feature.
@@ -371,7 +374,7 @@ def check_run(teacher: str, steps: int, run_seed: int, episodes: int, epochs: in
     """The ValueError of `clone_row`'s first bad argument, before anything runs."""
     check_teacher(teacher)
     check_int("steps", steps, 1)
-    check_int("run_seed", run_seed, 0, 9999, f" (its demonstrations start at {DEMONSTRATION_BANK_START:,} "
+    check_int("run_seed", run_seed, 0, MAX_RUN_SEED, f" (its demonstrations start at {DEMONSTRATION_BANK_START:,} "
                f"+ {RUN_SEED_EPISODES:,} * run_seed)")
     check_int("episodes", episodes, 2, why=" (a paired interval needs two)")
     check_int("epochs", epochs, 1)

@@ -170,3 +170,16 @@ def test_ppo_bc_options_override_its_defaults_and_bad_ones_are_named():
         StudyConfig(**base, agent_options={"ppo_bc": {"warm_start_teacher": ""}})
     with pytest.raises(ValueError, match=r"agent_options\['ppo_bc'\]: warm_start_teacher 'wat' is not a deterministic"):
         StudyConfig(**base, agent_options={"ppo_bc": {"warm_start_teacher": "wat"}})
+
+
+def test_warm_started_run_seeds_beyond_the_demonstration_banks_are_refused_before_any_job():
+    """A warm start numbers its demonstration episodes by run seed (0..9999); the config says so
+    at once, for ppo_bc and for plain PPO given a teacher, and leaves other agents' seeds alone."""
+    base = dict(name="bc", budget="steps", timesteps=64, block_steps=64, **ENV)
+    StudyConfig(**base, agents=("ppo_bc",), seeds=(0, 9999))
+    StudyConfig(**base, agents=("ppo", "seek"), seeds=(10_000,))
+    with pytest.raises(ValueError, match=r"seeds \[10000\] are too large for ppo_bc.*must be 0\.\.9999"):
+        StudyConfig(**base, agents=("seek", "ppo_bc"), seeds=(1, 10_000))
+    with pytest.raises(ValueError, match=r"seeds \[12345\] are too large for ppo,"):
+        StudyConfig(**base, agents=("ppo",), seeds=(12_345,),
+                    agent_options={"ppo": {"warm_start_teacher": "seek", "warm_start_steps": 300}})
