@@ -45,7 +45,7 @@ RUN_SEED_EPISODES = 100_000
 """Demonstration episodes a run seed may use, so that no two run seeds share one."""
 MAX_RUN_SEED = 9999
 """The largest run seed `check_run` takes: the demonstration seeds of all run seeds stay below
-``DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * 10,000`` (about 1e9)."""
+``DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * (MAX_RUN_SEED + 1)`` (about 1e9)."""
 
 COLUMNS = ("rows", "cols", "scenario", "representation", "teacher", "run_seed", "steps", "rounds", "demo_episodes",
            "train_accuracy", "clone_return", "clone_correct_rate", "clone_abort_rate", "clone_length",

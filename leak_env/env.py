@@ -302,11 +302,13 @@ _NO_TABLES = (np.zeros(0, np.int64), np.zeros(0))
 @nb.njit(cache=True, inline="always")
 def _outputs(st: tuple, tb: tuple, ints: np.ndarray, weights: np.ndarray, full: bool) -> tuple:
     # A batch of one after a reset or step, as fresh arrays: the observation (empty unless the
-    # representation is compiled: ``ints`` from `Representation.packed`), the full info's
-    # belief, soft evidence and reading counts ((rows, cols); (0, 0) unless ``full``), the
-    # position, the actions taken and the outcome. One compiled call for all of it: numba types
-    # every argument of every call from Python, and separate calls cost the single env more
-    # than the step itself (docs/performance.md).
+    # representation is compiled: ``ints`` from `Representation.packed`), the full info's belief
+    # and soft evidence ((rows, cols); (0, 0) unless ``full``) and reading counts (per sensor
+    # (2, rows, cols); (2, 0, 0) unless ``full``), then the position, the actions taken and the
+    # outcome. One compiled call for all of it: numba types every argument of every call from
+    # Python, and separate calls cost the single env more than the step itself
+    # (docs/performance.md). Numba's cache tracks only this file: after editing the kernels,
+    # observations.py or core.py, clear __pycache__ (docs/developing.md).
     rows, cols = tb.rows, tb.cols
     if ints.shape[0]:
         feats = unpack(ints, weights)

@@ -127,7 +127,11 @@ class Representation:
         raise NotImplementedError
 
     def observe(self, state: BatchState) -> np.ndarray:
-        """The observations of a batch state; what every env and evaluation loop calls."""
+        """The observations of a batch state; what the vector envs and evaluation loops call.
+
+        The single env computes a compiled representation's observation with its step instead
+        (the same `features_row`, `leak_env.env._step_one`).
+        """
         if self.tables is None:
             return self(state.belief, state.pos, state.t)
         return self._compiled(state.belief, state.pos, state.t)  # the state's own arrays: no checks

@@ -111,7 +111,6 @@ class StudyConfig:
             if name not in self.agents:
                 raise ValueError(f"agent_options names {name!r}, which is not among agents {self.agents}")
             AGENTS[name].check_options(name, options)
-        self._check_warm_start_seeds()
         for rows, cols in self.grids:
             for rep in self.representations:
                 make_representation(rep, rows, cols, self.max_steps)  # raises a ValueError naming the problem
@@ -138,17 +137,20 @@ class StudyConfig:
         if self.tuned_configs:
             for spec in self.runs():  # a missing tuned file, or a tuned value out of range, names itself
                 AGENTS[spec.agent].check_options(spec.agent, dict(spec.options))
+        self._check_warm_start_seeds()
 
     def _check_warm_start_seeds(self) -> None:
         # A warm start's demonstrations are numbered by run seed (`baselines.imitation.MAX_RUN_SEED`):
-        # say so before any job runs, not when the job with a larger seed starts.
+        # say so before any job runs, not when the job with a larger seed starts. The runs' options
+        # are the agent's defaults, the tuned file's and agent_options merged.
         from baselines.imitation import MAX_RUN_SEED
 
-        for name in self.agents:
-            options = {**dict(AGENTS[name].defaults), **self.agent_options.get(name, {})}
-            too_big = [s for s in self.seeds if s > MAX_RUN_SEED]
-            if options.get("warm_start_teacher") and too_big:
-                raise ValueError(f"seeds {too_big} are too large for {name}, which starts from a teacher's "
+        too_big = [s for s in self.seeds if s > MAX_RUN_SEED]
+        if not too_big:
+            return
+        for spec in self.runs():
+            if dict(spec.options).get("warm_start_teacher"):
+                raise ValueError(f"seeds {too_big} are too large for {spec.agent}, which starts from a teacher's "
                                  f"demonstrations: its run seeds must be 0..{MAX_RUN_SEED}")
 
     def to_json(self) -> str:

@@ -328,26 +328,37 @@ def test_info_after_every_step(scenario):
                 assert not {"outcome", "declared", "leak"} & set(info)
 
 
-@pytest.mark.parametrize(("representation", "info", "latents"),
-                         [("ego_1", "full", "episode"), ("prob", "full", "step"), ("ego_0+t", "lean", "episode"),
-                          ("bins_3", "full", "episode"), ("ego_1+argmax", "lean", "step"),
-                          ("belief_state", "full", "step")])
-def test_single_env_is_the_batch_core_of_one(representation, info, latents):
+@pytest.mark.parametrize(("rows", "cols", "representation", "info", "latents"),
+                         [(2, 3, "ego_1", "full", "episode"), (2, 3, "prob", "full", "step"),
+                          (2, 3, "ego_0+t", "lean", "episode"), (2, 3, "bins_3", "full", "episode"),
+                          (2, 3, "ego_1+argmax", "lean", "step"), (2, 3, "belief_state", "full", "step"),
+                          (5, 5, "ego_2", "full", "episode"), (4, 1, "entropy+t", "full", "episode"),
+                          (1, 1, "prob", "full", "step")])
+def test_single_env_is_the_batch_core_of_one(rows, cols, representation, info, latents):
     """The single env's one compiled call per step (`_step_one`) against the batch path the
     vector env takes: `core.step`, `Representation.observe`, `batch_info` and `end_info`,
-    array by array, with the Python types the docstring gives (float reward, int t, tuple cell)."""
+    array by array, with the Python types the docstring gives (float reward, int t, a tuple of
+    ints), every array its own (5x5: the entropies' vectorised loop, 25 cells)."""
     from leak_env import core
     from leak_env.env import batch_info, end_info
 
-    rows, cols = 2, 3
     kwargs = dict(rows=rows, cols=cols, representation=representation, info=info, latents=latents, max_steps=9)
     env = leak_env.LeakDetectionEnv(**kwargs)
     rep, tables = env.representation, env.tables
     state = core.BatchState.empty(1, rows, cols)
 
+    kept: list[tuple] = []  # every step's outputs with a copy: no later step may change them
+
     def same_as_batch(got: tuple, ended: bool) -> None:
         assert_same(got[0], rep.observe(state)[0])
         assert_same(got[1], batch_info_of_one(ended))
+        if "position" in got[1]:
+            assert all(type(v) is int for v in got[1]["position"])
+        arrays = [got[0], *(v for v in got[1].values() if isinstance(v, np.ndarray))]
+        arrays += [a for v in got[1].values() if isinstance(v, dict) for a in v.values()]
+        for a in arrays:
+            assert not any(np.shares_memory(a, v) for v in vars(env.state).values())
+        kept.append((arrays, [a.copy() for a in arrays]))
 
     def batch_info_of_one(ended: bool) -> dict:
         if info == "lean":
@@ -380,6 +391,9 @@ def test_single_env_is_the_batch_core_of_one(representation, info, latents):
             episodes += 1
             core.reset(tables, state, np.ones(1, np.bool_))
             same_as_batch(env.reset(), False)
+    for arrays, copies in kept:
+        for a, b in zip(arrays, copies, strict=True):
+            np.testing.assert_array_equal(a, b)
     assert episodes >= 8, episodes
 
 
