@@ -5,8 +5,9 @@ helicopter's cell (or boundary partition) followed by per-cell values ``g`` (the
 ``prob``, its binary entropy otherwise) read in egocentric order and averaged over suburbs, so it
 is fixed by the few tables of `ObservationTables`. `features` evaluates them for a batch; the
 vector env, the SB3 VecEnv and the evaluation path call it, and the single env's step and the
-thesis learners' compiled loops inline its `features_rows` / `features_row`. `leak_env.representations` builds the
-tables and keeps the readable NumPy definition of each representation as the test oracle.
+thesis learners' compiled loops inline its `features_rows` / `features_row`.
+`leak_env.representations` builds the tables and keeps the readable NumPy definition of each
+representation as the test oracle.
 
 Every value is rounded to float32 (the observation spaces' dtype) before it is stored, so a
 float64 ``out`` holds exactly the float32 observation: the learners' features, cast to float32,

@@ -56,10 +56,11 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
     Every field of the tuned config but ``algo`` and ``gamma`` (the study sets the discount); a
     missing file is a ValueError naming it and the command that writes it.
     """
-    path = tuned_file(SB3_ALGOS[agent], rows, cols, representation)
+    algo = SB3_ALGOS[agent]  # a warm-started agent reads its algorithm's file
+    path = tuned_file(algo, rows, cols, representation)
     if not path.is_file():
         raise ValueError(
-            f"tuned_configs: {path} does not exist; write it with python -m baselines.tune --algo {SB3_ALGOS[agent]} "
+            f"tuned_configs: {path} does not exist; write it with python -m baselines.tune --algo {algo} "
             f"--rows {rows} --cols {cols} --representation {representation} --out {path}, "
             f"or set tuned_configs to false")
     import json
@@ -68,8 +69,8 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
 
     record = json.loads(path.read_text())  # the tuner's record (`baselines.sb3_configs.load_config`'s format)
     config = config_from_dict(record.get("config", record))
-    if config.algo != SB3_ALGOS[agent]:
-        raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {SB3_ALGOS[agent]!r}")
+    if config.algo != algo:
+        raise ValueError(f"tuned_configs: {path} holds a {config.algo!r} config, not {algo!r}")
     tuned_on = record.get("env_kwargs", {})  # where the tuned file says what it was tuned on
     wanted = {"rows": rows, "cols": cols, "representation": representation}
     wrong = {k: tuned_on[k] for k in wanted if k in tuned_on and tuned_on[k] != wanted[k]}
