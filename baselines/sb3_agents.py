@@ -66,7 +66,7 @@ class ScaleReward(VecEnvWrapper):
     def step_wait(self) -> Any:
         """Step the wrapped env and scale its rewards."""
         obs, rewards, dones, infos = self.venv.step_wait()
-        return obs, (rewards * self.scale).astype(np.float32), dones, infos
+        return obs, np.multiply(rewards, self.scale, dtype=np.float32), dones, infos
 
 
 class VecTimeFeature(VecEnvWrapper):
@@ -94,17 +94,21 @@ class VecTimeFeature(VecEnvWrapper):
         """Step the wrapped env; add the feature to observations and terminal observations."""
         obs, rewards, dones, infos = self.venv.step_wait()
         self.t += 1
-        for i in np.flatnonzero(dones):
-            term = infos[i]["terminal_observation"][None]
-            infos[i]["terminal_observation"] = time_feature(term, self.t[i : i + 1], self.horizon)[0]
-        self.t[dones] = 0
+        if dones.any():  # most steps end no episode: skip the per-env loop
+            for i in np.flatnonzero(dones):
+                term = infos[i]["terminal_observation"][None]
+                infos[i]["terminal_observation"] = time_feature(term, self.t[i : i + 1], self.horizon)[0]
+            self.t[dones] = 0
         return time_feature(obs, self.t, self.horizon), rewards, dones, infos
 
 
 def time_feature(obs: np.ndarray, t: np.ndarray, horizon: int) -> np.ndarray:
     """(n, k) observations and (n,) step counts -> (n, k + 1) with ``max(0, 1 - t / horizon)``."""
-    feature = np.maximum(0.0, 1.0 - np.asarray(t, np.float64) / horizon).astype(np.float32)
-    return np.concatenate([np.asarray(obs, np.float32), feature[:, None]], axis=1)
+    obs = np.asarray(obs)
+    out = np.empty((obs.shape[0], obs.shape[1] + 1), np.float32)  # a fresh array, as SB3 needs
+    out[:, :-1] = obs
+    out[:, -1] = np.maximum(0.0, 1.0 - np.asarray(t, np.float64) / horizon)  # rounded to float32 once
+    return out
 
 
 class DoubleDQN(DQN):
