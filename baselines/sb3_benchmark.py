@@ -9,8 +9,12 @@ learners learn on (`baselines.sb3_agents.make_learning_env`, 5x5 ``ego_2``), aga
 algorithm and config on CartPole-v1 in SB3's DummyVecEnv, measured in the same run; the goal is
 a ratio of at least 1. A third column pads CartPole to the learners' observation size and action
 count (`PaddedCartPole`): torch's cost grows with both, so that ratio isolates the env side.
-One thread (`baselines.sb3_agents.single_thread`), CPU. Prints the
-figures (best of ``--repeats`` alternated timings); writes nothing.
+The last three columns split each step of ``learn`` on the leak env, plain and padded CartPole: the
+microseconds spent inside the env stack's ``step_wait`` (env, VecMonitor and the learners'
+wrappers, `Stopwatch`), against the rest (SB3's loop, torch's forward and backward passes).
+One thread (`baselines.sb3_agents.single_thread`), CPU. The three envs of a row learn side by
+side in ``--rounds`` interleaved chunks (`learn_rates`); the step table times each env once.
+Prints the figures; writes nothing.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecMonitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecMonitor
 
 from baselines.sb3_agents import make_learning_env, make_model, single_thread
 from baselines.sb3_configs import DQNConfig, PPOConfig, SB3Config
@@ -46,14 +50,51 @@ def step_rate(venv: VecEnv, steps: int) -> float:
     return venv.num_envs * steps / (time.perf_counter() - start)
 
 
-def learn_rate(config: SB3Config, venv: VecEnv, timesteps: int) -> float:
-    """Env-steps per second of ``model.learn`` on ``venv`` (rollouts and updates together)."""
-    model = make_model(config, venv, seed=0)
-    warm = max(config.n_envs * getattr(config, "n_steps", 1), getattr(config, "learning_starts", 0) + 64)
-    model.learn(warm)  # compile, fill the replay buffer past learning_starts, first rollout
-    start = time.perf_counter()
-    model.learn(timesteps, reset_num_timesteps=False)
-    return timesteps / (time.perf_counter() - start)
+class Stopwatch(VecEnvWrapper):
+    """Pass-through VecEnv wrapper that adds up the seconds spent in the wrapped ``step_wait``."""
+
+    def __init__(self, venv: VecEnv) -> None:
+        super().__init__(venv)
+        self.seconds = 0.0
+
+    def reset(self) -> Any:
+        """Reset the wrapped env (not timed)."""
+        return self.venv.reset()
+
+    def step_wait(self) -> Any:
+        """Step the wrapped env, timed."""
+        start = time.perf_counter()
+        out = self.venv.step_wait()
+        self.seconds += time.perf_counter() - start
+        return out
+
+
+def learn_rates(
+    config: SB3Config, venvs: dict[str, VecEnv], timesteps: int, rounds: int
+) -> dict[str, tuple[float, float]]:
+    """``model.learn`` on each of ``venvs``, interleaved: env-steps per second and env microseconds.
+
+    One model per env learns ``timesteps`` in ``rounds`` chunks, the models taking turns, so a
+    shift of a shared machine's speed (2x within minutes on the 2-core machines) falls on every
+    env alike. The rate counts rollouts and updates together; the microseconds per env-step are
+    those spent inside the env's ``step_wait``.
+    """
+    chunk = timesteps // rounds
+    models, watches = {}, {}
+    for name, venv in venvs.items():
+        watches[name] = Stopwatch(venv)
+        models[name] = make_model(config, watches[name], seed=0)
+        warm = max(config.n_envs * getattr(config, "n_steps", 1), getattr(config, "learning_starts", 0) + 64)
+        models[name].learn(warm)  # compile, fill the replay buffer past learning_starts, first rollout
+        watches[name].seconds = 0.0
+    seconds = dict.fromkeys(venvs, 0.0)
+    for _ in range(rounds):
+        for name, model in models.items():
+            start = time.perf_counter()
+            model.learn(chunk, reset_num_timesteps=False)
+            seconds[name] += time.perf_counter() - start
+    done = chunk * rounds
+    return {name: (done / seconds[name], watches[name].seconds / done * 1e6) for name in venvs}
 
 
 def cartpole(n_envs: int, padded_to: tuple[int, int] | None = None) -> VecEnv:
@@ -104,8 +145,10 @@ def main() -> None:
                                      formatter_class=HelpFormatter)
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     parser.add_argument("--representation", default="prob", help="observation of the envs stepped")
-    parser.add_argument("--repeats", type=int, default=2, help="learn() timings per learner and env (best kept)")
+    parser.add_argument("--rounds", type=int, default=8, help="interleaved learn() chunks per learner and env")
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error(f"--rounds must be an integer >= 1; got {args.rounds}")
     single_thread()
     rep = args.representation
     step_budget = 2_000 if args.quick else 20_000
@@ -128,16 +171,22 @@ def main() -> None:
     shape = make_learning_env(DQNConfig(), LEARNERS_ENV)
     padded_to = (shape.observation_space.shape[0], int(shape.action_space.n))
     print(f"{'learner':>7} {'n_envs':>6} {'steps':>7} {'leak env':>9} {'CartPole':>9} {'ratio':>6} "
-          f"{f'CartPole {padded_to[0]}x{padded_to[1]}':>15} {'ratio':>6}")
+          f"{f'CartPole {padded_to[0]}x{padded_to[1]}':>15} {'ratio':>6} "
+          f"{'us/step env+rest':>17} {'CartPole':>10} {'padded':>10}")
     for name, config, timesteps in learners:
-        # Alternated, best of each: on a shared machine the load shifts within a minute.
-        ours = theirs = padded = 0.0
-        for _ in range(args.repeats):
-            ours = max(ours, learn_rate(config, make_learning_env(config, LEARNERS_ENV), timesteps))
-            theirs = max(theirs, learn_rate(config, cartpole(config.n_envs), timesteps))
-            padded = max(padded, learn_rate(config, cartpole(config.n_envs, padded_to), timesteps))
-        print(f"{name:>7} {config.n_envs:>6} {timesteps:>7,} {ours:>9,.0f} {theirs:>9,.0f} {ours / theirs:>6.2f} "
-              f"{padded:>15,.0f} {ours / padded:>6.2f}")
+        venvs = {"ours": make_learning_env(config, LEARNERS_ENV), "theirs": cartpole(config.n_envs),
+                 "padded": cartpole(config.n_envs, padded_to)}
+        rates = learn_rates(config, venvs, timesteps, 2 if args.quick else args.rounds)
+        ours, theirs, padded = rates["ours"], rates["theirs"], rates["padded"]
+        print(f"{name:>7} {config.n_envs:>6} {timesteps:>7,} {ours[0]:>9,.0f} {theirs[0]:>9,.0f} "
+              f"{ours[0] / theirs[0]:>6.2f} {padded[0]:>15,.0f} {ours[0] / padded[0]:>6.2f} "
+              f"{_split(ours):>17} {_split(theirs):>10} {_split(padded):>10}")
+
+
+def _split(timing: tuple[float, float]) -> str:
+    """``env+rest`` microseconds per env-step of a `learn_rates` timing."""
+    rate, env_us = timing
+    return f"{env_us:.0f}+{1e6 / rate - env_us:.0f}"
 
 
 if __name__ == "__main__":
