@@ -80,6 +80,8 @@ def learn_rates(
     those spent inside the env's ``step_wait``.
     """
     chunk = timesteps // rounds
+    if chunk < 1:
+        raise ValueError(f"rounds must be at most timesteps ({timesteps}); got {rounds}")
     models, watches = {}, {}
     for name, venv in venvs.items():
         watches[name] = Stopwatch(venv)
@@ -87,14 +89,14 @@ def learn_rates(
         warm = max(config.n_envs * getattr(config, "n_steps", 1), getattr(config, "learning_starts", 0) + 64)
         models[name].learn(warm)  # compile, fill the replay buffer past learning_starts, first rollout
         watches[name].seconds = 0.0
-    seconds = dict.fromkeys(venvs, 0.0)
+    seconds, steps = dict.fromkeys(venvs, 0.0), dict.fromkeys(venvs, 0)
     for _ in range(rounds):
         for name, model in models.items():
-            start = time.perf_counter()
-            model.learn(chunk, reset_num_timesteps=False)
+            before, start = model.num_timesteps, time.perf_counter()
+            model.learn(chunk, reset_num_timesteps=False)  # PPO rounds up to whole rollouts: count them
             seconds[name] += time.perf_counter() - start
-    done = chunk * rounds
-    return {name: (done / seconds[name], watches[name].seconds / done * 1e6) for name in venvs}
+            steps[name] += model.num_timesteps - before
+    return {name: (steps[name] / seconds[name], watches[name].seconds / steps[name] * 1e6) for name in venvs}
 
 
 def cartpole(n_envs: int, padded_to: tuple[int, int] | None = None) -> VecEnv:
