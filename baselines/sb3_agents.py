@@ -162,9 +162,8 @@ def make_learning_env(
         env_kwargs: `LeakDetectionEnv` arguments.
         vec_env: ``"batched"`` (`LeakDetectionVecEnv`, one batched call per step),
             ``"dummy"`` (SB3's DummyVecEnv of `LeakDetectionEnv` s; the same episodes) or
-            ``"auto"``: batched for ``n_envs > 1``, dummy for one env (measured by
-            `baselines.sb3_benchmark`: the batched env is 2.4-5.5x faster at 16-64 envs,
-            0.6-0.7x at one).
+            ``"auto"``: batched (measured by `baselines.sb3_benchmark`: its lean step is
+            faster than the DummyVecEnv's at every ``n_envs``, 1.2x at one env and 5.7x at 16).
 
     Returns:
         VecMonitor (unscaled episode returns in ``info["episode"]``) -> `ScaleReward`
@@ -172,7 +171,7 @@ def make_learning_env(
     """
     kwargs = {**with_deadline(env_kwargs, config.train_max_steps), "info": "lean"}  # SB3 reads no more
     if vec_env == "auto":
-        vec_env = "batched" if config.n_envs > 1 else "dummy"
+        vec_env = "batched"
     if vec_env == "batched":
         venv: VecEnv = LeakDetectionVecEnv(config.n_envs, **kwargs)
     elif vec_env == "dummy":

@@ -3,7 +3,10 @@
 SB3 cannot take a Gymnasium VectorEnv. This class speaks SB3's contract: ``reset()`` returns
 observations only, ``step_wait()`` returns (obs, float32 rewards, bool dones, infos), a finished
 env is reset at once and its last observation is in ``infos[i]["terminal_observation"]``.
-Per env it behaves exactly as ``DummyVecEnv`` of `LeakDetectionEnv` s (tested).
+Per env it behaves exactly as ``DummyVecEnv`` of `LeakDetectionEnv` s (tested). With the lean
+info (the default) a step goes straight through the vector env's batch and the core: building
+the vector env's batched info and unbatching it again cost more than the step itself at the
+learners' 16 envs (182 against 91 us a step on 5x5, docs/performance.md).
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from leak_env import core
 from leak_env.vector import LeakDetectionVectorEnv, check_actions
 
 
@@ -53,10 +57,10 @@ class LeakDetectionVecEnv(VecEnv):
 
     def step_wait(self) -> VecEnvStepReturn:
         """Step every env; finished ones are reset in the same call."""
+        if self.vector.info_mode == "lean":
+            return self._step_lean()
         obs, rewards, terminated, truncated, info = self.vector.step(self._actions)
         dones = terminated | truncated
-        if self.vector.info_mode == "lean":
-            return obs, rewards.astype(np.float32), dones, self._lean_infos(info, terminated, truncated)
         infos = _unbatch(info, self.num_envs, self.vector.cols)
         if dones.any():
             final = _unbatch(info["final_info"], self.num_envs, self.vector.cols)
@@ -67,20 +71,37 @@ class LeakDetectionVecEnv(VecEnv):
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, rewards.astype(np.float32), dones.astype(np.bool_), infos
 
-    def _lean_infos(self, info: dict[str, Any], terminated: np.ndarray, truncated: np.ndarray) -> list[dict[str, Any]]:
-        """The per-env infos of a lean step, built straight from the end fields (what `_unbatch` gives)."""
+    def _step_lean(self) -> VecEnvStepReturn:
+        """The lean step on the vector env's batch, straight through the core (what SB3 reads only).
+
+        The vector env's same-step autoreset without its batched info: the core's step, the
+        observation, then for the envs that ended their end fields and last observation (what
+        `_unbatch` of the vector env's lean info gives), their reset and their new observation.
+        An episode ends only by an outcome (the deadline is the ``abort`` outcome), so
+        ``TimeLimit.truncated`` is False.
+        """
+        vector, state = self.vector, self.vector.state
+        if not vector._started.all():
+            raise RuntimeError("call reset() before step()")
+        rewards = core.step(vector.tables, state, self._actions)
+        dones = state.outcome != 0
+        obs = vector.representation.observe(state)
         infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
-        if "final_info" in info:
-            final, final_obs = info["final_info"], info["final_obs"]
-            for i in np.flatnonzero(info["_final_info"]):
-                (dy, dx), (ly, lx) = final["declared"][i].tolist(), final["leak"][i].tolist()
+        if dones.any():
+            cols = vector.cols
+            for i in np.flatnonzero(dones).tolist():
+                declared = int(state.declared[i])
                 infos[i] = {
-                    "outcome": final["outcome"][i], "declared": None if dy < 0 else (dy, dx), "leak": (ly, lx),
-                    "terminal_observation": final_obs[i],
-                    "TimeLimit.truncated": bool(truncated[i] and not terminated[i]),
+                    "outcome": core.OUTCOMES[state.outcome[i]],
+                    "declared": None if declared < 0 else divmod(declared, cols),
+                    "leak": divmod(int(state.leak[i]), cols),
+                    "terminal_observation": obs[i].copy(),
+                    "TimeLimit.truncated": False,
                 }
                 self.reset_infos[i] = {}
-        return infos
+            core.reset(vector.tables, state, dones)
+            vector.representation.observe_where(state, dones, obs)
+        return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
         """Nothing to release."""
