@@ -18,8 +18,8 @@ import hashlib
 import io
 import json
 import os
+import secrets
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -45,23 +45,18 @@ _UNVOUCHED: dict[str, Path] = {}
 """Run CSV -> its meta, while `write_run` is between the two (`remove_partial_files` removes a CSV without its meta)."""
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def atomic_write(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename: never half a file.
 
-    The file gets the permissions ``open`` would give it (0666 less the umask), not
-    ``mkstemp``'s 0600.
+    The temporary file's name (this process's id and a random part) is registered before the
+    file exists, so a stop at any point of the write removes it (`remove_partial_files`). The
+    file gets the permissions ``open`` gives (0666 less the umask).
     """
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = str(path.parent / f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
     _WRITING.add(tmp)
     try:
-        os.fchmod(fd, 0o666 & ~_umask())
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         with os.fdopen(fd, "w", newline="") as handle:
             handle.write(text)
             handle.flush()

@@ -157,7 +157,31 @@ def test_partial_files_of_a_killed_run_are_removed_and_results_follow_the_umask(
         os.umask(old)
     assert not any(path.exists() for path in stale)
     for path in [folder / "tests.csv", folder / "config.json", *runs.iterdir()]:
-        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path  # mkstemp wrote 0600
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path  # mkstemp's files are 0600
+
+
+def test_a_write_stopped_as_its_temporary_file_is_created_leaves_nothing(tmp_path, monkeypatch):
+    """A stop can land right after the temporary file is created, before any other line of the
+    write runs: the stopped worker's `harness.remove_partial_files` must know the file already
+    (it did not when the name was registered after ``mkstemp`` made the file: a CI run left one)."""
+    real_open = os.open
+    left: list[str] = []
+
+    def stopped_after_open(file, flags, *args, **kwargs):
+        fd = real_open(file, flags, *args, **kwargs)
+        if str(file).endswith(".tmp"):
+            harness.remove_partial_files()  # what the worker's SIGTERM handler does, then it exits
+            left.extend(p.name for p in tmp_path.iterdir())
+            os.close(fd)
+            raise KeyboardInterrupt
+        return fd
+
+    monkeypatch.setattr(os, "open", stopped_after_open)
+    with pytest.raises(KeyboardInterrupt):
+        harness.atomic_write(tmp_path / "run-1.csv", "a\n1\n")
+    monkeypatch.undo()
+    assert left == [], "the temporary file outlived the stop"
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_worker_stopped_between_a_runs_csv_and_its_meta_leaves_neither(tmp_path, monkeypatch):
