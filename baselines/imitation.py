@@ -382,8 +382,8 @@ def check_run(teacher: str, steps: int, run_seed: int, episodes: int, epochs: in
 
 
 def write_rows(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    """Write the rows as CSV in one step (`studies.harness.atomic_write`): never half a file."""
-    from studies.harness import atomic_write  # imported here: studies import baselines, not the reverse
+    """Write the rows as CSV in one step (`leak_env.files.atomic_write`): never half a file."""
+    from leak_env.files import atomic_write
 
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=COLUMNS, lineterminator="\n")

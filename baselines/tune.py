@@ -161,7 +161,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         "all_trials": [{"value": t.value, "params": t.params, "wall_s": t.user_attrs.get("wall_s")}
                        for t in study.trials],
     }
-    from studies.harness import atomic_write  # imported here: studies import baselines, not the reverse
+    from leak_env.files import atomic_write
 
     atomic_write(args.out, json.dumps(record, indent=2) + "\n")  # a stopped tuner leaves no half file
     print(f"best {best.value:.1f}: {best.params} -> {args.out}")

@@ -18,7 +18,6 @@ import hashlib
 import io
 import json
 import os
-import secrets
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -27,6 +26,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from leak_env.files import atomic_write, remove_partial_writes
 from studies import backends, provenance
 from studies.config import RunSpec, StudyConfig
 
@@ -39,34 +39,8 @@ FIRST_COLUMNS = (
 WALL_KEYS = ("wall_s", "train_wall_s")
 
 
-_WRITING: set[str] = set()
-"""Temporary files this process is writing now (`remove_partial_files` removes them)."""
 _UNVOUCHED: dict[str, Path] = {}
 """Run CSV -> its meta, while `write_run` is between the two (`remove_partial_files` removes a CSV without its meta)."""
-
-
-def atomic_write(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: never half a file.
-
-    The temporary file's name (this process's id and a random part) is registered before the
-    file exists, so a stop at any point of the write removes it (`remove_partial_files`). The
-    file gets the permissions ``open`` gives (0666 less the umask).
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = str(path.parent / f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
-    _WRITING.add(tmp)
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        with os.fdopen(fd, "w", newline="") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
-        _WRITING.discard(tmp)
 
 
 def remove_partial_files() -> None:
@@ -74,8 +48,7 @@ def remove_partial_files() -> None:
 
     A stopped worker calls it before it exits, so a stop leaves only finished runs.
     """
-    for tmp in list(_WRITING):
-        Path(tmp).unlink(missing_ok=True)
+    remove_partial_writes()
     for csv_path, meta_path in list(_UNVOUCHED.items()):
         if not meta_path.exists():
             Path(csv_path).unlink(missing_ok=True)
