@@ -292,6 +292,24 @@ def belief_batch(
     return kernel(lam, q, log_q, log_1mq, kernels.factor_index(dist, q.shape[0]))
 
 
+def nature_belief(nature: SensorModel, tables: Tables, state: BatchState, index: np.ndarray) -> np.ndarray:
+    """(k, cells) ``P(L | every reading so far)`` under Mother Nature's own model, for envs ``index``.
+
+    The posterior of the true generative model of the reading in use (SPEC.md section 7,
+    "Scoring"), computed from the state's readings with ``nature``'s CPTs, not the DPN's: under
+    reading A the episode's reading counts (one latent per sensor and cell), under reading B
+    the per-step histograms (a latent per step). Under corr_corr it is the env's own belief.
+    ``index``: a (batch,) bool mask or integer indices of the envs.
+    """
+    params = sensor_params(nature)
+    if tables.latents_per_step:
+        lam = np.einsum("sk,bskc->bc", step_llr_table(params), state.hist[index].astype(np.float64))
+    else:
+        lam = kernels.logit_soft_evidence(state.counts[index].astype(np.float64), params)
+    belief, _ = belief_batch(lam, tables.q, tables.log_q, tables.log_1mq, tables.dist)
+    return belief
+
+
 def state_soft_evidence(state: BatchState) -> np.ndarray:
     """(batch, cells) soft evidence ``z`` of every cell of ``state``, a fresh float64 array.
 

@@ -21,6 +21,7 @@ import numpy as np
 from leak_env import core
 from leak_env.actions import REPORT, SENSE
 from leak_env.env import LeakDetectionEnv
+from leak_env.model import ModelParams
 
 TEST_BANK_START = 1_000_000
 """Seed of test episode 0 of the project's shared test bank: test episode ``j`` is an env reset
@@ -29,9 +30,10 @@ TUNING_BANK_START = 2_000_000
 """Seed of tuning episode 0: tuning (thresholds, Optuna) never sees the test bank."""
 
 ROW_KEYS = (
-    "test_episode", "episode_seed", "return", "length", "outcome", "sense", "move", "distance",
+    "test_episode", "episode_seed", "return", "expected_return", "length", "outcome", "sense", "move", "distance",
 )
 """Keys of an evaluation row, in order; ``distance`` is None where nothing was reported."""
+_CORRECT, _WRONG = core.OUTCOMES.index("correct"), core.OUTCOMES.index("wrong")
 
 
 class Predictor(Protocol):
@@ -70,7 +72,9 @@ def evaluate(
         Rows with the keys `ROW_KEYS`: ``test_episode`` (j), ``episode_seed``, ``return``
         (undiscounted), ``length`` (actions), ``outcome`` ("correct", "wrong" or "abort"),
         ``sense`` and ``move`` (action counts), ``distance`` (Manhattan distance between the
-        declared and the true leak cell, None on an abort).
+        declared and the true leak cell, None on an abort), ``expected_return`` (the return
+        with a report's realised 0 / -1000 replaced by its expectation given every reading of
+        the episode, under Mother Nature's model: `report_adjustment`).
     """
     return evaluate_many([predictor], env_kwargs, seeds, deterministic)[0]
 
@@ -119,7 +123,7 @@ def evaluate_many(
         One list of rows per predictor.
     """
     env = LeakDetectionEnv(**env_kwargs)
-    tables, representation = env.tables, env.representation
+    params, tables, representation = env.params, env.tables, env.representation
     seeds = [int(s) for s in seeds]
     n_pred, n_seeds = len(predictors), len(seeds)
     batch = n_pred * n_seeds
@@ -133,6 +137,7 @@ def evaluate_many(
     move = np.zeros(batch, np.int64)
     outcome = np.zeros(batch, np.int8)
     declared = np.full(batch, -1, np.int64)
+    adjust = np.zeros(batch)  # expected minus realised report reward
     leak = full.leak.copy()
 
     # The running episodes live in a sub-batch (`ids` maps its rows to the full batch); finished
@@ -163,12 +168,42 @@ def evaluate_many(
         ended = running & (state.outcome != 0)
         outcome[ids[ended]] = state.outcome[ended]
         declared[ids[ended]] = state.declared[ended]
+        if ended.any():
+            adjust[ids[ended]] = report_adjustment(params, tables, state, ended)
         running &= ~ended
         finished = ids.size - int(running.sum())
         if finished and 4 * finished >= ids.size:
             ids, state = ids[running], state.take(running)
             running = np.ones(ids.size, np.bool_)
-    return bank_rows(tables, seeds, ret, length, outcome, sense, move, declared, leak)
+    return bank_rows(tables, seeds, ret, length, outcome, sense, move, declared, leak, ret + adjust)
+
+
+def report_adjustment(
+    params: ModelParams, tables: core.Tables, state: core.BatchState, ended: np.ndarray,
+) -> np.ndarray:
+    """Per env of ``ended`` (a (batch,) bool mask of finished envs): expected minus realised report reward.
+
+    A report's reward is ``correct_report_reward`` (0) if the declared cell is the leak, else
+    ``wrong_report_reward`` (-1000). Its expectation given every reading of the episode is
+    ``P * correct + (1 - P) * wrong`` with ``P = P(L = declared | readings)`` under Mother
+    Nature's own model (`leak_env.core.nature_belief`; not the DPN's, which may be wrong). The
+    declared cell is a function of the readings and the tie-break stream, which are
+    independent of the leak given the readings, so by the tower property the return plus this
+    adjustment (the ``expected_return``) has the return's expectation and a smaller variance.
+    An abort's reward is kept as it is (adjustment 0).
+    """
+    index = np.flatnonzero(ended)
+    out = np.zeros(index.size)
+    codes = state.outcome[index]
+    reported = (codes == _CORRECT) | (codes == _WRONG)
+    if reported.any():
+        chosen = index[reported]
+        belief = core.nature_belief(params.nature, tables, state, chosen)
+        p = belief[np.arange(chosen.size), state.declared[chosen]]
+        good, bad = params.correct_report_reward, params.wrong_report_reward
+        realised = np.where(codes[reported] == _CORRECT, good, bad)
+        out[reported] = (p * good + (1.0 - p) * bad) - realised
+    return out
 
 
 def bank_state(tables: core.Tables, seeds: Sequence[int], copies: int) -> core.BatchState:
@@ -182,6 +217,7 @@ def bank_state(tables: core.Tables, seeds: Sequence[int], copies: int) -> core.B
 def bank_rows(
     tables: core.Tables, seeds: Sequence[int], ret: np.ndarray, length: np.ndarray,
     outcome: np.ndarray, sense: np.ndarray, move: np.ndarray, declared: np.ndarray, leak: np.ndarray,
+    expected: np.ndarray,
 ) -> list[list[dict[str, Any]]]:
     """The `ROW_KEYS` rows of a `bank_state` batch's finished episodes, one list per copy.
 
@@ -195,6 +231,7 @@ def bank_rows(
         move: move actions per episode.
         declared: declared cell per episode (-1: none).
         leak: leak cell per episode.
+        expected: expected return given the readings per episode (`report_adjustment`).
     """
     n_seeds = len(seeds)
     out: list[list[dict[str, Any]]] = []
@@ -206,6 +243,7 @@ def bank_rows(
                 "test_episode": j,
                 "episode_seed": int(seed),
                 "return": float(ret[i]),
+                "expected_return": float(expected[i]),
                 "length": int(length[i]),
                 "outcome": core.OUTCOMES[int(outcome[i])],
                 "sense": int(sense[i]),

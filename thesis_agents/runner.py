@@ -40,7 +40,7 @@ from gymnasium import spaces
 
 from leak_env import core
 from leak_env.env import LeakDetectionEnv, with_deadline
-from leak_env.evaluation import bank_rows, bank_state, evaluate_many
+from leak_env.evaluation import bank_rows, bank_state, evaluate_many, report_adjustment
 from thesis_agents import _kernels
 from thesis_agents.config import SET_A, UNLIMITED, AgentConfig, Protocol
 from thesis_agents.features import FeatureTables, feature_tables
@@ -211,7 +211,8 @@ def linear_test_block(
     for rng, before, decisions in zip(rngs, saved, used.tolist(), strict=True):
         rng.bit_generator.state = before
         rng.random((decisions, 3))  # advance by exactly the draws used
-    return bank_rows(tables, seeds, ret, length, state.outcome, sense, move, state.declared, leak)
+    expected = ret + report_adjustment(env.params, tables, state, np.ones(ret.size, np.bool_))  # every episode ended
+    return bank_rows(tables, seeds, ret, length, state.outcome, sense, move, state.declared, leak, expected)
 
 
 class Books(NamedTuple):
