@@ -32,17 +32,32 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
+import shlex
 import sys
 import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from baselines.ceiling import ceiling_return, exact_information_ceiling, information_ceiling
-from baselines.reference_stats import POLICY_NAMES, env_params, make_policy, paired_difference, summarise
+from baselines.reference_stats import (
+    POLICY_NAMES,
+    TUNABLE,
+    TUNED_REFERENCES,
+    env_params,
+    make_policy,
+    paired_difference,
+    policy_config,
+    summarise,
+    tuned_reference_file,
+)
 from leak_env.cli_help import HelpFormatter
 from leak_env.evaluation import TEST_BANK_START, TUNING_BANK_START, evaluate_many
+from leak_env.files import atomic_write
+from leak_env.model import LATENT_READINGS, SCENARIOS
 
 TUNING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
     "wait": {"senses": (0, 5, 10, 20, 40, 80, 160)},
@@ -54,13 +69,31 @@ TUNING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
 
 
 _COMMANDS = {"measure": "play every policy on the test bank", "tune": "grid-search policy parameters",
+             "tune-files": "tune per setting and write baselines/configs/references/",
              "ceiling": "the information ceiling"}
 
 
-def env_kwargs_of(rows: int, cols: int, scenario: str = "corr_corr", max_steps: int = 1000) -> dict[str, Any]:
+SETTING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
+    "wait": {"senses": (0, 2, 5, 10, 20, 40, 80, 160)},
+    "seek": {"threshold": (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.97, 0.99, 1.0),
+             "patience": (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48)},
+    "centre": {"threshold": (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.97, 0.99, 1.0),
+               "budget": (0, 1, 2, 3, 5, 8, 12, 20, 32, 48)},
+    "infotaxis": {"horizon": (1, 2, 3), "step_cost": (2e-3, 1e-3, 5e-4, 2.5e-4)},
+}
+"""The grid ``tune-files`` searches per setting: wider than `TUNING_GRIDS`, whose joint 3x3 + 5x5
+search under reading A chose the untuned defaults, so that it holds the policies that win under
+reading B (a threshold near 0.97 with a sense budget near 24 at the argmax cell, SPEC.md section 7)."""
+TUNING_OBJECTIVE = "mean_expected_return"
+"""What ``tune-files`` ranks grid points by: the mean expected return given the readings (the
+return's expectation, with less variance: `leak_env.evaluation.report_adjustment`)."""
+
+
+def env_kwargs_of(rows: int, cols: int, scenario: str = "corr_corr", max_steps: int = 1000,
+                  latents: str = "episode") -> dict[str, Any]:
     """`LeakDetectionEnv` keyword arguments of a reference-policy evaluation."""
     return {"rows": rows, "cols": cols, "scenario": scenario, "representation": "belief_state",
-            "max_steps": max_steps}
+            "max_steps": max_steps, "latents": latents}
 
 
 def ceiling(rows: int, cols: int, scenario: str = "corr_corr", samples: int = 200_000,
@@ -110,18 +143,55 @@ def tune(
     scenario: str = "corr_corr",
     max_steps: int = 1000,
     grid: Mapping[str, Sequence[Any]] | None = None,
+    latents: str = "episode",
+    objective: str = "mean_return",
 ) -> list[dict[str, Any]]:
-    """Grid search of one policy's parameters on a bank: one summary per grid point, best first."""
+    """Grid search of one policy's parameters on a bank: one summary per grid point, best first by ``objective``."""
     grid = TUNING_GRIDS[policy] if grid is None else grid
     names = list(grid)
     points = [dict(zip(names, values, strict=True)) for values in itertools.product(*(grid[n] for n in names))]
-    kwargs = env_kwargs_of(rows, cols, scenario, max_steps)
+    kwargs = env_kwargs_of(rows, cols, scenario, max_steps, latents)
     params = env_params(kwargs)
     predictors = [make_policy(policy, rows, cols, params, **point) for point in points]
     rng = np.random.default_rng(0)
     table = [{**point, **summarise(r, rng)} for point, r in zip(points, evaluate_many(predictors, kwargs, seeds),
                                                                strict=True)]
-    return sorted(table, key=lambda s: -s["mean_return"])
+    return sorted(table, key=lambda s: -s[objective])
+
+
+def tune_file(
+    policy: str, rows: int, cols: int, scenario: str, latents: str, bank: int, max_steps: int = 1000,
+    command: str = "", out: Path = TUNED_REFERENCES,
+) -> Path:
+    """Tune ``policy`` on one setting over `SETTING_GRIDS` and write its `tuned_reference_file`.
+
+    The file holds the chosen ``config``, the ``setting``, the tuning bank, the objective, the
+    command that wrote it, the untuned default's summary and the ten best grid points'.
+    """
+    seeds = list(range(TUNING_BANK_START, TUNING_BANK_START + bank))
+    start = time.perf_counter()
+    table = tune(policy, rows, cols, seeds, scenario, max_steps, SETTING_GRIDS[policy], latents, TUNING_OBJECTIVE)
+    kwargs = env_kwargs_of(rows, cols, scenario, max_steps, latents)
+    (default_rows,) = evaluate_many([make_policy(policy, rows, cols, env_params(kwargs))], kwargs, seeds)
+    names = list(SETTING_GRIDS[policy])
+    record = {
+        "policy": policy,
+        "config": {n: table[0][n] for n in names},
+        "setting": {"rows": rows, "cols": cols, "scenario": scenario, "latents": latents, "max_steps": max_steps},
+        "bank": {"start": TUNING_BANK_START, "episodes": bank},
+        "objective": TUNING_OBJECTIVE,
+        "grid": {n: list(v) for n, v in SETTING_GRIDS[policy].items()},
+        "command": command,
+        "seconds": round(time.perf_counter() - start, 1),
+        "default": {"config": policy_config(make_policy(policy, rows, cols)),
+                    **summarise(default_rows, np.random.default_rng(0))},
+        "top": table[:10],
+    }
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / tuned_reference_file(policy, rows, cols, scenario, latents).name
+    atomic_write(path, json.dumps(record, indent=1, sort_keys=True) + "\n")
+    return path
 
 
 def _fmt_row(s: Mapping[str, Any]) -> str:
@@ -172,7 +242,7 @@ def tune_jointly(
 
 def _cmd_tune(args: argparse.Namespace) -> None:
     seeds = list(range(TUNING_BANK_START, TUNING_BANK_START + args.bank))
-    shapes = [tuple(int(v) for v in shape.split("x")) for shape in args.shapes]
+    shapes = [_shape(shape) for shape in args.shapes]
     for policy in args.policies:
         if policy not in TUNING_GRIDS:
             print(f"{policy}: nothing to tune")
@@ -188,6 +258,29 @@ def _cmd_tune(args: argparse.Namespace) -> None:
                 print(f"    {shape:>5} " + _fmt_row(entry[shape]))
 
 
+def _cmd_tune_files(args: argparse.Namespace) -> None:
+    shapes = [_shape(shape) for shape in args.shapes]
+    command = "python -m baselines.reference_eval " + " ".join(map(shlex.quote, args.argv))
+    for policy in args.policies:
+        for rows, cols in shapes:
+            for scenario in args.scenarios:
+                for latents in args.latents:
+                    path = tune_file(policy, rows, cols, scenario, latents, args.bank, args.max_steps, command,
+                                     args.out)
+                    record = json.loads(path.read_text())
+                    best, default = record["top"][0], record["default"]
+                    print(f"{path.name}: {record['config']} {best[TUNING_OBJECTIVE]:.1f} (untuned "
+                          f"{default[TUNING_OBJECTIVE]:.1f}), {record['seconds']:.0f} s", flush=True)
+
+
+def _shape(text: str) -> tuple[int, int]:
+    try:
+        rows, cols = (int(v) for v in text.split("x"))
+    except ValueError:
+        raise ValueError(f"--shapes takes grids as RxC (e.g. 3x3); got {text!r}") from None
+    return rows, cols
+
+
 def _cmd_ceiling(args: argparse.Namespace) -> None:
     acc, low, high = information_ceiling(args.rows, args.cols, args.samples, args.seed, args.scenario)
     line = f"{args.rows}x{args.cols} {args.scenario}: Monte Carlo {acc:.2%} [{low:.2%}, {high:.2%}]"
@@ -201,6 +294,15 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="python -m baselines.reference_eval", description=__doc__,
                                      formatter_class=HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
+    files = sub.add_parser("tune-files", formatter_class=HelpFormatter, help=_COMMANDS["tune-files"])
+    files.add_argument("--policies", nargs="+", choices=TUNABLE, default=list(TUNABLE), help="policies to tune")
+    files.add_argument("--shapes", nargs="+", default=["3x3", "5x5", "10x10"], help="grids, RxC, each tuned alone")
+    files.add_argument("--scenarios", nargs="+", choices=SCENARIOS, default=list(SCENARIOS), help="sensor models")
+    files.add_argument("--latents", nargs="+", choices=LATENT_READINGS, default=list(LATENT_READINGS),
+                       help="readings of Mother Nature (episode: A, step: B)")
+    files.add_argument("--bank", type=int, default=1000, help="episodes of the tuning bank")
+    files.add_argument("--max-steps", type=int, default=1000, help="abort budget of an episode")
+    files.add_argument("--out", type=Path, default=TUNED_REFERENCES, help="folder of the tuned files")
     for name in ("measure", "tune", "ceiling"):
         p = sub.add_parser(name, formatter_class=HelpFormatter, help=_COMMANDS[name])
         p.add_argument("--rows", type=int, default=3, help="grid rows")
@@ -225,8 +327,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command; returns the exit status."""
     args = parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        {"measure": _cmd_measure, "tune": _cmd_tune, "ceiling": _cmd_ceiling}[args.command](args)
+        {"measure": _cmd_measure, "tune": _cmd_tune, "tune-files": _cmd_tune_files,
+         "ceiling": _cmd_ceiling}[args.command](args)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

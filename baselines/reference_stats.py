@@ -7,8 +7,10 @@ on the bank (the same seeds give the same worlds and fixed-sensor readings).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,6 +44,41 @@ _CONFIGS: dict[str, tuple[type[ReferencePolicy], type | None]] = {
 }
 
 
+TUNED_REFERENCES = Path(__file__).resolve().parent / "configs" / "references"
+"""Where the reference policies' per-setting tuned configs live (`tuned_reference_file`)."""
+TUNABLE = ("wait", "seek", "centre", "infotaxis")
+"""The reference policies with parameters, each tuned per grid, scenario and reading."""
+
+
+def tuned_reference_file(policy: str, rows: int, cols: int, scenario: str, latents: str) -> Path:
+    """The tuned config of a reference policy on one setting: ``<policy>_<R>x<C>_<scenario>_<latents>.json``."""
+    return TUNED_REFERENCES / f"{policy}_{rows}x{cols}_{scenario}_{latents}.json"
+
+
+def tuned_reference_options(policy: str, rows: int, cols: int, scenario: str, latents: str) -> dict[str, Any]:
+    """The config fields `python -m baselines.reference_eval tune-files` chose for one setting.
+
+    A missing file is a ValueError naming it and the command that writes it; a file tuned on
+    another setting or policy (its ``"setting"``) is a ValueError too.
+    """
+    if policy not in TUNABLE:
+        raise ValueError(f"policy {policy!r} has no tuned configs; the tunable ones are {', '.join(TUNABLE)}")
+    path = tuned_reference_file(policy, rows, cols, scenario, latents)
+    if not path.is_file():
+        raise ValueError(
+            f"tuned reference {path} does not exist; write it with python -m baselines.reference_eval tune-files "
+            f"--policies {policy} --shapes {rows}x{cols} --scenarios {scenario} --latents {latents}")
+    record = json.loads(path.read_text())
+    wanted = {"policy": policy, "rows": rows, "cols": cols, "scenario": scenario, "latents": latents}
+    tuned_on = {**record.get("setting", {}), "policy": record.get("policy")}
+    wrong = {k: tuned_on.get(k) for k in wanted if tuned_on.get(k) != wanted[k]}
+    if wrong:
+        raise ValueError(f"tuned reference {path} was tuned on {wrong}, not {({k: wanted[k] for k in wrong})}")
+    config = dict(record["config"])
+    make_policy(policy, rows, cols, None, **config)  # a field the policy lacks, or a bad value, names itself
+    return config
+
+
 def env_params(env_kwargs: Mapping[str, Any]) -> ModelParams:
     """The validated `ModelParams` of a `LeakDetectionEnv`'s keyword arguments."""
     return LeakDetectionEnv(**{**env_kwargs, "representation": "belief_state"}).params
@@ -69,14 +106,18 @@ def policy_config(policy: ReferencePolicy) -> dict[str, Any]:
 
 
 def summarise(rows: Sequence[Mapping[str, Any]], rng: np.random.Generator) -> dict[str, float]:
-    """Mean return and correct-report rate with bootstrap intervals, plus outcome and action rates."""
+    """Mean return, expected return and correct-report rate with bootstrap intervals; outcome and action rates."""
     ret = np.array([r["return"] for r in rows], dtype=np.float64)
+    expected = np.array([r["expected_return"] for r in rows], dtype=np.float64)
     correct = np.array([r["outcome"] == "correct" for r in rows], dtype=np.float64)
     ret_low, ret_high = bootstrap_ci(ret, rng)
     cor_low, cor_high = bootstrap_ci(correct, rng)
+    exp_low, exp_high = bootstrap_ci(expected, rng)  # drawn last: the other intervals keep their draws
     return {
         "episodes": len(rows),
         "mean_return": float(ret.mean()), "return_ci_low": ret_low, "return_ci_high": ret_high,
+        "mean_expected_return": float(expected.mean()), "expected_return_ci_low": exp_low,
+        "expected_return_ci_high": exp_high,
         "correct": float(correct.mean()), "correct_ci_low": cor_low, "correct_ci_high": cor_high,
         "abort": float(np.mean([r["outcome"] == "abort" for r in rows])),
         "length": float(np.mean([r["length"] for r in rows])),

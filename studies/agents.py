@@ -168,6 +168,23 @@ def _episode_row(learning: dict[str, Any], agent: Any, spec: RunSpec) -> dict[st
     return {"kind": "episode", **{k: learning[k] for k in keep}, **trace}
 
 
+TUNED_REFERENCES = {f"{name}_tuned": name for name in ("wait", "seek", "centre", "infotaxis")}
+"""Reference agents that read their parameters per setting: agent -> the policy it plays.
+``seek_tuned`` is seek-and-sense with the threshold and sense budget that
+``python -m baselines.reference_eval tune-files`` chose for the run's grid, scenario and reading
+(``baselines/configs/references/``, `baselines.reference_stats.tuned_reference_options`); a
+missing file is an error when the study is configured. The untuned policies keep their names
+(``seek`` ...), so committed studies keep their meaning and a study can run both side by side;
+a run records the tuned values among its options (editing a tuned file gives its runs new ids)."""
+
+
+def tuned_reference(agent: str, rows: int, cols: int, scenario: str, latents: str) -> dict[str, Any]:
+    """The tuned options of a `TUNED_REFERENCES` agent on one setting (a ValueError names a missing file)."""
+    from baselines.reference_stats import tuned_reference_options
+
+    return tuned_reference_options(TUNED_REFERENCES[agent], rows, cols, scenario, latents)
+
+
 def _reference(name: str) -> Runner:
     def run(spec: RunSpec, models: Path | None = None) -> Rows:
         from baselines import make_policy
@@ -258,5 +275,6 @@ AGENTS: dict[str, AgentSpec] = {
     **{agent: AgentSpec(_sb3(algo), accepts=_not_binned, options=_sb3_options(algo), defaults=tuple(options.items()))
        for agent, (algo, options) in WARM_STARTED.items()},
     **{name: _no_learning(name) for name in ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")},
+    **{agent: _no_learning(name) for agent, name in TUNED_REFERENCES.items()},
 }
 """Agent name -> `AgentSpec`: the thesis learners, the SB3 learners and the reference policies."""

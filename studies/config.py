@@ -17,7 +17,7 @@ from typing import Any
 
 from leak_env import SCENARIOS, make_representation
 from leak_env.model import LATENT_READINGS
-from studies.agents import AGENTS, SB3_ALGOS, tuned_options
+from studies.agents import AGENTS, SB3_ALGOS, TUNED_REFERENCES, tuned_options, tuned_reference
 
 BUDGETS = ("episodes", "steps")
 """What a study's learning budget counts (`StudyConfig.budget`)."""
@@ -134,7 +134,7 @@ class StudyConfig:
             raise ValueError(f"keep_models must be true or false; got {self.keep_models!r}")
         if not isinstance(self.tuned_configs, bool):
             raise ValueError(f"tuned_configs must be true or false; got {self.tuned_configs!r}")
-        if self.tuned_configs:
+        if self.tuned_configs or any(a in TUNED_REFERENCES for a in self.agents):
             for spec in self.runs():  # a missing tuned file, or a tuned value out of range, names itself
                 AGENTS[spec.agent].check_options(spec.agent, dict(spec.options))
         self._check_warm_start_seeds()
@@ -208,6 +208,8 @@ class StudyConfig:
                             options = {**dict(spec.defaults), **self.agent_options.get(agent, {})}
                             if self.tuned_configs and agent in SB3_ALGOS:
                                 options = {**tuned_options(agent, rows, cols, rep), **options}
+                            if agent in TUNED_REFERENCES:
+                                options = {**tuned_reference(agent, rows, cols, scenario, self.latents), **options}
                             for seeds in groups:
                                 out.append(RunSpec(
                                     study=self.name, agent=agent, representation=rep, rows=rows,
