@@ -70,6 +70,7 @@ TUNING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
 
 _COMMANDS = {"measure": "play every policy on the test bank", "tune": "grid-search policy parameters",
              "tune-files": "tune per setting and write baselines/configs/references/",
+             "tuned-table": "measure the tuned files on the test bank; write the table of their README",
              "ceiling": "the information ceiling"}
 
 
@@ -258,6 +259,65 @@ def _cmd_tune(args: argparse.Namespace) -> None:
                 print(f"    {shape:>5} " + _fmt_row(entry[shape]))
 
 
+TABLE_MARKERS = ("<!-- tuned-references-table -->", "<!-- /tuned-references-table -->")
+"""The lines between which ``tuned-table`` writes its table into the configs' README."""
+
+
+def tuned_rows(path: Path, episodes: int = 1000) -> dict[str, Any]:
+    """One tuned file measured on the test bank: tuned and untuned policy, paired, by expected return."""
+    record = json.loads(Path(path).read_text())
+    setting, policy = record["setting"], record["policy"]
+    rows, cols = setting["rows"], setting["cols"]
+    kwargs = env_kwargs_of(rows, cols, setting["scenario"], setting["max_steps"], setting["latents"])
+    params = env_params(kwargs)
+    seeds = range(TEST_BANK_START, TEST_BANK_START + episodes)
+    tuned, untuned = evaluate_many([make_policy(policy, rows, cols, params, **record["config"]),
+                                    make_policy(policy, rows, cols, params)], kwargs, seeds)
+    rng = np.random.default_rng(0)
+    return {"record": record, "tuned": summarise(tuned, rng), "untuned": summarise(untuned, rng),
+            "lead": paired_difference(tuned, untuned, rng, "expected_return")}
+
+
+def tuned_table(folder: Path = TUNED_REFERENCES, episodes: int = 1000) -> str:
+    """The markdown table of every tuned file in ``folder``, measured on the first ``episodes`` of the test bank."""
+    lines = [f"Test bank: the first {episodes:,} episodes (seeds from {TEST_BANK_START:,}); mean expected return "
+             "given the readings, and the tuned policy's paired lead over its untuned defaults with its 95% "
+             "bootstrap interval. Written by `python -m baselines.reference_eval tuned-table`.", "",
+             "| policy | grid | scenario | reading | tuned values | tuning bank | test bank, tuned | untuned | "
+             "paired lead [95% CI] | correct, tuned | length, tuned |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    reading = {"episode": "A", "step": "B"}
+    for path in sorted(Path(folder).glob("*.json")):
+        m = tuned_rows(path, episodes)
+        record, tuned, lead = m["record"], m["tuned"], m["lead"]
+        s = record["setting"]
+        values = " ".join(f"{k}={v:g}" for k, v in sorted(record["config"].items()))
+        lines.append(
+            f"| {record['policy']} | {s['rows']}x{s['cols']} | {s['scenario']} | {reading[s['latents']]} | {values} | "
+            f"{record['top'][0][TUNING_OBJECTIVE]:.1f} | {tuned['mean_expected_return']:.1f} | "
+            f"{m['untuned']['mean_expected_return']:.1f} | {lead['difference']:+.1f} [{lead['ci_low']:+.1f}, "
+            f"{lead['ci_high']:+.1f}] | {tuned['correct']:.1%} | {tuned['length']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_between_markers(path: Path, text: str, markers: tuple[str, str] = TABLE_MARKERS) -> None:
+    """Replace what lies between the two marker lines of ``path`` by ``text`` (a ValueError if they are missing)."""
+    path = Path(path)
+    content = path.read_text()
+    start, end = markers
+    if start not in content or end not in content:
+        raise ValueError(f"{path} lacks the marker lines {start} and {end}")
+    head, rest = content.split(start, 1)
+    _, tail = rest.split(end, 1)
+    atomic_write(path, f"{head}{start}\n{text}{end}{tail}")
+
+
+def _cmd_tuned_table(args: argparse.Namespace) -> None:
+    text = tuned_table(args.folder, args.bank)
+    write_between_markers(args.folder / "README.md", text)
+    print(text, end="")
+
+
 def _cmd_tune_files(args: argparse.Namespace) -> None:
     shapes = [_shape(shape) for shape in args.shapes]
     command = "python -m baselines.reference_eval " + " ".join(map(shlex.quote, args.argv))
@@ -303,6 +363,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     files.add_argument("--bank", type=int, default=1000, help="episodes of the tuning bank")
     files.add_argument("--max-steps", type=int, default=1000, help="abort budget of an episode")
     files.add_argument("--out", type=Path, default=TUNED_REFERENCES, help="folder of the tuned files")
+    table = sub.add_parser("tuned-table", formatter_class=HelpFormatter, help=_COMMANDS["tuned-table"])
+    table.add_argument("--folder", type=Path, default=TUNED_REFERENCES, help="folder of the tuned files and README")
+    table.add_argument("--bank", type=int, default=1000, help="episodes of the test bank")
     for name in ("measure", "tune", "ceiling"):
         p = sub.add_parser(name, formatter_class=HelpFormatter, help=_COMMANDS[name])
         p.add_argument("--rows", type=int, default=3, help="grid rows")
@@ -329,7 +392,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        {"measure": _cmd_measure, "tune": _cmd_tune, "tune-files": _cmd_tune_files,
+        {"measure": _cmd_measure, "tune": _cmd_tune, "tune-files": _cmd_tune_files, "tuned-table": _cmd_tuned_table,
          "ceiling": _cmd_ceiling}[args.command](args)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -127,9 +127,9 @@ def summarise(rows: Sequence[Mapping[str, Any]], rng: np.random.Generator) -> di
 
 
 def paired_difference(
-    a: Sequence[Mapping[str, Any]], b: Sequence[Mapping[str, Any]], rng: np.random.Generator
+    a: Sequence[Mapping[str, Any]], b: Sequence[Mapping[str, Any]], rng: np.random.Generator, key: str = "return",
 ) -> dict[str, float]:
-    """Mean of ``return(a) - return(b)`` per bank episode with its paired bootstrap interval.
+    """Mean of ``a[key] - b[key]`` (the return by default) per bank episode with its paired bootstrap interval.
 
     Also the one-sided paired t-test p-value of "a's mean return exceeds b's".
     """
@@ -137,8 +137,8 @@ def paired_difference(
 
     if [r["episode_seed"] for r in a] != [r["episode_seed"] for r in b]:
         raise ValueError("paired comparisons need rows of the same bank, in the same order")
-    ra = np.array([r["return"] for r in a], dtype=np.float64)
-    rb = np.array([r["return"] for r in b], dtype=np.float64)
+    ra = np.array([r[key] for r in a], dtype=np.float64)
+    rb = np.array([r[key] for r in b], dtype=np.float64)
     low, high = bootstrap_ci(ra - rb, rng)
     # Identical returns are no evidence either way (and make the t statistic undefined).
     p = 1.0 if np.all(ra == rb) else float(ttest_rel(ra, rb, alternative="greater").pvalue)

@@ -14,6 +14,8 @@ microseconds spent inside the env stack's ``step_wait`` (env, VecMonitor and the
 wrappers, `Stopwatch`), against the rest (SB3's loop, torch's forward and backward passes).
 One thread (`baselines.sb3_agents.single_thread`), CPU. The three envs of a row learn side by
 side in ``--rounds`` interleaved chunks (`learn_rates`); the step table times each env once.
+``--scale`` prints instead PPO's learning rate by ``n_envs`` (16, 256 and 1,024 envs,
+`SCALE_CONFIGS`) on the same env, interleaved, with each step split into env and rest.
 Prints the figures; writes nothing.
 """
 
@@ -74,29 +76,62 @@ def learn_rates(
 ) -> dict[str, tuple[float, float]]:
     """``model.learn`` on each of ``venvs``, interleaved: env-steps per second and env microseconds.
 
-    One model per env learns ``timesteps`` in ``rounds`` chunks, the models taking turns, so a
+    One model per env learns ``timesteps`` in ``rounds`` chunks (`interleaved_rates`, one config).
+    """
+    return interleaved_rates({name: (config, venv) for name, venv in venvs.items()}, timesteps, rounds)
+
+
+def interleaved_rates(
+    runs: dict[str, tuple[SB3Config, VecEnv]], timesteps: int, rounds: int
+) -> dict[str, tuple[float, float]]:
+    """``model.learn`` of each (config, env) of ``runs``, interleaved: env-steps per second and env microseconds.
+
+    One model per run learns ``timesteps`` in ``rounds`` chunks, the models taking turns, so a
     shift of a shared machine's speed (2x within minutes on the 2-core machines) falls on every
-    env alike. The rate counts rollouts and updates together; the microseconds per env-step are
+    run alike. The rate counts rollouts and updates together; the microseconds per env-step are
     those spent inside the env's ``step_wait``.
     """
     chunk = timesteps // rounds
     if chunk < 1:
         raise ValueError(f"rounds must be at most timesteps ({timesteps}); got {rounds}")
     models, watches = {}, {}
-    for name, venv in venvs.items():
+    for name, (config, venv) in runs.items():
         watches[name] = Stopwatch(venv)
         models[name] = make_model(config, watches[name], seed=0)
         warm = max(config.n_envs * getattr(config, "n_steps", 1), getattr(config, "learning_starts", 0) + 64)
         models[name].learn(warm)  # compile, fill the replay buffer past learning_starts, first rollout
         watches[name].seconds = 0.0
-    seconds, steps = dict.fromkeys(venvs, 0.0), dict.fromkeys(venvs, 0)
+    seconds, steps = dict.fromkeys(runs, 0.0), dict.fromkeys(runs, 0)
     for _ in range(rounds):
         for name, model in models.items():
             before, start = model.num_timesteps, time.perf_counter()
             model.learn(chunk, reset_num_timesteps=False)  # PPO rounds up to whole rollouts: count them
             seconds[name] += time.perf_counter() - start
             steps[name] += model.num_timesteps - before
-    return {name: (steps[name] / seconds[name], watches[name].seconds / steps[name] * 1e6) for name in venvs}
+    return {name: (steps[name] / seconds[name], watches[name].seconds / steps[name] * 1e6) for name in runs}
+
+
+SCALE_CONFIGS = {
+    16: replace(PPOConfig(), n_envs=16, n_steps=128, batch_size=256, n_epochs=10),
+    256: replace(PPOConfig(), n_envs=256, n_steps=16, batch_size=1024, n_epochs=4),
+    1024: replace(PPOConfig(), n_envs=1024, n_steps=16, batch_size=4096, n_epochs=4),
+}
+"""PPO by ``n_envs`` in ``--scale``: compare's 16-env setting and the large-batch ones (16-step rollouts)."""
+
+
+def scale_table(timesteps: int, rounds: int, latents: str = "episode") -> None:
+    """Print PPO's learning env-steps/s by ``n_envs`` on the learners' 5x5 env, interleaved in one run."""
+    env_kwargs = {**LEARNERS_ENV, "latents": latents}
+    runs = {n: (config, make_learning_env(config, env_kwargs)) for n, config in SCALE_CONFIGS.items()}
+    rates = interleaved_rates(runs, timesteps, rounds)
+    base = rates[16][0]
+    print(f"PPO learn() by n_envs, 5x5 ego_2, latents={latents}, {timesteps:,} env-steps each, one thread")
+    print(f"{'n_envs':>6} {'n_steps':>7} {'batch':>6} {'epochs':>6} {'env-steps/s':>12} {'vs 16 envs':>10} "
+          f"{'us/step env+rest':>17}")
+    for n, (config, _) in runs.items():
+        rate = rates[n][0]
+        print(f"{n:>6} {config.n_steps:>7} {config.batch_size:>6} {config.n_epochs:>6} {rate:>12,.0f} "
+              f"{rate / base:>9.1f}x {_split(rates[n]):>17}")
 
 
 def cartpole(n_envs: int, padded_to: tuple[int, int] | None = None) -> VecEnv:
@@ -148,10 +183,17 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
     parser.add_argument("--representation", default="prob", help="observation of the envs stepped")
     parser.add_argument("--rounds", type=int, default=8, help="interleaved learn() chunks per learner and env")
+    parser.add_argument("--scale", action="store_true",
+                        help="only PPO's learning rate by n_envs (16, 256, 1024), interleaved")
+    parser.add_argument("--latents", choices=("episode", "step"), default="episode",
+                        help="Mother Nature's reading of --scale's env")
     args = parser.parse_args()
     if args.rounds < 1:
         parser.error(f"--rounds must be an integer >= 1; got {args.rounds}")
     single_thread()
+    if args.scale:
+        scale_table(32_768 if args.quick else 262_144, 2 if args.quick else args.rounds, args.latents)
+        return
     rep = args.representation
     step_budget = 2_000 if args.quick else 20_000
     print(f"representation {rep}, one thread; env-steps per second (higher is better)")
