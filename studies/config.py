@@ -80,6 +80,11 @@ class StudyConfig:
     records the merged options, so editing a tuned file gives its runs new ids (they re-run). A
     missing file, or one whose recorded ``env_kwargs`` name another grid or representation, is
     an error. False: the defaults of `baselines.sb3_configs` and ``agent_options``."""
+    torch_arithmetic: str = "default"
+    """How the SB3 learners' torch computes on the CPU (`baselines.arithmetic`): ``"default"``
+    (nothing pinned; every study committed before this field) or ``"avx2"`` (MKL's AVX2 code
+    path and ATen's AVX2 kernels, pinned in each worker before torch loads, so more CPU types
+    give the same bytes). SB3 runs record it and their ids change with it; other agents ignore it."""
     keep_models: bool = False
     """Save every learner's trained model under ``<study>/models/<run id>/`` (SB3 ``.zip`` with
     SB3's CSV and TensorBoard logs in ``seed<N>_logs/``, thesis learners ``.npz``, per run seed;
@@ -130,6 +135,9 @@ class StudyConfig:
             raise ValueError(f"test_bank_start must be an integer >= 0; got {self.test_bank_start!r}")
         if not _is_int(self.final_test_episodes, 0):
             raise ValueError(f"final_test_episodes must be an integer >= 0 (0: none); got {self.final_test_episodes!r}")
+        from baselines.arithmetic import check_mode  # no torch
+
+        check_mode(self.torch_arithmetic)
         if not isinstance(self.keep_models, bool):
             raise ValueError(f"keep_models must be true or false; got {self.keep_models!r}")
         if not isinstance(self.tuned_configs, bool):
@@ -223,6 +231,7 @@ class StudyConfig:
                                     options=tuple(sorted((k, _frozen(v)) for k, v in options.items())),
                                     final_test_episodes=self.final_test_episodes,
                                     keep_models=self.keep_models and spec.learns,
+                                    torch_arithmetic=self.torch_arithmetic if agent in SB3_ALGOS else "default",
                                 ))
         return out
 
@@ -307,19 +316,20 @@ class RunSpec:
     latents: str = "episode"
     final_test_episodes: int = 0
     keep_models: bool = False
+    torch_arithmetic: str = "default"
 
     @property
     def run_id(self) -> str:
         """A readable, unique file name for the run.
 
         Fields added after the first studies (``budget``, ``block_steps``, ``latents``,
-        ``final_test_episodes``) enter the digest only when they differ from their defaults, so
+        ``final_test_episodes``, ``torch_arithmetic``) enter the digest only when they differ from their defaults, so
         older study folders keep their ids; ``keep_models`` changes no row and never enters.
         """
         data = dataclasses.asdict(self)
         del data["keep_models"]
         for name, default in (("budget", "episodes"), ("block_steps", 0), ("latents", "episode"),
-                              ("final_test_episodes", 0)):
+                              ("final_test_episodes", 0), ("torch_arithmetic", "default")):
             if data[name] == default:
                 del data[name]
         blob = json.dumps(data, sort_keys=True, default=str).encode()

@@ -127,8 +127,10 @@ def execute_job(spec: RunSpec, folder: str, origin: dict[str, Any] | None = None
     ``origin`` is the `studies.provenance.code_provenance` of the study (computed once, where
     it started); the job's meta records it.
     """
+    from baselines.arithmetic import pin_torch_arithmetic
     from studies.agents import AGENTS
 
+    pinned = pin_torch_arithmetic(spec.torch_arithmetic)  # before the job's first torch import
     start = time.perf_counter()
     rows: list[dict[str, Any]] = []
     walls: dict[str, dict[str, float]] = {}  # block -> its wall keys (rows of a block repeat them)
@@ -140,6 +142,8 @@ def execute_job(spec: RunSpec, folder: str, origin: dict[str, Any] | None = None
         rows.append({**row, **spec.factors()})  # the study's names win over an agent's own
     wall = time.perf_counter() - start
     meta = {"wall_s": wall, "blocks_wall_s": walls, "provenance": origin or provenance.code_provenance()}
+    if spec.torch_arithmetic != "default":
+        meta["torch_arithmetic"] = {"mode": spec.torch_arithmetic, "environment": pinned}
     write_run(Path(folder) / "runs", spec.run_id, rows, meta)
     return wall
 
@@ -416,6 +420,8 @@ def _combine(config: StudyConfig, folder: Path, summarise: Callable[[Path], None
         "provenance": one, "provenance_per_run": origins if len(keys) > 1 else None,
         "cpus": os.cpu_count(), "wall_s_per_run": {run_id: m["wall_s"] for run_id, m in metas.items()},
     }
+    if config.torch_arithmetic != "default":  # studies before the field have no key
+        meta["torch_arithmetic"] = config.torch_arithmetic
     atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")
 
 
