@@ -39,7 +39,14 @@ WARM_STARTED = {"ppo_bc": ("ppo", {"warm_start_teacher": "seek", "warm_start_ste
 learner's own observation (behaviour cloning with DAgger rounds, `baselines.imitation.warm_start`),
 then learns from the reward like ``ppo``; its 64,000 env steps of demonstrations are not learning
 steps (its rows record them in ``warm_start_steps``)."""
-SB3_ALGOS = {**{algo: algo for algo in SB3_LEARNERS}, **{a: algo for a, (algo, _) in WARM_STARTED.items()}}
+LARGE_BATCH = {"ppo_scale": ("ppo", {"n_envs": 1024, "n_steps": 16, "batch_size": 4096, "n_epochs": 4})}
+"""SB3 agents that learn on many envs at once: agent -> (algorithm, its default options). ``ppo_scale``
+is PPO on 1,024 batched envs with 16-step rollouts (16,384 env steps a rollout), minibatches of
+4,096 and 4 epochs: 8 to 11 times the env steps per second of ``ppo``'s 16 envs on one core
+(``python -m baselines.sb3_benchmark --scale``), for budgets of millions of env steps. Untuned."""
+VARIANTS = {**WARM_STARTED, **LARGE_BATCH}
+"""SB3 agents that are an algorithm with default options of their own."""
+SB3_ALGOS = {**{algo: algo for algo in SB3_LEARNERS}, **{a: algo for a, (algo, _) in VARIANTS.items()}}
 """SB3 agent -> its algorithm."""
 TUNED_CONFIGS = Path(__file__).resolve().parent.parent / "baselines" / "configs"
 """Where `StudyConfig.tuned_configs` reads the SB3 learners' tuned configs (`tuned_file`)."""
@@ -273,7 +280,7 @@ AGENTS: dict[str, AgentSpec] = {
     ),
     **{algo: AgentSpec(_sb3(algo), accepts=_not_binned, options=_sb3_options(algo)) for algo in SB3_LEARNERS},
     **{agent: AgentSpec(_sb3(algo), accepts=_not_binned, options=_sb3_options(algo), defaults=tuple(options.items()))
-       for agent, (algo, options) in WARM_STARTED.items()},
+       for agent, (algo, options) in VARIANTS.items()},
     **{name: _no_learning(name) for name in ("random", "report_at_once", "wait", "seek", "centre", "infotaxis")},
     **{agent: _no_learning(name) for agent, name in TUNED_REFERENCES.items()},
 }

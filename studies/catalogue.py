@@ -83,6 +83,12 @@ CATALOGUE: dict[str, Entry] = {
     "compare_bc": Entry("PPO started from a clone of seek-and-sense (ppo_bc: 64,000 env steps of demonstrations) "
                         "beside PPO, on the egocentric features with the argmax evidence, 3x3 to 10x10 corr_corr",
                         "5 seeds, 256,000 env steps", "about 28 min (3,362 job-seconds measured)"),
+    "references_tuned": Entry("the reference policies untuned and tuned per setting (baselines/configs/references), "
+                              "3x3 to 10x10, corr_corr and wrong_corr, both readings",
+                              "1 seeds, 1,000 test episodes", "a few minutes"),
+    "compare_step": Entry("under reading B: PPO on 1,024 envs (ppo_scale) beside the tuned reference policies, "
+                          "3x3 to 10x10, corr_corr and wrong_corr", "5 seeds, 10,485,760 env steps",
+                          "not yet measured (about 8 min of one core per run on 3x3)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

@@ -171,7 +171,44 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # configs did not change, so the harness kept their finished runs.
     p["compare_bc"] = compare("compare_bc", ("ppo", "ppo_bc"), 256_000, 25_600, ("corr_corr",),
                               linear_q=False, suffix="+argmax")
+    # Reading B (SPEC.md section 2), where a policy can beat seek by far more than under reading A:
+    # the reference policies untuned and tuned for their setting (baselines/configs/references/,
+    # `studies.agents.TUNED_REFERENCES`) on the thesis's grids under the correct and a wrong sensor
+    # model, on 1,000 episodes, under both readings: the references of compare_step.
+    tuned_refs = ("report_at_once", "seek", "seek_tuned", "centre_tuned", "wait_tuned")
+    # Built when first asked for (`_Presets`, as compare_tuned): a missing tuned file fails this preset alone.
+    p["references_tuned"] = lambda: [
+        StudyConfig(name=f"references_tuned_{latents}", agents=tuned_refs, grids=tuple(best_rep),
+                    scenarios=("corr_corr", "wrong_corr"), seeds=(0,), test_episodes=1000, max_steps=1000,
+                    latents=latents)
+        for latents in ("episode", "step")
+    ]
+    # The comparison under reading B at scale (results/README.md): PPO on 1,024 envs
+    # (`studies.agents.LARGE_BATCH`) for 10,485,760 env steps, tested every 1,048,576, beside the
+    # tuned references and the untuned seek, one part per grid. Good policies under B take 28 to 38
+    # steps on 3x3 and 5x5 (the tuned seek), so learning episodes end at `step_deadline`, not
+    # compare's 30. torch's arithmetic is pinned (`baselines.arithmetic`).
+    p["compare_step"] = lambda: [
+        StudyConfig(
+            name=f"compare_step_{g[0]}x{g[1]}", agents=("ppo_scale", *tuned_refs), representations=(rep,),
+            grids=(g,), scenarios=("corr_corr", "wrong_corr"), gammas=(1.0,), seeds=tuple(range(5)),
+            budget="steps", timesteps=10_485_760, block_steps=1_048_576, test_episodes=200,
+            final_test_episodes=1000, max_steps=1000, latents="step", torch_arithmetic="avx2",
+            agent_options={"ppo_scale": {"train_max_steps": step_deadline(*g)}},
+        )
+        for g, rep in best_rep.items()
+    ]
     return p
+
+
+def step_deadline(rows: int, cols: int) -> int:
+    """``train_max_steps`` of the SB3 learners under reading B: at least three times the tuned seek's episode.
+
+    The tuned seek-and-sense takes 31 / 37 steps on average on 3x3 / 5x5 under reading B (its
+    tuning files, baselines/configs/references/), and longer on 10x10; a learner cut at 30 steps
+    could not even copy it. 100 steps up to 5x5, 150 beyond.
+    """
+    return 100 if rows * cols <= 25 else 150
 
 
 def sb3_deadline(rows: int, cols: int) -> int:
