@@ -188,16 +188,19 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # tuned references and the untuned seek, one part per grid. Good policies under B take 28 to 38
     # steps on 3x3 and 5x5 (the tuned seek), so learning episodes end at `step_deadline`, not
     # compare's 30. torch's arithmetic is pinned (`baselines.arithmetic`).
-    p["compare_step"] = lambda: [
-        StudyConfig(
+    # Each grid is a preset of its own too (compare_step_3x3 ...), a part that fits one sitting.
+    def step_part(g: tuple[int, int], rep: str) -> StudyConfig:
+        return StudyConfig(
             name=f"compare_step_{g[0]}x{g[1]}", agents=("ppo_scale", *tuned_refs), representations=(rep,),
             grids=(g,), scenarios=("corr_corr", "wrong_corr"), gammas=(1.0,), seeds=tuple(range(5)),
             budget="steps", timesteps=10_485_760, block_steps=1_048_576, test_episodes=200,
             final_test_episodes=1000, max_steps=1000, latents="step", torch_arithmetic="avx2",
             agent_options={"ppo_scale": {"train_max_steps": step_deadline(*g)}},
         )
-        for g, rep in best_rep.items()
-    ]
+
+    for g, rep in best_rep.items():
+        p[f"compare_step_{g[0]}x{g[1]}"] = lambda g=g, rep=rep: [step_part(g, rep)]
+    p["compare_step"] = lambda: [step_part(g, rep) for g, rep in best_rep.items()]
     return p
 
 
