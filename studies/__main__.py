@@ -79,6 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     summ.add_argument("folders", nargs="+", help="study folders; a combined preset's folder (e.g. results/compare) "
                       "is combined from its parts beside it, an assembled ranking's (results/compare_full_parts: "
                       "compare_full from the presets that ran it) from those presets' parts")
+    summ.add_argument("--replay", action="store_true",
+                      help="a folder without tests.csv: rewrite only summary.csv's intervals over episodes, its "
+                      "deterministic reference policies re-played on the study's bank (minutes)")
     anim = sub.add_parser("animate", help="GIF of one recorded test episode of a study's best learner",
                           formatter_class=_HelpFormatter)
     anim.add_argument("folder")
@@ -115,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
             print(path)
         return 0
     if args.command == "summarise":
-        from studies.summary import combine, resummarise, summarise
+        from studies.summary import combine, replay_summary, resummarise, summarise
 
         for folder in map(Path, args.folders):
             if folder.name in COMBINED:
@@ -124,6 +127,10 @@ def main(argv: list[str] | None = None) -> int:
                 combine([folder.parent / name for name in assembled_parts(folder.name)], folder, committed=True)
             elif (folder / "tests.csv").exists():
                 summarise(folder)
+            elif args.replay:
+                print(f"{folder}: no tests.csv; the reference policies re-played for summary.csv's intervals over "
+                      "episodes, every other number kept", file=sys.stderr)
+                replay_summary(folder)
             else:
                 print(f"{folder}: no tests.csv; summary.csv and aggregate.csv from curves.csv, paired.csv kept",
                       file=sys.stderr)

@@ -7,20 +7,23 @@ Writes, next to it:
 - ``summary.csv``: per agent x setting, on the final bank (or the last test block of a study
   without one): mean return, chance of a correct
   report, abort rate, mean length and normalised score, each with a 95% bootstrap interval
-  over runs (over test episodes for a deterministic policy's identical runs; none, and
-  "runs < 5", for fewer than five runs);
+  over runs (over the bank's test episodes for a deterministic policy's identical runs, each
+  episode once, its values averaged over the runs; none, and "runs < 5", for fewer than five
+  runs);
 - ``paired.csv``: differences between agents on the shared bank, effect sizes, Holm-adjusted
   p-values;
 - ``aggregate.csv``: median, IQM, mean and optimality gap of normalised scores across settings
   and probabilities of improvement, with stratified-bootstrap intervals (`studies.stats`).
 
 `resummarise` rewrites the summaries of a committed folder, which has ``curves.csv`` but not
-``tests.csv``.
+``tests.csv``; `replay_summary` re-plays its deterministic reference policies' bank for their
+intervals over episodes.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable, Sequence
 from functools import lru_cache
 from itertools import combinations
@@ -29,6 +32,7 @@ from pathlib import Path
 import pandas as pd
 
 from studies import stats
+from studies.config import RunSpec
 from studies.harness import atomic_write
 
 SETTING = ["rows", "cols", "scenario"]
@@ -157,15 +161,30 @@ def episode_values(tests: pd.DataFrame) -> pd.DataFrame:
                         abort_rate=(tests["outcome"] == "abort").astype(float), mean_length=tests["length"])
 
 
+def episode_means(tests: pd.DataFrame) -> pd.DataFrame:
+    """Per agent x setting x test episode (``episode_seed``): `EPISODE_METRICS` averaged over runs.
+
+    The episodes keep the order of their first rows (the bank's), so one run's episodes are
+    bootstrapped in the order it played them.
+    """
+    keys = AGENT + SETTING + ["episode_seed"]
+    return episode_values(tests).groupby(keys, sort=False)[list(EPISODE_METRICS)].mean().reset_index()
+
+
+def bank_intervals(episodes: pd.DataFrame) -> dict[str, stats.Interval]:
+    """Bootstrap intervals of every metric over a bank's episodes (one setting's `episode_means`)."""
+    return {m: stats.bootstrap_mean(episodes[m].to_numpy()) for m in EPISODE_METRICS}
+
+
 def _episode_intervals(tests: pd.DataFrame) -> Callable[[tuple], dict[str, stats.Interval]]:
-    """Per agent x setting key: bootstrap intervals of every metric over its test episodes."""
-    grouped = episode_values(tests).groupby(AGENT + SETTING, sort=True)
+    """Per agent x setting key: bootstrap intervals of every metric over the bank's episodes.
 
-    def intervals(key: tuple) -> dict[str, stats.Interval]:
-        group = grouped.get_group(key)
-        return {m: stats.bootstrap_mean(group[m].to_numpy()) for m in EPISODE_METRICS}
-
-    return intervals
+    Each episode counts once, its values averaged over the runs: the identical runs of a
+    deterministic policy are copies of the same episodes, and resampling the copies pooled would
+    narrow the interval by about sqrt(runs).
+    """
+    grouped = episode_means(tests).groupby(AGENT + SETTING, sort=True)
+    return lambda key: bank_intervals(grouped.get_group(key))
 
 
 def summary_table(
@@ -175,7 +194,8 @@ def summary_table(
 
     ``ci_over`` says what an interval is over: ``runs`` (at least `stats.MIN_RUNS` runs that
     differ), ``episodes`` (the runs of a deterministic policy are identical, so their spread
-    says nothing; the interval is over its test episodes, from ``over_episodes(key)``), or
+    says nothing; the interval is over the bank's test episodes, each once with its values
+    averaged over the runs, from ``over_episodes(key)``: `_episode_intervals`), or
     "runs < 5" (a learner with fewer runs: no interval, since that of two runs is their
     minimum and maximum). The normalised score is an affine map of the mean return, and so
     is its interval.
@@ -293,13 +313,73 @@ def _committed_episode_intervals(summary: pd.DataFrame) -> Callable[[tuple], dic
     return intervals
 
 
+def replay_episode_intervals(
+    folder: Path, committed: Callable[[tuple], dict[str, stats.Interval]]
+) -> Callable[[tuple], dict[str, stats.Interval]]:
+    """`_episode_intervals` of a committed study, its deterministic reference policies re-played.
+
+    A committed folder has no ``tests.csv``. A deterministic reference policy (an agent that
+    does not learn and plays the bank once for all run seeds, `studies.agents.AgentSpec`) plays
+    the bank the study ranks by again -- its final bank, else its test bank -- with the study's
+    ``config.json``, and its episodes give the interval as `summarise` would. Other keys (the
+    learners, random) are read from ``committed``, which also checks each replay: a mean that
+    differs from the committed one is a ValueError (the code moved since the study ran).
+    """
+    import dataclasses
+
+    from studies.config import StudyConfig
+
+    folder = Path(folder)
+    config = StudyConfig.from_json((folder / "config.json").read_text())
+    specs = {(s.agent, s.representation, "na", s.rows, s.cols, s.scenario): s for s in config.runs()
+             if _replayable(s.agent)}
+
+    def intervals(key: tuple) -> dict[str, stats.Interval]:
+        before = committed(key)
+        spec = specs.get(tuple(key))
+        if spec is None:
+            return before
+        # One run on the ranked bank, as a test bank of the same seeds, with nothing that only names
+        # the study: studies sharing a setting and bank share the replay (`_replayed_intervals`).
+        bank = spec.final_test_episodes or spec.test_episodes
+        replayed = _replayed_intervals(dataclasses.replace(
+            spec, study="replay", seeds=(0,), test_episodes=bank, final_test_episodes=0, block_episodes=0,
+            budget="episodes", block_steps=0, keep_models=False))
+        for metric, interval in replayed.items():
+            if not math.isclose(interval.mean, before[metric].mean, rel_tol=1e-5, abs_tol=1e-9):  # 6 digits
+                raise ValueError(f"{folder}: {key} re-played gives {metric} {interval.mean:.6g}, the committed "
+                                 f"summary {before[metric].mean:.6g}; re-run the study")
+        return replayed
+
+    return intervals
+
+
+def _replayable(agent: str) -> bool:
+    """A deterministic reference policy: it does not learn and plays the bank once for all run seeds."""
+    from studies.agents import AGENTS
+
+    spec = AGENTS.get(agent)  # None for e.g. "ppo_sampled", a learner's rows played with sampled actions
+    return spec is not None and not spec.learns and spec.batches_seeds
+
+
+@lru_cache(maxsize=None)
+def _replayed_intervals(spec: RunSpec) -> dict[str, stats.Interval]:
+    """`bank_intervals` of one run of a deterministic reference policy (its test rows)."""
+    from studies.agents import AGENTS
+
+    rows = [row for row in AGENTS[spec.agent].run(spec) if row["kind"] == "test"]
+    tests = pd.DataFrame(rows).assign(**{**spec.factors(), "gamma": "na"})
+    return bank_intervals(episode_means(tests))
+
+
 def resummarise(folder: Path) -> list[str]:
     """Rewrite a committed study's ``summary.csv`` and ``aggregate.csv`` from ``curves.csv``.
 
     For folders without ``tests.csv`` (it is not committed): the intervals over runs come from
     the curves' last blocks; those over episodes (deterministic policies) are read back from the
-    committed summary, which computed them the way `summary_table` does. ``paired.csv`` needs
-    the episodes and is left as it is. Returns the names of the files written.
+    committed summary, which computed them the way `summary_table` does (`replay_summary`
+    re-derives them). ``paired.csv`` needs the episodes and is left as it is. Returns the names
+    of the files written.
     """
     folder = Path(folder)
     latents = study_latents(folder)
@@ -308,6 +388,30 @@ def resummarise(folder: Path) -> list[str]:
     for name, table in (("summary", summary_table(runs, over_episodes, latents)), ("aggregate", aggregate_table(runs))):
         atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
     return ["summary.csv", "aggregate.csv"]
+
+
+def replay_summary(folder: Path) -> list[str]:
+    """Rewrite the intervals over episodes of a committed study's ``summary.csv``, re-played.
+
+    `replay_episode_intervals` plays the deterministic reference policies again (minutes on
+    10x10) and only their rows' intervals are written. Every other number stays as committed:
+    `resummarise` would recompute the rows over runs from ``curves.csv``'s 6 digits, and the
+    normalised score of a committed interval, which moves some in their last digit. Returns the
+    names of the files written.
+    """
+    folder = Path(folder)
+    latents = study_latents(folder)
+    committed = pd.read_csv(folder / "summary.csv", keep_default_na=False, na_values=[""])
+    runs = runs_from_curves(pd.read_csv(folder / "curves.csv"), latents)
+    table = summary_table(runs, replay_episode_intervals(folder, _committed_episode_intervals(committed)), latents)
+    same = ["agent", "representation", *SETTING, "runs", "ci_over"]
+    if not table[same].equals(committed[same]):
+        raise ValueError(f"{folder}: summary.csv does not hold the rows curves.csv gives; run resummarise first")
+    replayed = ((table["ci_over"] == "episodes") & table["agent"].map(_replayable)).to_numpy()
+    bounds = [c for c in table if c.endswith(("_ci_low", "_ci_high"))]
+    committed.loc[replayed, bounds] = table.loc[replayed, bounds].to_numpy()
+    atomic_write(folder / "summary.csv", committed.to_csv(index=False, float_format="%.6g"))
+    return ["summary.csv"]
 
 
 def summarise(folder: Path) -> None:

@@ -127,6 +127,31 @@ def test_summary_says_runs_below_five_and_maps_intervals_to_normalised_scores(ru
     assert seek["normalised_score_mean"] == pytest.approx(175 / 350)
 
 
+def _episodes(agent: str, runs: dict[int, np.ndarray]) -> pd.DataFrame:
+    """Test rows of ``agent`` on one 2x2 setting: per run seed, the returns of episodes 0, 1, ..."""
+    frames = [pd.DataFrame({"run_seed": seed, "episode_seed": np.arange(len(returns)), "return": returns,
+                            "outcome": np.where(returns > -500, "correct", "wrong"), "length": 3})
+              for seed, returns in runs.items()]
+    return pd.concat(frames, ignore_index=True).assign(agent=agent, representation="belief_state", gamma="na",
+                                                       rows=2, cols=2, scenario="corr_corr")
+
+
+def test_identical_runs_count_each_episode_once():
+    """Five identical runs of a deterministic policy are five copies of each episode: their interval
+    over episodes is that of one run (pooled copies narrowed it by about sqrt(5)); runs that differ
+    enter an episode's mean."""
+    returns = np.where(np.random.default_rng(1).random(60) < 0.4, -3.0, -1003.0)
+    key = ("seek", "belief_state", "na", 2, 2, "corr_corr")
+    one = summary._episode_intervals(_episodes("seek", {0: returns}))(key)
+    five = summary._episode_intervals(_episodes("seek", dict.fromkeys(range(5), returns)))(key)
+    assert one == five and one["mean_return"] == stats.bootstrap_mean(returns)
+    pooled = stats.bootstrap_mean(np.tile(returns, 5))  # the copies resampled as if 300 episodes
+    width = one["mean_return"].ci_high - one["mean_return"].ci_low
+    assert width > 200 and pooled.ci_high - pooled.ci_low < 0.6 * width
+    halves = summary._episode_intervals(_episodes("seek", {0: returns, 1: returns + 10.0}))(key)
+    assert halves["mean_return"] == stats.bootstrap_mean(returns + 5.0)
+
+
 def test_aggregate_table_is_long_form_with_intervals(runs):
     table = summary.aggregate_table(runs)
     lq = table[(table.agent == "linear_q/ego_0/1") & (table.other == "")].set_index("metric")

@@ -133,6 +133,32 @@ def test_an_agent_two_parts_ran_on_the_same_setting_is_ranked_once(tmp_path):
         combine([first, tmp_path / "absent"], tmp_path / "refused")
 
 
+@pytest.mark.parametrize("final", [0, 25])
+def test_a_deterministic_policys_runs_give_one_runs_interval_and_a_replay_gives_it_back(tmp_path, final):
+    """Seek's three runs are copies of one run's episodes: its interval over episodes is that of
+    the same study with one run (on the final bank where there is one). A committed folder (no
+    tests.csv) gets it back by re-playing seek (`replay_summary`), whatever its summary.csv said."""
+    import numpy as np
+
+    from studies.summary import replay_summary
+
+    config = StudyConfig(**{**TINY, "final_test_episodes": final})
+    three = run_study(config, tmp_path, backend="serial", quiet=True, summarise=summarise)
+    one = run_study(config.replace(name="one", seeds=(0,)), tmp_path, backend="serial", quiet=True,
+                    summarise=summarise)
+    intervals = [c for c in pd.read_csv(three / "summary.csv").columns if "_ci_" in c]
+    seek = [pd.read_csv(f / "summary.csv").set_index("agent").loc["seek"] for f in (three, one)]
+    assert (seek[0]["runs"], seek[1]["runs"], seek[0]["ci_over"]) == (3, 1, "episodes")
+    assert seek[0]["mean_return_ci_high"] - seek[0]["mean_return_ci_low"] > 100
+    pd.testing.assert_series_equal(seek[0][intervals], seek[1][intervals], check_names=False)
+    written = pd.read_csv(three / "summary.csv")
+    (three / "tests.csv").unlink()
+    wrong = written.assign(**{c: np.where(written["agent"] == "seek", 0.0, written[c]) for c in intervals})
+    wrong.to_csv(three / "summary.csv", index=False)
+    replay_summary(three)
+    pd.testing.assert_frame_equal(pd.read_csv(three / "summary.csv"), written)
+
+
 def test_the_assembled_compare_full_ranking_holds_every_setting_of_compare_full():
     """``compare_full_parts`` ranks compare_full from the presets that ran it on 2 cores: together
     they hold each of its runs (agent, setting, options, budget, seed) once, and nothing else."""
