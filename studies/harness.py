@@ -33,7 +33,7 @@ from studies.config import RunSpec, StudyConfig
 BACKENDS = backends.BACKENDS
 FIRST_COLUMNS = (
     "kind", "study", "agent", "representation", "rows", "cols", "scenario", "gamma", "run_seed",
-    "block", "learning_episodes", "learning_steps", "test_episode", "episode_seed", "return",
+    "block", "learning_episodes", "learning_steps", "test_episode", "episode_seed", "return", "expected_return",
     "length", "outcome", "sense", "move", "distance",
 )
 WALL_KEYS = ("wall_s", "train_wall_s")

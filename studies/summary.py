@@ -125,7 +125,13 @@ def curves_table(frame: pd.DataFrame) -> pd.DataFrame:
         mean_sense=("sense", "mean"),
         mean_move=("move", "mean"),
         episodes=("return", "size"),
+        **_expected(frame),
     ).reset_index()
+
+
+def _expected(tests: pd.DataFrame) -> dict[str, tuple[str, str]]:
+    """The aggregation of `EXPECTED` where the rows have ``expected_return`` (studies since it exists)."""
+    return {EXPECTED: ("expected_return", "mean")} if "expected_return" in tests else {}
 
 
 def per_run(tests: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
@@ -137,28 +143,46 @@ def per_run(tests: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
         abort_rate=("outcome", lambda s: float((s == "abort").mean())),
         mean_length=("length", "mean"),
         episodes=("return", "size"),
+        **_expected(tests),
     ).reset_index()
     return _with_normalised(runs, latents)
 
 
 def _with_normalised(runs: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
-    """``runs`` with each run's ``normalised_score`` (of its mean return)."""
-    runs["normalised_score"] = [
-        float(stats.normalised_score(r.mean_return, report_at_once_return(r.rows, r.cols),
-                                     ceiling_return(r.rows, r.cols, latents)))
-        for r in runs.itertuples()
-    ]
+    """``runs`` with each run's ``normalised_score`` (of its mean return; of its expected return too, where present)."""
+    for metric, score in SCORES.items():
+        if metric in runs:
+            runs[score] = [
+                float(stats.normalised_score(getattr(r, metric), report_at_once_return(r.rows, r.cols),
+                                             ceiling_return(r.rows, r.cols, latents)))
+                for r in runs.itertuples()
+            ]
     return runs
 
 
 EPISODE_METRICS = ("mean_return", "correct_rate", "abort_rate", "mean_length")
 """The metrics of `summary_table`; ``normalised_score`` follows from ``mean_return``."""
+EXPECTED = "mean_expected_return"
+"""The metric of the expected return given the readings (`leak_env.evaluation.report_adjustment`):
+the return's expectation with a report's 0 / -1000 noise taken out. Studies whose rows have
+``expected_return`` carry it beside the realised return in every table, and their pairings and
+rankings read it first (``expected_*`` columns of ``paired.csv``, ``expected_*`` metrics of
+``aggregate.csv``); older studies' tables are as they were."""
+SCORES = {"mean_return": "normalised_score", EXPECTED: "normalised_expected_score"}
+"""Metric -> the name of its normalised score (0 = report at once, 1 = the information ceiling)."""
+
+
+def metrics_of(frame: pd.DataFrame) -> tuple[str, ...]:
+    """`EPISODE_METRICS`, and `EXPECTED` where ``frame`` (runs or episodes) has it."""
+    return EPISODE_METRICS + ((EXPECTED,) if EXPECTED in frame else ())
 
 
 def episode_values(tests: pd.DataFrame) -> pd.DataFrame:
-    """Per test episode, the values `EPISODE_METRICS` average (outcomes as 0/1)."""
+    """Per test episode, the values `metrics_of` averages (outcomes as 0/1)."""
+    extra = {EXPECTED: tests["expected_return"]} if "expected_return" in tests else {}
     return tests.assign(mean_return=tests["return"], correct_rate=(tests["outcome"] == "correct").astype(float),
-                        abort_rate=(tests["outcome"] == "abort").astype(float), mean_length=tests["length"])
+                        abort_rate=(tests["outcome"] == "abort").astype(float), mean_length=tests["length"],
+                        **extra)
 
 
 def episode_means(tests: pd.DataFrame) -> pd.DataFrame:
@@ -168,12 +192,13 @@ def episode_means(tests: pd.DataFrame) -> pd.DataFrame:
     bootstrapped in the order it played them.
     """
     keys = AGENT + SETTING + ["episode_seed"]
-    return episode_values(tests).groupby(keys, sort=False)[list(EPISODE_METRICS)].mean().reset_index()
+    values = episode_values(tests)
+    return values.groupby(keys, sort=False)[list(metrics_of(values))].mean().reset_index()
 
 
 def bank_intervals(episodes: pd.DataFrame) -> dict[str, stats.Interval]:
     """Bootstrap intervals of every metric over a bank's episodes (one setting's `episode_means`)."""
-    return {m: stats.bootstrap_mean(episodes[m].to_numpy()) for m in EPISODE_METRICS}
+    return {m: stats.bootstrap_mean(episodes[m].to_numpy()) for m in metrics_of(episodes)}
 
 
 def _episode_intervals(tests: pd.DataFrame) -> Callable[[tuple], dict[str, stats.Interval]]:
@@ -209,12 +234,14 @@ def summary_table(
             row["ci_over"], intervals = "episodes", over_episodes(key)
         else:
             row["ci_over"] = "runs" if len(group) >= stats.MIN_RUNS else stats.TOO_FEW_RUNS
-            intervals = {m: stats.mean_over_runs(group[m].to_numpy()) for m in EPISODE_METRICS}
+            intervals = {m: stats.mean_over_runs(group[m].to_numpy()) for m in metrics_of(group)}
         for metric, interval in intervals.items():
             row[f"{metric}_mean"], row[f"{metric}_ci_low"], row[f"{metric}_ci_high"] = interval
         low, high = report_at_once_return(row["rows"], row["cols"]), ceiling_return(row["rows"], row["cols"], latents)
-        for part in ("mean", "ci_low", "ci_high"):
-            row[f"normalised_score_{part}"] = float(stats.normalised_score(row[f"mean_return_{part}"], low, high))
+        for metric, score in SCORES.items():
+            if metric in intervals:
+                for part in ("mean", "ci_low", "ci_high"):
+                    row[f"{score}_{part}"] = float(stats.normalised_score(row[f"{metric}_{part}"], low, high))
         out.append(row)
     return pd.DataFrame(out)
 
@@ -225,25 +252,37 @@ def paired_table(tests: pd.DataFrame) -> pd.DataFrame:
     Each pair has the mean difference (a - b) with a bootstrap interval, Cohen's d_z with a
     bootstrap interval, the two-sided paired t-test's p-value and its Holm-adjusted value over
     every pair of the setting (``holm_family`` pairs): ``significant`` is the adjusted p < 0.05.
+    Where the rows have ``expected_return`` the same columns prefixed ``expected_`` pair it (its
+    own Holm family), and those are the ones to read: far less noise, the same expectation.
     """
+    values = [("return", "")] + ([("expected_return", "expected_")] if "expected_return" in tests else [])
     out = []
     for key, group in tests.groupby(SETTING, sort=True):
-        by_agent = group.groupby(AGENT + ["episode_seed"])["return"].mean().unstack(AGENT)
-        by_agent = by_agent.dropna(axis=0)
-        rows = []
-        for a, b in combinations(sorted(by_agent.columns, key=str), 2):
-            x, y = by_agent[a].to_numpy(), by_agent[b].to_numpy()
-            diff, effect = stats.paired_difference(x, y), stats.paired_effect_size(x, y)
-            rows.append({
-                **dict(zip(SETTING, key, strict=True)),
-                "agent_a": "/".join(map(str, a)), "agent_b": "/".join(map(str, b)),
-                "episodes": len(by_agent), "diff_mean": diff.mean, "diff_ci_low": diff.ci_low,
-                "diff_ci_high": diff.ci_high, "effect_size_dz": effect.mean, "effect_size_ci_low": effect.ci_low,
-                "effect_size_ci_high": effect.ci_high, "p_value": stats.paired_p_value(x, y),
-            })
-        adjusted = stats.holm([r["p_value"] for r in rows])
-        for r, p in zip(rows, adjusted, strict=True):
-            r.update(p_holm=p, holm_family=len(rows), significant=bool(p < 0.05))
+        rows: list[dict] = []
+        for column, prefix in values:
+            by_agent = group.groupby(AGENT + ["episode_seed"])[column].mean().unstack(AGENT)
+            by_agent = by_agent.dropna(axis=0)
+            pairs = []
+            for a, b in combinations(sorted(by_agent.columns, key=str), 2):
+                x, y = by_agent[a].to_numpy(), by_agent[b].to_numpy()
+                diff, effect = stats.paired_difference(x, y), stats.paired_effect_size(x, y)
+                pairs.append({
+                    **dict(zip(SETTING, key, strict=True)),
+                    "agent_a": "/".join(map(str, a)), "agent_b": "/".join(map(str, b)),
+                    "episodes": len(by_agent), f"{prefix}diff_mean": diff.mean, f"{prefix}diff_ci_low": diff.ci_low,
+                    f"{prefix}diff_ci_high": diff.ci_high, f"{prefix}effect_size_dz": effect.mean,
+                    f"{prefix}effect_size_ci_low": effect.ci_low, f"{prefix}effect_size_ci_high": effect.ci_high,
+                    f"{prefix}p_value": stats.paired_p_value(x, y),
+                })
+            adjusted = stats.holm([r[f"{prefix}p_value"] for r in pairs])
+            for r, p in zip(pairs, adjusted, strict=True):
+                r.update({f"{prefix}p_holm": p, f"{prefix}holm_family": len(pairs),
+                          f"{prefix}significant": bool(p < 0.05)})
+            if rows:  # the same pairs, in the same order: one row each
+                for row, pair in zip(rows, pairs, strict=True):
+                    row.update(pair)
+            else:
+                rows = pairs
         out.extend(rows)
     return pd.DataFrame(out)
 
@@ -260,16 +299,25 @@ def aggregate_table(runs: pd.DataFrame) -> pd.DataFrame:
     runs = runs.assign(task=runs[SETTING].astype(str).agg("-".join, axis=1))
     runs = runs.assign(label=runs[AGENT].astype(str).agg("/".join, axis=1))
     tasks = sorted(set(runs["task"]))
+    out: list[dict] = []
+    for score, prefix in (("normalised_score", ""), ("normalised_expected_score", "expected_")):
+        if score in runs:
+            out.extend(_aggregates(runs, tasks, score, prefix))
+    return pd.DataFrame(out)
+
+
+def _aggregates(runs: pd.DataFrame, tasks: list[str], score: str, prefix: str) -> list[dict]:
+    """`aggregate_table`'s rows of one normalised score, its metrics named with ``prefix``."""
     matrices = {}
     for label, group in runs.groupby("label", sort=True):
-        table = group.pivot_table(index="run_seed", columns="task", values="normalised_score")
+        table = group.pivot_table(index="run_seed", columns="task", values=score)
         if list(table.columns) == tasks and not table.isna().any().any():
             matrices[label] = table.to_numpy()
     out = []
 
     def add(label: str, metric: str, other: str, runs_: int, interval: stats.Interval) -> None:
         over = "runs" if runs_ >= stats.MIN_RUNS else stats.TOO_FEW_RUNS
-        out.append({"agent": label, "metric": metric, "other": other, "tasks": len(tasks), "runs": runs_,
+        out.append({"agent": label, "metric": prefix + metric, "other": other, "tasks": len(tasks), "runs": runs_,
                     "ci_over": over, "estimate": interval.mean, "ci_low": interval.ci_low,
                     "ci_high": interval.ci_high})
 
@@ -281,7 +329,7 @@ def aggregate_table(runs: pd.DataFrame) -> pd.DataFrame:
             if other != label:
                 add(label, "p_improvement", other, min(len(scores), len(other_scores)),
                     stats.probability_of_improvement_ci(scores, other_scores))
-    return pd.DataFrame(out)
+    return out
 
 
 def runs_from_curves(curves: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
@@ -291,8 +339,7 @@ def runs_from_curves(curves: pd.DataFrame, latents: str = "episode") -> pd.DataF
     of ``tests.csv`` to that precision.
     """
     last = last_block(curves)
-    runs = last[AGENT + SETTING + ["run_seed", "mean_return", "correct_rate", "abort_rate", "mean_length",
-                                   "episodes"]].copy()
+    runs = last[AGENT + SETTING + ["run_seed", *metrics_of(last), "episodes"]].copy()
     runs["gamma"] = runs["gamma"].map(lambda g: "na" if pd.isna(g) or g == "na" else f"{float(g):g}")
     return _with_normalised(runs.sort_values(AGENT + SETTING + ["run_seed"]).reset_index(drop=True), latents)
 
@@ -308,8 +355,9 @@ def _committed_episode_intervals(summary: pd.DataFrame) -> Callable[[tuple], dic
         if row["ci_over"] != "episodes":
             raise ValueError(f"{key}: the committed summary has no interval over episodes; re-run the study")
         return {m: stats.Interval(row[f"{m}_mean"], row[f"{m}_ci_low"], row[f"{m}_ci_high"])
-                for m in EPISODE_METRICS}
+                for m in metrics if f"{m}_mean" in row}
 
+    metrics = EPISODE_METRICS + (EXPECTED,)
     return intervals
 
 

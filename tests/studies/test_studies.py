@@ -372,3 +372,29 @@ def test_normalised_scores_use_the_ceiling_of_the_studys_reading(tmp_path):
     (tmp_path / "config.json").write_text(StudyConfig(name="b", agents=("seek",), latents="step").to_json())
     assert study_latents(tmp_path) == "step"
     assert study_latents(tmp_path / "missing") == "episode"
+
+
+def test_summaries_carry_the_expected_return_beside_the_return(tmp_path):
+    # Reporting at once declares a cell of the uniform belief, under Mother Nature's model too: its
+    # expected return is -1000 * (1 - 1/9) in every episode, with no noise, whatever was declared.
+    config = StudyConfig(name="expected", agents=("report_at_once", "seek"), grids=((3, 3),), seeds=(0, 1),
+                         test_episodes=40, latents="step")
+    folder = run_study(config, tmp_path, backend="serial", quiet=True, summarise=summarise)
+    summary = pd.read_csv(folder / "summary.csv").set_index("agent")
+    at_once = summary.loc["report_at_once"]
+    assert at_once["mean_expected_return_mean"] == pytest.approx(-8000 / 9, abs=1e-3)
+    assert at_once["mean_expected_return_ci_low"] == at_once["mean_expected_return_ci_high"] == pytest.approx(
+        -8000 / 9, abs=1e-3)
+    assert at_once["mean_return_ci_low"] < at_once["mean_return_ci_high"]  # the realised return stays noisy
+    assert at_once["normalised_expected_score_mean"] == pytest.approx(0.0, abs=1e-6)  # report at once is 0
+    tests = pd.read_csv(folder / "tests.csv")
+    seek = tests[(tests["agent"] == "seek") & (tests["run_seed"] == 0)]["expected_return"].to_numpy()
+    (pair,) = pd.read_csv(folder / "paired.csv").to_dict("records")
+    assert (pair["agent_a"], pair["agent_b"]) == ("report_at_once/belief_state/na", "seek/belief_state/na")
+    assert pair["expected_diff_mean"] == pytest.approx(-8000 / 9 - seek.mean(), abs=1e-3)
+    assert pair["expected_holm_family"] == 1 and "diff_mean" in pair
+    metrics = set(pd.read_csv(folder / "aggregate.csv")["metric"])
+    assert {"iqm", "expected_iqm", "p_improvement", "expected_p_improvement"} <= metrics
+    curves = pd.read_csv(folder / "curves.csv")
+    assert curves[curves["agent"] == "report_at_once"]["mean_expected_return"].tolist() == pytest.approx(
+        [-8000 / 9] * 2, abs=1e-3)
