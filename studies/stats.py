@@ -247,3 +247,36 @@ def normalised_score(value: np.ndarray, report_at_once: float, ceiling: float) -
     if ceiling == report_at_once:
         raise ValueError("ceiling and report_at_once must differ")
     return (np.asarray(value, np.float64) - report_at_once) / (ceiling - report_at_once)
+
+
+PLATEAU, IMPROVING, DECLINING = "plateau", "still improving", "declining"
+"""The verdicts of `plateau_verdict`."""
+
+
+def block_difference(later: np.ndarray, earlier: np.ndarray, n_boot: int = 2000, seed: int = 0) -> Interval:
+    """Paired over runs: the mean of ``later - earlier`` (one value per run each) with its bootstrap interval.
+
+    The runs' test points of two blocks of the same runs (e.g. the last and the one at half the
+    budget); NaN bounds below `MIN_RUNS` runs.
+    """
+    a, b = np.asarray(later, dtype=np.float64), np.asarray(earlier, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 1 or a.size == 0:
+        raise ValueError(f"later and earlier must be non-empty 1-d arrays of one value per run; "
+                         f"got {a.shape}, {b.shape}")
+    if a.size < MIN_RUNS:
+        return Interval(float((a - b).mean()), NAN, NAN)
+    return paired_difference(a, b, n_boot, seed)
+
+
+def plateau_verdict(difference: Interval) -> str:
+    """`IMPROVING` where a `block_difference` interval lies above 0, `DECLINING` below, else `PLATEAU`.
+
+    Without an interval (fewer than `MIN_RUNS` runs) the answer is `TOO_FEW_RUNS`.
+    """
+    if np.isnan(difference.ci_low) or np.isnan(difference.ci_high):
+        return TOO_FEW_RUNS
+    if difference.ci_low > 0:
+        return IMPROVING
+    if difference.ci_high < 0:
+        return DECLINING
+    return PLATEAU

@@ -1,0 +1,159 @@
+"""``python -m studies report [--check]``: the generated tables of results/README.md.
+
+Each table is a pure function of committed CSVs (`TABLES`), written between the marker lines
+``<!-- report:NAME -->`` and ``<!-- /report:NAME -->`` of results/README.md; the prose around
+them is left as it is. ``--check`` writes nothing and exits 1 when the committed file differs
+from what it would write (CI runs it), naming the tables that differ. A marker without a
+table, or a table without its markers, is an error.
+
+Tables of the studies since the expected return exists (`studies.summary.EXPECTED`) rank on
+it, with the realised return beside it. The older sections' tables are not generated yet.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+
+from studies import stats
+from studies.summary import EXPECTED, FINAL_BANK, ceiling_return
+
+RESULTS = Path(__file__).resolve().parent.parent / "results"
+READING = {"episode": "A", "step": "B"}
+_MARKER = re.compile(r"<!-- (/?)report:([a-z0-9_]+) -->")
+
+
+def _interval(row: pd.Series, metric: str, digits: int = 1) -> str:
+    mean, low, high = (row[f"{metric}_{part}"] for part in ("mean", "ci_low", "ci_high"))
+    if pd.isna(low):
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
+
+
+def _signed(mean: float, low: float, high: float) -> str:
+    return f"{mean:+.1f} [{low:+.1f}, {high:+.1f}]"
+
+
+def references_tuned(results: Path) -> str:
+    """Every reference policy, untuned and tuned per setting, on 1,000 test episodes, by reading, grid and scenario."""
+    lines = ["| reading | grid | scenario | policy | expected return [95% CI] | return [95% CI] | correct | "
+             "length | ceiling |", "|---|---|---|---|---|---|---|---|---|"]
+    for latents in ("episode", "step"):
+        folder = results / f"references_tuned_{latents}"
+        summary = pd.read_csv(folder / "summary.csv")
+        summary = summary.sort_values(["rows", "scenario", f"{EXPECTED}_mean"], ascending=[True, True, False])
+        for _, r in summary.iterrows():
+            lines.append(
+                f"| {READING[latents]} | {r['rows']}x{r['cols']} | {r['scenario']} | {r['agent']} | "
+                f"{_interval(r, EXPECTED)} | {_interval(r, 'mean_return')} | {r['correct_rate_mean']:.1%} | "
+                f"{r['mean_length_mean']:.1f} | {ceiling_return(r['rows'], r['cols'], latents):.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+REFERENCE_AGENTS = ("report_at_once", "seek", "seek_tuned", "centre_tuned", "wait_tuned", "infotaxis_tuned",
+                    "centre", "wait", "infotaxis", "random")
+"""The hand-written policies, as a study names them (untuned and tuned)."""
+
+
+def compare_step(results: Path) -> str:
+    """compare_step's parts: the ranking on the final bank, the best learner against the best tuned reference."""
+    lines = ["| grid | scenario | agent | expected return [95% CI] | return [95% CI] | correct | abort | length |",
+             "|---|---|---|---|---|---|---|---|"]
+    versus = ["| grid | scenario | learner | best tuned reference | expected return difference [95% CI] | "
+              "Holm p | verdict | plateau (last block - block at half the budget) |",
+              "|---|---|---|---|---|---|---|---|"]
+    for folder in sorted(results.glob("compare_step_*"), key=lambda f: int(f.name.split("_")[-1].split("x")[0])):
+        summary, paired = pd.read_csv(folder / "summary.csv"), pd.read_csv(folder / "paired.csv")
+        curves = pd.read_csv(folder / "curves.csv")
+        for scenario, part in summary.groupby("scenario", sort=True):
+            part = part.sort_values(f"{EXPECTED}_mean", ascending=False)
+            for _, r in part.iterrows():
+                lines.append(f"| {r['rows']}x{r['cols']} | {scenario} | {r['agent']} | {_interval(r, EXPECTED)} | "
+                             f"{_interval(r, 'mean_return')} | {r['correct_rate_mean']:.1%} | "
+                             f"{r['abort_rate_mean']:.1%} | {r['mean_length_mean']:.1f} |")
+            tuned = part[part["agent"].str.endswith("_tuned")]
+            best = tuned.iloc[0]
+            for _, learner in part[~part["agent"].isin(REFERENCE_AGENTS)].iterrows():
+                pair = _pair(paired, scenario, learner, best)
+                plateau = _plateau(curves[curves["scenario"] == scenario], learner)
+                verdict = ("above" if pair["low"] > 0 else "below" if pair["high"] < 0 else "within")
+                verdict += " (significant)" if pair["p_holm"] < 0.05 else " (not significant)"
+                versus.append(f"| {learner['rows']}x{learner['cols']} | {scenario} | {learner['agent']} | "
+                              f"{best['agent']} | {_signed(pair['mean'], pair['low'], pair['high'])} | "
+                              f"{pair['p_holm']:.2g} | {verdict} | {plateau} |")
+    return "\n".join(lines) + "\n\n" + "\n".join(versus) + "\n"
+
+
+def _label(row: pd.Series) -> str:
+    gamma = "na" if pd.isna(row["gamma"]) or row["gamma"] == "na" else f"{float(row['gamma']):g}"
+    return f"{row['agent']}/{row['representation']}/{gamma}"
+
+
+def _pair(paired: pd.DataFrame, scenario: str, a: pd.Series, b: pd.Series) -> dict[str, float]:
+    """The expected-return pair of ``a - b`` from ``paired.csv`` (its rows hold each pair once, in label order)."""
+    la, lb = _label(a), _label(b)
+    rows = paired[(paired["scenario"] == scenario) & (paired["agent_a"].isin([la, lb]))
+                  & (paired["agent_b"].isin([la, lb]))]
+    if len(rows) != 1:
+        raise ValueError(f"paired.csv holds {len(rows)} rows of {la} and {lb} on {scenario}; expected 1")
+    r = rows.iloc[0]
+    sign = 1.0 if r["agent_a"] == la else -1.0
+    low, high = sorted((sign * r["expected_diff_ci_low"], sign * r["expected_diff_ci_high"]))
+    return {"mean": sign * r["expected_diff_mean"], "low": low, "high": high, "p_holm": r["expected_p_holm"]}
+
+
+def _plateau(curves: pd.DataFrame, learner: pd.Series) -> str:
+    """`stats.plateau_verdict` of the learner's last test block against the block at half its budget."""
+    rows = curves[(curves["agent"] == learner["agent"]) & (curves["representation"] == learner["representation"])]
+    if "bank" in rows:
+        rows = rows[rows["bank"] != FINAL_BANK]
+    blocks = sorted(rows["block"].unique())
+    last, half = blocks[-1], blocks[len(blocks) // 2]
+    by_block = rows.pivot_table(index="run_seed", columns="block", values=EXPECTED)
+    difference = stats.block_difference(by_block[last].to_numpy(), by_block[half].to_numpy())
+    return f"{stats.plateau_verdict(difference)}: {_signed(*difference)} (block {last} - {half})"
+
+
+TABLES: dict[str, Callable[[Path], str]] = {"references_tuned": references_tuned, "compare_step": compare_step}
+"""Table name (its markers' name) -> the function that writes it from a results folder."""
+
+
+def render(text: str, results: Path = RESULTS) -> tuple[str, list[str]]:
+    """``text`` with every marked table rewritten, and the names of those that changed."""
+    out, changed, position = [], [], 0
+    marks = list(_MARKER.finditer(text))
+    if len(marks) % 2:
+        raise ValueError("results/README.md has an unpaired report marker")
+    for start, end in zip(marks[::2], marks[1::2], strict=True):
+        name = start.group(2)
+        if start.group(1) or end.group(1) != "/" or end.group(2) != name:
+            raise ValueError(f"report marker {start.group(0)} is not closed by <!-- /report:{name} -->")
+        if name not in TABLES:
+            raise ValueError(f"results/README.md marks a table {name!r} that no code writes; "
+                             f"the tables are {', '.join(TABLES)}")
+        table = "\n" + TABLES[name](results)
+        old = text[start.end():end.start()]
+        if old != table:
+            changed.append(name)
+        out += [text[position:start.end()], table]
+        position = end.start()
+    out.append(text[position:])
+    missing = sorted(set(TABLES) - {m.group(2) for m in marks})
+    if missing:
+        raise ValueError(f"results/README.md lacks the markers of {', '.join(missing)}")
+    return "".join(out), changed
+
+
+def report(readme: Path = RESULTS / "README.md", check: bool = False) -> list[str]:
+    """Write (or with ``check``, only compare) the generated tables of ``readme``; the names that differ."""
+    from studies.harness import atomic_write
+
+    readme = Path(readme)
+    text, changed = render(readme.read_text(), readme.parent)
+    if changed and not check:
+        atomic_write(readme, text)
+    return changed
+
