@@ -398,11 +398,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
     parser = argparse.ArgumentParser(prog="python -m baselines.imitation", description=__doc__,
                                      formatter_class=HelpFormatter)
-    parser.add_argument("--rows", type=int, default=3)
-    parser.add_argument("--cols", type=int, default=3)
+    parser.add_argument("--rows", type=int, default=3, help="grid rows")
+    parser.add_argument("--cols", type=int, default=3, help="grid columns")
     parser.add_argument("--representation", default="ego_0+t", help="the learner's observation")
     parser.add_argument("--teacher", default="seek", help="a deterministic reference policy")
-    parser.add_argument("--scenario", default="corr_corr")
+    parser.add_argument("--scenario", default="corr_corr", help="the DPN sensor model (SPEC.md section 3)")
     parser.add_argument("--steps", type=int, default=256_000, help="env steps of demonstrations (compare's budget)")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="run seeds")
     parser.add_argument("--episodes", type=int, default=1000, help="episodes of the final bank")

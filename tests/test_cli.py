@@ -1,5 +1,7 @@
 """Command lines: `studies list` answers at once and agrees with the presets; every --help shows defaults."""
 
+import importlib
+import re
 import subprocess
 import sys
 
@@ -53,6 +55,36 @@ def test_help_shows_defaults(command):
     assert done.returncode == 0, done.stderr
     assert "(default:" in done.stdout
     assert "start at" not in done.stdout  # the demo's episode does not run on --help
+
+
+HELPS = [
+    ("baselines.sb3_run",), ("baselines.tune",), ("baselines.imitation",), ("baselines.sb3_benchmark",),
+    ("baselines.reference_eval", "measure"), ("leak_env.demo",), ("leak_env.benchmark",),
+    ("thesis_agents.benchmark",), ("thesis_agents.cli", "run"),
+    *[("studies.__main__", command) for command in ("run", "animate", "evaluate", "summarise", "figures")],
+]
+
+
+def _options(text: str) -> list[str]:
+    """Each option's entry of a --help text: its flags, then its help (on the same or the next lines)."""
+    entries = re.split(r"\n  (?=-)", text.split("\noptions:\n", 1)[1])
+    return [entry.strip() for entry in entries if entry.strip()]
+
+
+@pytest.mark.parametrize("command", HELPS, ids=" ".join)
+def test_every_option_has_a_help_that_states_its_default_once(capsys, monkeypatch, command):
+    """sb3_run showed "(default: the config file's, else 3) (default: None)"; imitation's --rows had no help."""
+    module, *argv = command
+    monkeypatch.setattr(sys, "argv", [module, *argv, "--help"])
+    with pytest.raises(SystemExit) as stop:
+        importlib.import_module(module).main()
+    assert not stop.value.code
+    options = _options(capsys.readouterr().out)
+    assert options[0].startswith("-h, --help")
+    for entry in options:
+        # argparse puts the help two spaces after the flags, or on the lines below them
+        assert "\n" in entry or re.search(r"\S {2,}\S", entry), f"no help: {entry}"
+        assert entry.lower().count("default:") <= 1, " ".join(entry.split())
 
 
 def test_reference_eval_help_prints_the_tuning_record():
