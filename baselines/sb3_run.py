@@ -19,11 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from baselines.sb3_agents import TEST_BANK_START, train_and_evaluate
 from baselines.sb3_configs import CONFIGS, config_from_dict
 from leak_env.cli_help import HelpFormatter
 from leak_env.env import LeakDetectionEnv
-from leak_env.evaluation import REPORT, bootstrap_ci, evaluate
+from leak_env.evaluation import REPORT, TEST_BANK_START, bootstrap_ci, evaluate
 
 
 class ReportAtOnce:
@@ -60,8 +59,8 @@ def _fmt(name: str, ci: tuple[float, float, float], digits: int = 1) -> str:
     return f"{name} {ci[0]:.{digits}f} [{ci[1]:.{digits}f}, {ci[2]:.{digits}f}]"
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    """Train, test, print."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command line; building and parsing it imports no torch (`main` does, to train)."""
     parser = argparse.ArgumentParser(prog="python -m baselines.sb3_run", description=__doc__,
                                      formatter_class=HelpFormatter)
     parser.add_argument("--algo", choices=sorted(CONFIGS), help="defaults of this algorithm (or --config)")
@@ -78,6 +77,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--test-episodes", type=int, default=500, help="test episodes per block")
     parser.add_argument("--log-dir", type=Path, help="SB3 CSV and TensorBoard logs")
     parser.add_argument("--json", action="store_true", help="also print the final summary as JSON")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Train, test, print."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     if (args.algo is None) == (args.config is None):
         parser.error("give exactly one of --algo and --config")
@@ -124,6 +129,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     baseline = evaluate(ReportAtOnce(), env_kwargs, seeds)
     print(f"{config.algo} {env_kwargs} seed {args.seed}, {timesteps:,} steps; config {config.to_dict()}")
     print(summary_line("report at once", summarise(baseline)))
+
+    from baselines.sb3_agents import train_and_evaluate  # torch and SB3: seconds, so after the checks
 
     start = time.perf_counter()
     rows = list(train_and_evaluate(config, env_kwargs, seeds, args.seed, timesteps, args.eval_every,

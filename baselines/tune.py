@@ -20,16 +20,17 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import optuna
 
-from baselines.sb3_agents import train_and_evaluate
 from baselines.sb3_configs import CONFIGS, SB3Config
 from leak_env.cli_help import HelpFormatter
 from leak_env.env import LeakDetectionEnv
 from leak_env.evaluation import TUNING_BANK_START
+
+if TYPE_CHECKING:
+    import optuna
 
 VALIDATION_START = TUNING_BANK_START
 """Seed of validation episode 0: leak_env's tuning bank (2,000,000; the test bank starts at 1,000,000)."""
@@ -93,8 +94,8 @@ def objective_value(rows: list[dict[str, Any]], objective: str) -> float:
     return means[True] if objective == "greedy" else max(means.values())
 
 
-def main(argv: Sequence[str] | None = None) -> None:
-    """Run the study and write the best config."""
+def build_parser() -> argparse.ArgumentParser:
+    """The command line; building and parsing it imports no torch or Optuna (`main` does, to tune)."""
     parser = argparse.ArgumentParser(prog="python -m baselines.tune", description=__doc__,
                                      formatter_class=HelpFormatter)
     parser.add_argument("--algo", choices=sorted(CONFIGS), required=True, help="the SB3 learner to tune")
@@ -113,6 +114,12 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help="JSON object of config fields the trials start from, over the defaults "
                              "(e.g. '{\"n_envs\": 16, \"train_freq\": 1}')")
     parser.add_argument("--out", type=Path, required=True, help="JSON file for the best config")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the study and write the best config."""
+    parser = build_parser()
     args = parser.parse_args(argv)
     for flag, minimum in (("--timesteps", 1), ("--trials", 1), ("--validation-episodes", 1), ("--max-steps", 1),
                           ("--sampler-seed", 0)):
@@ -135,6 +142,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     except ValueError as err:  # json.JSONDecodeError is a ValueError
         parser.error(f"--base {args.base!r}: {err}")
     seeds = [VALIDATION_START + j for j in range(args.validation_episodes)]
+    import optuna  # after the checks, like the training loop
+
+    from baselines.sb3_agents import train_and_evaluate  # torch and SB3: seconds, so after the checks
 
     def objective(trial: optuna.Trial) -> float:
         config = sample_config(trial, base)

@@ -57,6 +57,27 @@ def test_help_shows_defaults(command):
     assert "start at" not in done.stdout  # the demo's episode does not run on --help
 
 
+HELP_IMPORTS = """
+import runpy, sys
+sys.argv = [{module!r}, "--help"]
+try:
+    runpy.run_module({module!r}, run_name="__main__")
+except SystemExit as stop:
+    assert not stop.code, stop.code
+print("TORCH", "torch" in sys.modules)
+"""
+
+
+@pytest.mark.parametrize("module", ["baselines.sb3_run", "baselines.tune"])
+def test_sb3_help_answers_without_importing_torch(module):
+    # Without a timed test: torch (and SB3) took about 4 of the 6 s of --help; the arguments
+    # are parsed before the training loop's module is imported.
+    done = _run("-c", HELP_IMPORTS.format(module=module))
+    assert done.returncode == 0, done.stderr
+    assert "usage: python -m " + module in done.stdout
+    assert done.stdout.splitlines()[-1] == "TORCH False"
+
+
 HELPS = [
     ("baselines.sb3_run",), ("baselines.tune",), ("baselines.imitation",), ("baselines.sb3_benchmark",),
     ("baselines.reference_eval", "measure"), ("leak_env.demo",), ("leak_env.benchmark",),

@@ -80,16 +80,18 @@ def test_thesis_run_refuses_bad_arguments_before_learning(tmp_path, capsys, monk
 ])
 def test_sb3_run_refuses_bad_arguments_before_training(capsys, monkeypatch, argv, named):
     pytest.importorskip("stable_baselines3")
+    import baselines.sb3_agents as sb3_agents
     import baselines.sb3_run as sb3_run
 
-    _refused(capsys, sb3_run.main, ["--algo", "dqn", *argv], named, monkeypatch, sb3_run, "train_and_evaluate")
+    _refused(capsys, sb3_run.main, ["--algo", "dqn", *argv], named, monkeypatch, sb3_agents, "train_and_evaluate")
 
 
 def test_sb3_run_refuses_a_missing_config_file(tmp_path, capsys, monkeypatch):
     pytest.importorskip("stable_baselines3")
+    import baselines.sb3_agents as sb3_agents
     import baselines.sb3_run as sb3_run
 
-    _refused(capsys, sb3_run.main, ["--config", str(tmp_path / "nope.json")], "--config", monkeypatch, sb3_run,
+    _refused(capsys, sb3_run.main, ["--config", str(tmp_path / "nope.json")], "--config", monkeypatch, sb3_agents,
              "train_and_evaluate")
 
 
@@ -105,12 +107,13 @@ def test_sb3_run_refuses_a_missing_config_file(tmp_path, capsys, monkeypatch):
 ])
 def test_tune_refuses_bad_arguments_before_any_trial(tmp_path, capsys, monkeypatch, argv, named):
     pytest.importorskip("optuna")
+    import baselines.sb3_agents as sb3_agents
     import baselines.tune as tune
 
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     if "--out" not in argv:
         argv += ["--out", str(tmp_path / "best.json")]
-    _refused(capsys, tune.main, ["--algo", "dqn", *argv], named, monkeypatch, tune, "train_and_evaluate")
+    _refused(capsys, tune.main, ["--algo", "dqn", *argv], named, monkeypatch, sb3_agents, "train_and_evaluate")
 
 
 def test_tune_starts_every_trial_from_base_and_records_it(tmp_path, monkeypatch):
@@ -118,6 +121,7 @@ def test_tune_starts_every_trial_from_base_and_records_it(tmp_path, monkeypatch)
     pytest.importorskip("optuna")
     import json
 
+    import baselines.sb3_agents as sb3_agents
     import baselines.tune as tune
 
     configs = []
@@ -126,7 +130,7 @@ def test_tune_starts_every_trial_from_base_and_records_it(tmp_path, monkeypatch)
         configs.append(config)
         return [{"kind": "test", "block": 1, "deterministic": True, "return": -float(len(configs))}]
 
-    monkeypatch.setattr(tune, "train_and_evaluate", fake_run)
+    monkeypatch.setattr(sb3_agents, "train_and_evaluate", fake_run)
     out = tmp_path / "best.json"
     tune.main(["--algo", "dqn", "--trials", "3", "--base", '{"n_envs": 16, "train_freq": 1}', "--out", str(out)])
     assert [(c.n_envs, c.train_freq) for c in configs] == [(16, 1)] * 3
@@ -150,3 +154,4 @@ def test_sb3_run_and_tune_help_names_the_command_and_shows_defaults(capsys, modu
         importlib.import_module(module).main(["--help"])
     out = capsys.readouterr().out
     assert out.startswith(f"usage: {prog} ") and default in out
+
