@@ -104,8 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenario", default="corr_corr", help="DPN sensor model")
     parser.add_argument("--representation", default="prob", help="observation")
     parser.add_argument("--max-steps", type=int, default=1000, help="of validation episodes")
-    parser.add_argument("--timesteps", type=int, default=50_000, help="learning env steps per trial")
-    parser.add_argument("--trials", type=int, default=10, help="Optuna trials (trial 0: the defaults)")
+    # The trials and budget of the committed tuned files (the commands of baselines/configs/README.md).
+    parser.add_argument("--timesteps", type=int, default=51_200,
+                        help="learning env steps per trial (two of compare's test blocks)")
+    parser.add_argument("--trials", type=int, default=30, help="Optuna trials (trial 0: the defaults)")
     parser.add_argument("--validation-episodes", type=int, default=200, help="validation episodes per trial")
     parser.add_argument("--objective", choices=["greedy", "best"], default="greedy",
                         help="greedy test return, or the better of greedy and sampled")

@@ -142,7 +142,7 @@ def test_tune_starts_every_trial_from_base_and_records_it(tmp_path, monkeypatch)
 
 @pytest.mark.parametrize(("module", "prog", "default"), [
     ("baselines.sb3_run", "python -m baselines.sb3_run", "(default: 2000)"),
-    ("baselines.tune", "python -m baselines.tune", "(default: 10)"),
+    ("baselines.tune", "python -m baselines.tune", "(default: 30)"),
 ])
 def test_sb3_run_and_tune_help_names_the_command_and_shows_defaults(capsys, module, prog, default):
     """Their usage lines said ``sb3_run.py`` / ``tune.py``, and --help showed no defaults."""
@@ -154,4 +154,24 @@ def test_sb3_run_and_tune_help_names_the_command_and_shows_defaults(capsys, modu
         importlib.import_module(module).main(["--help"])
     out = capsys.readouterr().out
     assert out.startswith(f"usage: {prog} ") and default in out
+
+
+def test_tune_defaults_are_the_trials_and_budget_of_the_documented_commands():
+    """The READMEs tune with ``--trials 30 --timesteps 51200``; the defaults were 10 trials of 50,000 steps."""
+    import re
+    from pathlib import Path
+
+    from baselines.tune import build_parser
+
+    defaults = build_parser().parse_args(["--algo", "dqn", "--out", "best.json"])
+    root = Path(__file__).resolve().parents[1]
+    stated = []
+    for doc in (root / "README.md", root / "baselines" / "configs" / "README.md"):
+        for line in doc.read_text().splitlines():
+            if "--trials" in line:  # a tune command (no other command has --trials)
+                found = re.findall(r"--(trials|timesteps) (\d+)", line)
+                stated += [(doc.name, flag, int(value)) for flag, value in found]
+    assert {flag for _, flag, _ in stated} == {"trials", "timesteps"}, stated
+    for doc, flag, value in stated:
+        assert getattr(defaults, flag) == value, (doc, flag, value)
 
