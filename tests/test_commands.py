@@ -58,6 +58,7 @@ def _refused(capsys, main, argv, named, monkeypatch=None, module=None, work=None
     (["--out", "{tmp}"], "--out"),  # a directory
     (["--threads", "0"], "--threads"),
     (["--threads", "100000"], "--threads"),
+    (["--latents", "B"], "--latents"),
 ])
 def test_thesis_run_refuses_bad_arguments_before_learning(tmp_path, capsys, monkeypatch, argv, named):
     import thesis_agents.cli as cli
@@ -175,3 +176,21 @@ def test_tune_defaults_are_the_trials_and_budget_of_the_documented_commands():
     for doc, flag, value in stated:
         assert getattr(defaults, flag) == value, (doc, flag, value)
 
+
+@pytest.mark.parametrize("latents", ["episode", "step"])
+def test_thesis_run_passes_the_latents_reading_to_the_env(capsys, monkeypatch, latents):
+    """``--latents step`` (reading B) reaches the learners' env; there was no way to choose it."""
+    import thesis_agents.cli as cli
+    from leak_env import LeakDetectionEnv
+
+    seen = {}
+
+    def fake_lanes(config, env_kwargs, seeds, protocol, threads):
+        seen.update(env_kwargs)
+        return iter(())
+
+    monkeypatch.setattr(cli, "run_lanes", fake_lanes)
+    chosen = [] if latents == "episode" else ["--latents", latents]
+    assert cli.main(["run", "--learning-episodes", "10", "--block", "10", *chosen]) == 0
+    assert seen["latents"] == latents and f"latents {latents}" in capsys.readouterr().out
+    assert LeakDetectionEnv(**seen).tables.latents_per_step is (latents == "step")

@@ -25,6 +25,7 @@ import numpy as np
 
 from leak_env.cli_help import HelpFormatter
 from leak_env.evaluation import bootstrap_ci
+from leak_env.model import LATENT_READINGS
 from thesis_agents.config import AgentConfig, Protocol
 from thesis_agents.runner import run_lanes
 
@@ -59,6 +60,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--representation", default="ego_0", help="ego_<v>, ego_full, prob, entropy or bins_<k>")
     p.add_argument("--scenario", default="corr_corr", help="the DPN sensor model (SPEC.md section 3)")
     p.add_argument("--max-steps", type=int, default=1000, help="abort budget (Set C: 2500)")
+    p.add_argument("--latents", choices=LATENT_READINGS, default="episode",
+                   help="Mother Nature's sensor latents: drawn once per episode (reading A) or every step (reading B; "
+                   "SPEC.md section 2)")
     p.add_argument("--learner", choices=("linear", "tabular"), default=None,
                    help="default: tabular for bins_<k>, linear otherwise")
     p.add_argument("--runs", type=int, default=10, help="independent runs, batched in lanes")
@@ -94,9 +98,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     env_kwargs = {"rows": args.rows, "cols": args.cols, "representation": args.representation,
-                  "scenario": args.scenario, "max_steps": args.max_steps}
+                  "scenario": args.scenario, "max_steps": args.max_steps, "latents": args.latents}
     seeds = list(range(args.first_seed, args.first_seed + args.runs))
-    print(f"{learner} Q on {args.rows}x{args.cols} {args.representation}, {args.scenario}, "
+    print(f"{learner} Q on {args.rows}x{args.cols} {args.representation}, {args.scenario}, latents {args.latents}, "
           f"gamma={config.gamma}, epsilon={config.epsilon}, alpha={config.alpha}, "
           f"{args.runs} runs x {args.learning_episodes} learning episodes, "
           f"{args.test_episodes} test episodes every {args.block}, max_steps={args.max_steps}")
