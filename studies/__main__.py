@@ -13,6 +13,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import fields
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -52,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(lines()))
         return 0
     from leak_env.cli_help import HelpFormatter as _HelpFormatter
+    from studies.config import StudyConfig
     from studies.harness import BACKENDS, run_studies
     from studies.presets import ASSEMBLED, COMBINED, PRESETS, assembled_parts, preset
 
@@ -60,8 +62,10 @@ def main(argv: list[str] | None = None) -> int:
     run = sub.add_parser("run", help="run (or resume) a preset or a study file", formatter_class=_HelpFormatter)
     run.add_argument("preset", metavar="PRESET_OR_FILE",
                      help=f"a preset ({', '.join(PRESETS)}) or a .toml / .json study file")
+    field_names = ", ".join(f.name for f in fields(StudyConfig))
     run.add_argument("--set", dest="overrides", type=_override, action="append", default=[],
-                     metavar="FIELD=VALUE", help="override a config field (JSON value), e.g. seeds=[0,1]")
+                     metavar="FIELD=VALUE", help="override a config field (JSON value), e.g. seeds=[0,1]; the "
+                     f"fields, each documented in studies/config.py (StudyConfig): {field_names}")
     run.add_argument("--name", help="study folder name (one-part presets only)")
     run.add_argument("--root", default="results", help="results folder")
     run.add_argument("--backend", default="local", choices=BACKENDS, help="where the jobs run")

@@ -81,6 +81,19 @@ def test_bad_command_lines_are_one_line_errors_before_config_json(tmp_path, caps
     assert not any(tmp_path.rglob("config.json"))
 
 
+def test_an_unknown_set_field_is_named_beside_every_field_there_is(tmp_path, capsys):
+    """The one-line error already listed the fields; --help of --set did not say where they are documented."""
+    import dataclasses
+
+    code, err = _run(capsys, "--root", str(tmp_path), "--set", "max_stepz=3")
+    assert code == 2 and len(err.splitlines()) == 1 and "max_stepz" in err
+    assert all(f.name in err for f in dataclasses.fields(StudyConfig))
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "studies/config.py (StudyConfig): name, agents," in help_text  # where the fields are documented
+
+
 def test_a_study_file_runs_like_a_preset_and_is_validated_the_same(tmp_path, capsys):
     """``python -m studies run my_study.toml`` (or .json): one config or a list of parts."""
     toml = tmp_path / "my_study.toml"
