@@ -59,7 +59,12 @@ def load_predictor(folder: Path, spec: RunSpec, seed: int) -> Any:
     models = Path(folder) / "models" / spec.run_id
     path = model_file(models, spec.agent, seed)
     if not path.exists():
-        if not (Path(folder) / "models").exists():
+        if not (Path(folder) / "models").exists() and spec.keep_models:
+            # models/ is not committed (.gitignore): a committed folder of a keep_models study has none
+            why = (f"the study keeps models, but they are not in {folder} (models/ is not committed); re-run it "
+                   f"to make them: python -m studies run {Path(folder) / 'config.json'} --root <another folder>, "
+                   f"then evaluate <another folder>/{Path(folder).name}")
+        elif not (Path(folder) / "models").exists():
             why = "the study kept no models (run it with --set keep_models=true)"
         else:
             kept = sorted(p.name for p in models.glob("seed*")) if models.exists() else []
