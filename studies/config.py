@@ -16,11 +16,21 @@ from pathlib import Path
 from typing import Any
 
 from leak_env import SCENARIOS, make_representation
-from leak_env.model import LATENT_READINGS
+from leak_env.core import MAX_COUNT
+from leak_env.model import LATENT_READINGS, READINGS_PER_STEP
 from studies.agents import AGENTS, SB3_ALGOS, TUNED_REFERENCES, tuned_options, tuned_reference
 
 BUDGETS = ("episodes", "steps")
 """What a study's learning budget counts (`StudyConfig.budget`)."""
+MAX_STEPS = MAX_COUNT // max(READINGS_PER_STEP)
+"""The largest ``max_steps``: an episode takes up to 5 readings of a sensor in a cell a step, and
+`leak_env.core.soft_evidence` is exact up to `leak_env.core.MAX_COUNT` (2**32) readings."""
+MAX_INT64 = 2**63 - 1
+"""The largest count or episode seed: the kernels, the NumPy arrays and the CSV columns hold them as int64."""
+MAX_SEED = 2**32 - 1
+"""The largest run seed: SB3 seeds NumPy's global generator with it, which takes 0..2**32 - 1."""
+NAME_LISTS = ("agents", "representations", "scenarios")
+"""The list fields that hold names (strings)."""
 
 
 @dataclass(frozen=True)
@@ -95,14 +105,21 @@ class StudyConfig:
             raise ValueError(f"name must be a folder name (no /, not . or ..); got {self.name!r}")
         for field_name in ("agents", "representations", "grids", "scenarios", "gammas", "seeds"):
             value = getattr(self, field_name)
-            if isinstance(value, (str, bytes, dict)) or not isinstance(value, Iterable) or not value:
+            if not _is_list(value) or not value:
                 raise ValueError(f"{field_name} must be a non-empty list; got {value!r}")
-            object.__setattr__(self, field_name, tuple(tuple(v) if field_name == "grids" else v for v in value))
+            object.__setattr__(self, field_name, tuple(value))
+        for field_name in NAME_LISTS:  # checked before any lookup: a list in a list is unhashable
+            bad = [v for v in getattr(self, field_name) if not isinstance(v, str)]
+            if bad:
+                raise ValueError(f"{field_name} must be a list of names (strings); got {bad[0]!r} in it")
         for rows_cols in self.grids:
-            if len(rows_cols) != 2 or not all(_is_int(v, 1) for v in rows_cols):
-                raise ValueError(f"grids must hold [rows, cols] pairs of integers >= 1; got {list(rows_cols)!r}")
-        if not all(_is_int(s, 0) for s in self.seeds):
-            raise ValueError(f"seeds must be integers >= 0; got {list(self.seeds)!r}")
+            if not _is_list(rows_cols) or len(rows_cols) != 2 or not all(_is_int(v, 1) for v in rows_cols):
+                raise ValueError(f"grids must hold [rows, cols] pairs of integers >= 1; got "
+                                 f"{list(rows_cols) if _is_list(rows_cols) else rows_cols!r}")
+        object.__setattr__(self, "grids", tuple(tuple(v) for v in self.grids))
+        if not all(_is_int(s, 0, MAX_SEED) for s in self.seeds):
+            raise ValueError(f"seeds must be integers in [0, 2**32 - 1] (SB3 seeds NumPy's global generator with "
+                             f"the run seed); got {list(self.seeds)!r}")
         if any(isinstance(g, bool) or not isinstance(g, (int, float)) or not 0.0 <= g <= 1.0 for g in self.gammas):
             raise ValueError(f"gammas must be numbers in [0, 1]; got {list(self.gammas)!r}")
         for field_name in ("agents", "representations", "grids", "scenarios", "gammas", "seeds"):
@@ -126,15 +143,24 @@ class StudyConfig:
             raise ValueError(f"latents must be one of {', '.join(LATENT_READINGS)}; got {self.latents!r}")
         if self.budget not in BUDGETS:
             raise ValueError(f"budget must be one of {', '.join(BUDGETS)}; got {self.budget!r}")
-        for field_name in ("learning_episodes", "block_episodes", "test_episodes", "max_steps", "timesteps",
-                           "block_steps"):
+        for field_name in ("learning_episodes", "block_episodes", "test_episodes", "timesteps", "block_steps"):
             value = getattr(self, field_name)
-            if not _is_int(value, 0 if field_name == "learning_episodes" else 1):
-                raise ValueError(f"{field_name} must be a positive integer; got {value!r}")
-        if not _is_int(self.test_bank_start, 0):
-            raise ValueError(f"test_bank_start must be an integer >= 0; got {self.test_bank_start!r}")
-        if not _is_int(self.final_test_episodes, 0):
-            raise ValueError(f"final_test_episodes must be an integer >= 0 (0: none); got {self.final_test_episodes!r}")
+            if not _is_int(value, 0 if field_name == "learning_episodes" else 1, MAX_INT64):
+                raise ValueError(f"{field_name} must be a positive integer of at most 2**63 - 1 (an int64); "
+                                 f"got {value!r}")
+        if not _is_int(self.max_steps, 1, MAX_STEPS):
+            raise ValueError(f"max_steps must be an integer in [1, {MAX_STEPS:,}] (an episode takes up to 5 readings "
+                             f"a step, and soft_evidence takes at most 2**32 readings of a sensor in a cell); "
+                             f"got {self.max_steps!r}")
+        if not _is_int(self.final_test_episodes, 0, MAX_INT64):
+            raise ValueError(f"final_test_episodes must be an integer >= 0 (0: none) of at most 2**63 - 1 (an int64); "
+                             f"got {self.final_test_episodes!r}")
+        bank = max(self.test_episodes, self.final_test_episodes)
+        if not _is_int(self.test_bank_start, 0, MAX_INT64 - bank + 1):
+            raise ValueError(f"test_bank_start must be an integer >= 0 whose bank of {bank} episode seeds ends at "
+                             f"most at 2**63 - 1 (an int64); got {self.test_bank_start!r}")
+        if not isinstance(self.torch_arithmetic, str):
+            raise ValueError(f"torch_arithmetic must be a name (a string); got {self.torch_arithmetic!r}")
         from baselines.arithmetic import check_mode  # no torch
 
         check_mode(self.torch_arithmetic)
@@ -276,8 +302,13 @@ def _frozen(value: Any) -> Any:
     return tuple(_frozen(v) for v in value) if isinstance(value, list | tuple) else value
 
 
-def _is_int(value: Any, minimum: int) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+def _is_int(value: Any, minimum: int, maximum: int = MAX_INT64) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and minimum <= value <= maximum
+
+
+def _is_list(value: Any) -> bool:
+    """A JSON list (or a tuple): not a string or a table, which are iterable too."""
+    return isinstance(value, Iterable) and not isinstance(value, (str, bytes, dict))
 
 
 def _distinct(field_name: str, values: tuple[Any, ...]) -> None:

@@ -37,10 +37,38 @@ TINY = dict(name="tiny", agents=("report_at_once", "seek"), grids=((2, 2),), see
     ({"agents": ("random",), "agent_options": {"random": {"seed": 3}}}, "seed"),
     ({"agents": ("dqn",), "agent_options": {"dqn": {"learning_rat": 0.1}}}, "learning_rat"),
     ({"agents": ("dqn",), "agent_options": {"dqn": {"gamma": 0.5}}}, "gamma"),
+    # elements of the wrong type: a list of agents, representations or scenarios holding a list was a
+    # 31-line TypeError (unhashable type: 'list'), as were grids [3] and a list torch_arithmetic
+    ({"agents": (("seek",),)}, "agents"),
+    ({"representations": (["ego_0"],)}, "representations"),
+    ({"scenarios": (["corr_corr"],)}, "scenarios"),
+    ({"grids": (3,)}, "grids"),  # 'int' object is not iterable
+    ({"seeds": ([0],)}, "seeds"),
+    ({"gammas": ([1.0],)}, "gammas"),
+    ({"torch_arithmetic": ["avx2"]}, "torch_arithmetic"),
+    # integers the kernels and NumPy hold as int64 passed, then crashed the first job
+    ({"max_steps": 2**64}, "max_steps"),
+    ({"max_steps": 2**62}, "max_steps"),  # an int64, but more readings than soft_evidence takes
+    ({"test_episodes": 2**64}, "test_episodes"),
+    ({"learning_episodes": 2**63}, "learning_episodes"),
+    ({"timesteps": 2**64}, "timesteps"),
+    ({"block_episodes": 2**64}, "block_episodes"),
+    ({"block_steps": 2**64}, "block_steps"),
+    ({"final_test_episodes": 2**64}, "final_test_episodes"),
+    ({"test_bank_start": 2**63}, "test_bank_start"),
+    ({"test_bank_start": 2**63 - 3}, "test_bank_start"),  # the bank's last seed past int64
+    ({"seeds": (2**32,)}, "seeds"),  # SB3 seeds NumPy's global generator, which takes 0..2**32 - 1
 ])
 def test_bad_config_fields_are_refused_by_name(changes, named):
-    with pytest.raises(ValueError, match=named):
+    with pytest.raises(ValueError, match=named) as refused:
         StudyConfig(**{**TINY, **changes})
+    assert "\n" not in str(refused.value)
+
+
+def test_the_largest_allowed_integers_are_accepted():
+    from leak_env.core import MAX_COUNT
+
+    StudyConfig(**{**TINY, "max_steps": MAX_COUNT // 5, "seeds": (0, 2**32 - 1), "test_bank_start": 2**63 - 5})
 
 
 def test_valid_agent_options_are_accepted():
@@ -49,7 +77,8 @@ def test_valid_agent_options_are_accepted():
                                      "dqn": {"learning_rate": 0.001}}})
 
 
-@pytest.mark.parametrize("text", ["{not json", '{"name": "tiny", "agents": ["seek"], "colour": 1}', "[]"])
+@pytest.mark.parametrize("text", ["{not json", '{"name": "tiny", "agents": ["seek"], "colour": 1}', "[]",
+                                  '{"name": "tiny", "agents": [["seek"]]}'])
 def test_a_bad_config_json_is_a_value_error_naming_the_file(tmp_path, text):
     (tmp_path / "tiny").mkdir()
     (tmp_path / "tiny" / "config.json").write_text(text)
@@ -73,12 +102,15 @@ def _run(capsys, *argv):
     (["--workers", "-1"], "--workers"),
     (["--workers", "0"], "--workers"),
     (["--backend", "serial", "--address", "127.0.0.1:6379"], "--address"),
+    (["--set", "max_steps=18446744073709551616"], "max_steps"),  # wrote config.json, then crashed the first job
+    (["--set", 'agents=[["seek"]]'], "agents"),
 ])
 def test_bad_command_lines_are_one_line_errors_before_config_json(tmp_path, capsys, argv, named):
     code, err = _run(capsys, "--root", str(tmp_path), *argv)
     assert code == 2 and named in err
     assert len(err.splitlines()) == 1, err
     assert not any(tmp_path.rglob("config.json"))
+    assert not (tmp_path / "smoke").exists()
 
 
 def test_an_unknown_set_field_is_named_beside_every_field_there_is(tmp_path, capsys):
