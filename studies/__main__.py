@@ -107,8 +107,29 @@ def main(argv: list[str] | None = None) -> int:
                     help="also show the bank's first episode: text frames, or a GIF (rgb_array)")
     ev.add_argument("--out", default=None, help="GIF path of --render rgb_array (default: <folder>/figures/"
                     "evaluate_<agent>_seed<N>.gif)")
+    rep = sub.add_parser("report", help="write results/README.md's generated tables from the committed CSVs",
+                         formatter_class=_HelpFormatter)
+    rep.add_argument("--check", action="store_true",
+                     help="write nothing; exit 1 if the committed file differs from what it would write (CI)")
+    rep.add_argument("--readme", type=Path, default=None, help="the file (default: results/README.md)")
     args = parser.parse_args(argv)
 
+    if args.command == "report":
+        from studies.report import RESULTS, report
+
+        readme = args.readme or RESULTS / "README.md"
+        try:
+            changed = report(readme, check=args.check)
+        except (OSError, ValueError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+        if args.check and changed:
+            print(f"{readme}: the tables {', '.join(changed)} differ from what the code writes; run python -m "
+                  "studies report", file=sys.stderr)
+            return 1
+        print(f"{readme}: " + (f"wrote {', '.join(changed)}" if changed else "every generated table as the code "
+                                "writes it"))
+        return 0
     if args.command == "list":
         from studies.catalogue import lines
 
