@@ -141,6 +141,35 @@ def test_tune_starts_every_trial_from_base_and_records_it(tmp_path, monkeypatch)
     assert record["validation_mean_return"] == -1.0 and record["config"]["n_envs"] == 16
 
 
+def test_large_batch_ppo_is_tuned_by_the_expected_return_in_its_own_space(tmp_path, monkeypatch):
+    """With 1,024 envs PPO's trials sample 16-step-like rollouts and minibatches of thousands, score
+    the episodes by their expected return, and run the env of the reading asked for."""
+    pytest.importorskip("optuna")
+    import json
+
+    import baselines.sb3_agents as sb3_agents
+    import baselines.tune as tune
+
+    seen = []
+
+    def fake_run(config, env_kwargs, seeds, run_seed, timesteps, **kwargs):
+        seen.append((config, env_kwargs))
+        return [{"kind": "test", "block": 1, "deterministic": True, "return": -900.0,
+                 "expected_return": -250.0 - len(seen)}]
+
+    monkeypatch.setattr(sb3_agents, "train_and_evaluate", fake_run)
+    out = tmp_path / "best.json"
+    base = '{"n_envs": 1024, "n_steps": 16, "batch_size": 4096, "n_epochs": 4, "train_max_steps": 100}'
+    tune.main(["--algo", "ppo", "--trials", "4", "--base", base, "--score", "expected_return", "--latents", "step",
+               "--out", str(out)])
+    assert all(c.n_envs == 1024 and c.n_steps in (8, 16, 32) and c.batch_size in (1024, 2048, 4096, 8192)
+               and c.train_max_steps in (50, 100, 150) for c, _ in seen)
+    assert {kw["latents"] for _, kw in seen} == {"step"}
+    record = json.loads(out.read_text())
+    assert record["validation_mean_return"] == -251.0  # trial 0 (the base) scored by its expected return
+    assert record["score"] == "expected_return" and record["config"]["n_steps"] == 16
+
+
 @pytest.mark.parametrize(("module", "prog", "default"), [
     ("baselines.sb3_run", "python -m baselines.sb3_run", "(default: 2000)"),
     ("baselines.tune", "python -m baselines.tune", "(default: 30)"),
