@@ -111,25 +111,24 @@ def main(argv: list[str] | None = None) -> int:
                          formatter_class=_HelpFormatter)
     rep.add_argument("--check", action="store_true",
                      help="write nothing; exit 1 if the committed file differs from what it would write (CI)")
-    rep.add_argument("--readme", type=Path, default=None, help="the file (default: results/README.md)")
     args = parser.parse_args(argv)
 
     if args.command == "report":
-        from studies.report import RESULTS, report
+        from studies.report import report_all
 
-        readme = args.readme or RESULTS / "README.md"
         try:
-            changed = report(readme, check=args.check)
+            changed = report_all(check=args.check)
         except (OSError, ValueError) as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
-        if args.check and changed:
-            print(f"{readme}: the tables {', '.join(changed)} differ from what the code writes; run python -m "
-                  "studies report", file=sys.stderr)
-            return 1
-        print(f"{readme}: " + (f"wrote {', '.join(changed)}" if changed else "every generated table as the code "
-                                "writes it"))
-        return 0
+        for readme, names in changed.items():
+            if args.check and names:
+                print(f"{readme}: the tables {', '.join(names)} differ from what the code writes; run python -m "
+                      "studies report", file=sys.stderr)
+            else:
+                print(f"{readme}: " + (f"wrote {', '.join(names)}" if names else "every generated table as the "
+                                        "code writes it"))
+        return 1 if args.check and any(changed.values()) else 0
     if args.command == "list":
         from studies.catalogue import lines
 

@@ -1,9 +1,10 @@
-"""``python -m studies report [--check]``: the generated tables of results/README.md.
+"""``python -m studies report [--check]``: the generated tables of results/README.md and README.md.
 
-Each table is a pure function of committed CSVs (`TABLES`), written between the marker lines
-``<!-- report:NAME -->`` and ``<!-- /report:NAME -->`` of results/README.md; the prose around
-them is left as it is. ``--check`` writes nothing and exits 1 when the committed file differs
-from what it would write (CI runs it), naming the tables that differ. A marker without a
+Each table is a pure function of committed CSVs (`TABLES`; README.md's preset table, of the
+presets and their catalogue: `README_TABLES`), written between the marker lines
+``<!-- report:NAME -->`` and ``<!-- /report:NAME -->``; the prose around them is left as it
+is. ``--check`` writes nothing and exits 1 when a committed file differs from what it would
+write (CI runs it), naming the tables that differ. A marker without a
 table, or a table without its markers, is an error.
 
 Tables of the studies since the expected return exists (`studies.summary.EXPECTED`) rank on
@@ -117,43 +118,72 @@ def _plateau(curves: pd.DataFrame, learner: pd.Series) -> str:
     return f"{stats.plateau_verdict(difference)}: {_signed(*difference)} (block {last} - {half})"
 
 
+def presets(results: Path) -> str:
+    """README.md's table of the presets: what each asks, its reading, budget and wall time on 2 cores."""
+    from studies.catalogue import CATALOGUE
+    from studies.presets import PRESETS
+
+    lines = ["| preset | question | reading | budget | wall time on 2 cores |", "|---|---|---|---|---|"]
+    for name, entry in CATALOGUE.items():
+        readings = " and ".join(READING[r] for r in ("episode", "step") if any(p.latents == r for p in PRESETS[name]))
+        lines.append(f"| `{name}` | {entry.description} | {readings} | {entry.budget} | {entry.wall} |")
+    return "\n".join(lines) + "\n"
+
+
 TABLES: dict[str, Callable[[Path], str]] = {"references_tuned": references_tuned, "compare_step": compare_step}
-"""Table name (its markers' name) -> the function that writes it from a results folder."""
+"""results/README.md's tables: name (its markers' name) -> the function that writes it from a results folder."""
+README_TABLES: dict[str, Callable[[Path], str]] = {"presets": presets}
+"""README.md's tables, the same way."""
+DOCUMENTS = {RESULTS / "README.md": TABLES, RESULTS.parent / "README.md": README_TABLES}
+"""Every file with generated tables -> its tables."""
 
 
-def render(text: str, results: Path = RESULTS) -> tuple[str, list[str]]:
-    """``text`` with every marked table rewritten, and the names of those that changed."""
+def render(text: str, results: Path = RESULTS, tables: dict[str, Callable[[Path], str]] = TABLES
+           ) -> tuple[str, list[str]]:
+    """``text`` with every marked table of ``tables`` rewritten, and the names of those that changed."""
     out, changed, position = [], [], 0
     marks = list(_MARKER.finditer(text))
     if len(marks) % 2:
-        raise ValueError("results/README.md has an unpaired report marker")
+        raise ValueError("the file has an unpaired report marker")
     for start, end in zip(marks[::2], marks[1::2], strict=True):
         name = start.group(2)
         if start.group(1) or end.group(1) != "/" or end.group(2) != name:
             raise ValueError(f"report marker {start.group(0)} is not closed by <!-- /report:{name} -->")
-        if name not in TABLES:
-            raise ValueError(f"results/README.md marks a table {name!r} that no code writes; "
-                             f"the tables are {', '.join(TABLES)}")
-        table = "\n" + TABLES[name](results)
+        if name not in tables:
+            raise ValueError(f"the file marks a table {name!r} that no code writes; "
+                             f"its tables are {', '.join(tables)}")
+        table = "\n" + tables[name](results)
         old = text[start.end():end.start()]
         if old != table:
             changed.append(name)
         out += [text[position:start.end()], table]
         position = end.start()
     out.append(text[position:])
-    missing = sorted(set(TABLES) - {m.group(2) for m in marks})
+    missing = sorted(set(tables) - {m.group(2) for m in marks})
     if missing:
-        raise ValueError(f"results/README.md lacks the markers of {', '.join(missing)}")
+        raise ValueError(f"the file lacks the markers of {', '.join(missing)}")
     return "".join(out), changed
 
 
-def report(readme: Path = RESULTS / "README.md", check: bool = False) -> list[str]:
-    """Write (or with ``check``, only compare) the generated tables of ``readme``; the names that differ."""
-    from studies.harness import atomic_write
+def report(readme: Path = RESULTS / "README.md", check: bool = False,
+           tables: dict[str, Callable[[Path], str]] = TABLES, results: Path | None = None) -> list[str]:
+    """Write (or with ``check``, only compare) the generated ``tables`` of ``readme``; the names that differ.
+
+    ``results``: the folder the tables read (default: ``readme``'s own folder).
+    """
+    from leak_env.files import atomic_write
 
     readme = Path(readme)
-    text, changed = render(readme.read_text(), readme.parent)
+    try:
+        text, changed = render(readme.read_text(), readme.parent if results is None else results, tables)
+    except ValueError as err:
+        raise ValueError(f"{readme}: {err}") from None
     if changed and not check:
         atomic_write(readme, text)
     return changed
+
+
+def report_all(check: bool = False) -> dict[Path, list[str]]:
+    """`report` of every file of `DOCUMENTS`: file -> the names of its tables that differ."""
+    return {path: report(path, check, tables, RESULTS) for path, tables in DOCUMENTS.items()}
 

@@ -94,12 +94,12 @@ def test_the_tables_come_from_the_csvs_between_their_markers(results):
 def test_a_marker_without_a_table_or_a_table_without_markers_is_an_error(results):
     readme = results / "README.md"
     readme.write_text(readme.read_text() + "<!-- report:nothing -->\n<!-- /report:nothing -->\n")
-    with pytest.raises(ValueError, match="marks a table 'nothing' that no code writes"):
+    with pytest.raises(ValueError, match="README.md: the file marks a table 'nothing' that no code writes"):
         report.report(readme)
     readme.write_text("<!-- report:compare_step -->\n<!-- /report:compare_step -->\n")
     with pytest.raises(ValueError, match="lacks the markers of references_tuned"):
         report.report(readme)
 
 
-def test_the_committed_results_readme_is_what_the_code_writes():
-    assert report.report(check=True) == []
+def test_the_committed_readmes_are_what_the_code_writes():
+    assert report.report_all(check=True) == {path: [] for path in report.DOCUMENTS}
