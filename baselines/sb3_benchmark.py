@@ -14,7 +14,10 @@ microseconds spent inside the env stack's ``step_wait`` (env, VecMonitor and the
 wrappers, `Stopwatch`), against the rest (SB3's loop, torch's forward and backward passes).
 One thread (`baselines.sb3_agents.single_thread`), CPU. The three envs of a row learn side by
 side in ``--rounds`` interleaved chunks (`learn_rates`); the step table times each env once.
-``--scale`` prints instead PPO's learning rate by ``n_envs`` (16, 256 and 1,024 envs,
+``--arithmetic`` prints instead each `baselines.arithmetic` mode's learning rate and the digest
+of the trained parameters (PPO and DQN on 16 envs, a fresh process per run, interleaved): what
+pinning costs and whether it changes the bytes on this CPU. ``--scale`` prints instead PPO's
+learning rate by ``n_envs`` (16, 256 and 1,024 envs,
 `SCALE_CONFIGS`) on the same env, interleaved, with each step split into env and rest.
 Prints the figures; writes nothing.
 """
@@ -174,6 +177,56 @@ class PaddedCartPole(gym.Wrapper):
         return self._pad(obs), float(reward), terminated, truncated, info
 
 
+ARITHMETIC_MODES = ("default", "avx2")
+"""The `baselines.arithmetic` modes ``--arithmetic`` compares."""
+
+
+def arithmetic_child(algo: str, timesteps: int) -> None:
+    """Learn ``timesteps`` on 3x3 ``ego_0``; print the rate, parameter digest and ATen's capability.
+
+    Run in a fresh process whose arithmetic `arithmetic_table` pinned before torch loaded.
+    """
+    import hashlib
+
+    import torch
+
+    single_thread()
+    config = (replace(PPOConfig(), n_envs=16, n_steps=128, batch_size=256, n_epochs=10) if algo == "ppo"
+              else replace(DQNConfig(), n_envs=16, train_freq=1, gradient_steps=1))
+    model = make_model(config, make_learning_env(config, dict(rows=3, cols=3, representation="ego_0")), seed=0)
+    model.learn(2048)  # compile and warm outside the timing
+    start = time.perf_counter()
+    model.learn(timesteps, reset_num_timesteps=False)
+    rate = (model.num_timesteps - 2048) / (time.perf_counter() - start)
+    digest = hashlib.sha256(b"".join(p.detach().numpy().tobytes() for p in model.policy.parameters())).hexdigest()
+    print(f"{rate:.1f} {digest[:16]} {torch.backends.cpu.get_cpu_capability()}")
+
+
+def arithmetic_table(timesteps: int, rounds: int) -> None:
+    """Print each mode's learning rate (median of ``rounds``, interleaved) and trained-parameter digest."""
+    import subprocess
+    import sys
+
+    print(f"torch arithmetic modes, 3x3 ego_0, {timesteps:,} env steps, one thread, each run a fresh process, "
+          f"{rounds} interleaved rounds")
+    print(f"{'learner':>7} {'mode':>8} {'env-steps/s (median)':>21} {'vs default':>10} {'ATen':>7}  parameters")
+    for algo in ("ppo", "dqn"):
+        runs: dict[str, list[tuple[float, str, str]]] = {m: [] for m in ARITHMETIC_MODES}
+        for _ in range(rounds):
+            for mode in ARITHMETIC_MODES:
+                code = (f"from baselines.arithmetic import pin_torch_arithmetic; pin_torch_arithmetic({mode!r}); "
+                        "from baselines.sb3_benchmark import arithmetic_child; "  # it imports torch
+                        f"arithmetic_child({algo!r}, {timesteps})")
+                out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+                rate, digest, capability = out.stdout.split()
+                runs[mode].append((float(rate), digest, capability))
+        base = float(np.median([r[0] for r in runs["default"]]))
+        for mode, results in runs.items():
+            rate = float(np.median([r[0] for r in results]))
+            digests = sorted({r[1] for r in results})
+            print(f"{algo:>7} {mode:>8} {rate:>21,.0f} {rate / base:>9.2f}x {results[0][2]:>7}  {' '.join(digests)}")
+
+
 def main() -> None:
     """Print the benchmark figures."""
     from leak_env.cli_help import HelpFormatter
@@ -187,12 +240,17 @@ def main() -> None:
                         help="only PPO's learning rate by n_envs (16, 256, 1024), interleaved")
     parser.add_argument("--latents", choices=("episode", "step"), default="episode",
                         help="Mother Nature's reading of --scale's env")
+    parser.add_argument("--arithmetic", action="store_true",
+                        help="only torch's arithmetic modes (baselines.arithmetic): rate and trained bytes of each")
     args = parser.parse_args()
     if args.rounds < 1:
         parser.error(f"--rounds must be an integer >= 1; got {args.rounds}")
     single_thread()
     if args.scale:
         scale_table(32_768 if args.quick else 262_144, 2 if args.quick else args.rounds, args.latents)
+        return
+    if args.arithmetic:
+        arithmetic_table(4_096 if args.quick else 12_288, 1 if args.quick else 3)
         return
     rep = args.representation
     step_budget = 2_000 if args.quick else 20_000
