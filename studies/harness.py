@@ -74,7 +74,8 @@ def write_run(runs: Path, run_id: str, rows: Sequence[dict[str, Any]], meta: dic
 def run_problem(folder: Path, run_id: str) -> str | None:
     """Why run ``run_id`` does not count as finished (None when its CSV matches its meta).
 
-    Metas written before the hash was recorded are checked by their row count.
+    A meta written before the hash was recorded cannot vouch for its CSV (a row count misses an
+    edited number): such a run is unverified, and runs again.
     """
     csv_path, meta_path = folder / "runs" / f"{run_id}.csv", folder / "runs" / f"{run_id}.meta.json"
     if not csv_path.exists():
@@ -86,8 +87,10 @@ def run_problem(folder: Path, run_id: str) -> str | None:
         return "its CSV has no .meta.json (stopped between the two)"
     except (ValueError, KeyError, TypeError):
         return "its .meta.json is unreadable"
+    if "csv_sha256" not in meta:
+        return "its .meta.json records no sha256 of its CSV (written before the hash was), so the CSV is unverified"
     text = csv_path.read_bytes().decode(errors="replace")
-    if "csv_sha256" in meta and _sha256(text) != meta["csv_sha256"]:
+    if _sha256(text) != meta["csv_sha256"]:
         return "its CSV's sha256 differs from the one its .meta.json recorded"
     found = len(list(csv.DictReader(io.StringIO(text))))
     if found != expected or not text.endswith("\n"):

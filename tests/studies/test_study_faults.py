@@ -339,3 +339,26 @@ def test_study_outputs_under_results_are_not_code_changes():
     finally:
         (folder / "config.json").unlink()
         folder.rmdir()
+
+
+# ---------------------------------------------------------------- issue 34: hashless metas
+
+def test_a_run_whose_meta_records_no_hash_is_run_again(tmp_path, monkeypatch, capsys):
+    """A meta without ``csv_sha256`` was checked by its row count only: an edited CSV passed."""
+    config = StudyConfig(**TINY)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    clean = (folder / "tests.csv").read_bytes()
+    victim = sorted((folder / "runs").glob("seek-*.csv"))[0]
+    meta_path = victim.with_suffix(".meta.json")
+    meta = json.loads(meta_path.read_text())
+    del meta["csv_sha256"]
+    meta_path.write_text(json.dumps(meta))
+    _damage_same_length(victim)  # the row count is the meta's
+    calls = _count_calls(monkeypatch)
+    run_study(config, tmp_path, backend="serial", quiet=True)
+    assert calls == [victim.stem]
+    err = capsys.readouterr().err
+    assert victim.stem in err and "sha256" in err
+    assert (folder / "tests.csv").read_bytes() == clean
+    assert "csv_sha256" in json.loads(meta_path.read_text())
+
