@@ -337,8 +337,9 @@ def run_studies(
 ) -> list[Path]:
     """Run (or resume) several studies (a preset's parts) with one pool; return their folders.
 
-    Every folder is locked and prepared first (a changed config, or finished runs of other
-    code without ``allow_mixed``, is refused before any job runs), then the pending jobs of
+    Every folder is locked and prepared first (a changed config is refused before any job runs;
+    so are, without ``allow_mixed``, finished runs of other code and a finished study re-run by
+    other code than its runs'; by the same code it is combined again), then the pending jobs of
     all the studies go to the backend together, `largest_first`, so no worker idles at the
     end of one study while another study's jobs wait; a setting that two studies share runs
     once (`shared_jobs`, `copy_job`). Then each study gets its combined CSVs, summary and
@@ -365,6 +366,7 @@ def run_studies(
             if not allow_mixed:
                 for config, runs in zip(configs, origins, strict=True):
                     provenance.check_unmixed(config.name, runs)
+                    provenance.check_combined_by(config.name, runs, origin)
         t0 = time.perf_counter()
         run_jobs(largest_first(to_run), backend, workers, address, quiet, origin)
         for job in copies:
@@ -372,7 +374,7 @@ def run_studies(
         wall = time.perf_counter() - t0
         for config, folder, jobs in zip(configs, folders, pending, strict=True):
             copied = sum(copy[1] == folder for copy in copies)
-            _combine(config, folder, summarise, {
+            _combine(config, folder, summarise, origin, {
                 "backend": backend, "started": started, "wall_s_this_invocation": wall,
                 "jobs_run_now": len(jobs) - copied, "jobs_copied_now": copied, "studies_run_together": names,
             })
@@ -402,8 +404,12 @@ def _origins(
 
 
 def _combine(config: StudyConfig, folder: Path, summarise: Callable[[Path], None] | None,
-             invocation: dict[str, Any]) -> None:
-    """A finished study's combined CSVs, summary and ``meta.json`` (with its runs' provenance)."""
+             origin: dict[str, Any], invocation: dict[str, Any]) -> None:
+    """A finished study's combined CSVs, summary and ``meta.json`` (with its runs' provenance).
+
+    ``origin`` is the code combining it; where its runs are all of other code (``--allow-mixed``),
+    ``meta.json`` names it (``combined_by``) and says ``mixed``.
+    """
     rows = collect(config, folder)
     atomic_write(folder / "tests.csv", _csv_of(rows["test"]))
     atomic_write(folder / "learning.csv", _csv_of(rows["learning"]))
@@ -416,13 +422,16 @@ def _combine(config: StudyConfig, folder: Path, summarise: Callable[[Path], None
     origins = {run_id: meta.get("provenance") for run_id, meta in metas.items()}
     keys = {provenance.code_key(p) for p in origins.values()}
     one = next(iter(origins.values())) if len(keys) == 1 else None
+    other_combiner = provenance.code_key(origin) not in keys
     meta = {
         "study": config.name, **invocation,
         "ended": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "git_commit": None if one is None else one.get("git_commit"), "mixed": len(keys) > 1,
+        "git_commit": None if one is None else one.get("git_commit"), "mixed": len(keys) > 1 or other_combiner,
         "provenance": one, "provenance_per_run": origins if len(keys) > 1 else None,
         "cpus": os.cpu_count(), "wall_s_per_run": {run_id: m["wall_s"] for run_id, m in metas.items()},
     }
+    if other_combiner:
+        meta["combined_by"] = origin
     if config.torch_arithmetic != "default":  # studies before the field have no key
         meta["torch_arithmetic"] = config.torch_arithmetic
     atomic_write(folder / "meta.json", json.dumps(meta, indent=2) + "\n")

@@ -1,7 +1,8 @@
 """Where a run's numbers came from: the code (commit, uncommitted changes), packages and CPU.
 
 Every run's ``.meta.json`` records `code_provenance` as the study started; `check_unmixed`
-refuses to let one study hold runs of different code unless asked to (``--allow-mixed``).
+refuses to let one study hold runs of different code, and `check_combined_by` to let other code
+than its runs' rewrite a finished study's summaries, unless asked to (``--allow-mixed``).
 A dirty tree is told apart by a hash of its changes (`git diff HEAD` and the untracked,
 not ignored files), so resuming from the same uncommitted edits is not mixing.
 """
@@ -113,4 +114,21 @@ def check_unmixed(study: str, runs: Mapping[str, Mapping[str, Any] | None]) -> N
         raise ValueError(
             f"study {study!r} would mix code versions: {parts}. Resume with the code that made its runs, "
             "start a new folder (--name), or pass --allow-mixed to keep each run's provenance in meta.json"
+        )
+
+
+def check_combined_by(study: str, runs: Mapping[str, Mapping[str, Any] | None],
+                      combining: Mapping[str, Any] | None) -> None:
+    """Raise a ValueError if ``runs``, of one code version (`check_unmixed`), are not of ``combining``'s.
+
+    ``combining`` is the code that would write the study's summaries and ``meta.json`` now: other
+    code than the runs' only gets there by re-running a study whose every run is finished.
+    """
+    keys = {code_key(provenance) for provenance in runs.values()}
+    if len(keys) == 1 and (key := next(iter(keys))) != code_key(combining):
+        raise ValueError(
+            f"study {study!r} is finished: its {len(runs)} run(s) are from {describe(key)}, and re-running it "
+            f"with {describe(code_key(combining))} would rewrite its summaries and meta.json with other code than "
+            "made its runs. Re-run it with that code, start a new folder (--name), or pass --allow-mixed "
+            "(meta.json then names the code that combined it)"
         )

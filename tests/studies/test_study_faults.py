@@ -341,7 +341,7 @@ def test_study_outputs_under_results_are_not_code_changes():
         folder.rmdir()
 
 
-# ---------------------------------------------------------------- issue 34: hashless metas
+# ---------------------------------------------------------------- issue 34: hashless metas, re-runs
 
 def test_a_run_whose_meta_records_no_hash_is_run_again(tmp_path, monkeypatch, capsys):
     """A meta without ``csv_sha256`` was checked by its row count only: an edited CSV passed."""
@@ -361,4 +361,40 @@ def test_a_run_whose_meta_records_no_hash_is_run_again(tmp_path, monkeypatch, ca
     assert victim.stem in err and "sha256" in err
     assert (folder / "tests.csv").read_bytes() == clean
     assert "csv_sha256" in json.loads(meta_path.read_text())
+
+
+def test_a_finished_study_rerun_by_other_code_is_refused(tmp_path, monkeypatch, one_code_version):
+    """Every run finished, a re-run by changed code rewrote the summaries and meta.json as ``mixed: false``."""
+    config = StudyConfig(**TINY)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    before = {name: (folder / name).read_bytes() for name in ("tests.csv", "learning.csv", "meta.json")}
+    other = {**one_code_version, "git_commit": "f" * 40, "git_dirty": False, "git_diff_sha256": None}
+    monkeypatch.setattr(provenance, "code_provenance", lambda: other)
+    calls = _count_calls(monkeypatch)
+    with pytest.raises(StudyRefused, match=r"'tiny' is finished.*commit ffffffffff.*--allow-mixed") as refused:
+        run_study(config, tmp_path, backend="serial", quiet=True)
+    assert "\n" not in str(refused.value)
+    assert calls == []
+    assert {name: (folder / name).read_bytes() for name in before} == before
+    run_study(config, tmp_path, backend="serial", quiet=True, allow_mixed=True)
+    study = json.loads((folder / "meta.json").read_text())
+    assert calls == [] and study["mixed"] is True
+    assert study["provenance"] == one_code_version and study["combined_by"]["git_commit"] == "f" * 40
+
+
+def test_a_study_rerun_by_the_same_code_resumes_or_recombines(tmp_path, monkeypatch):
+    """The refusal above leaves the same code's re-runs alone: a finished folder re-combines and
+    runs nothing, an unfinished one runs what it lacks."""
+    config = StudyConfig(**TINY)
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    clean = (folder / "tests.csv").read_bytes()
+    calls = _count_calls(monkeypatch)
+    run_study(config, tmp_path, backend="serial", quiet=True)
+    assert calls == [] and (folder / "tests.csv").read_bytes() == clean
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["mixed"] is False and "combined_by" not in meta and meta["jobs_run_now"] == 0
+    lost = sorted((folder / "runs").glob("seek-*.csv"))[0]
+    lost.unlink()
+    run_study(config, tmp_path, backend="serial", quiet=True)
+    assert calls == [lost.stem] and (folder / "tests.csv").read_bytes() == clean
 
