@@ -27,6 +27,8 @@ RAY_CONNECT_TIMEOUT_S = 15.0
 STOP_GRACE_S = 5.0
 """How long a stopped worker gets to remove its partial file before it is killed."""
 _PR_SET_PDEATHSIG = 1
+Job = tuple[Any, ...]
+"""The arguments of one call of a backend's job function."""
 
 
 def check_backend(backend: str, workers: int | None, address: str | None) -> None:
@@ -42,6 +44,15 @@ def check_backend(backend: str, workers: int | None, address: str | None) -> Non
         raise ValueError(f"address (--address) applies to the ray backend only; got backend {backend!r}")
 
 
+def parallel(backend: str, workers: int | None, jobs: int) -> int | None:
+    """How many of ``jobs`` jobs ``backend`` runs at once (None on Ray: the cluster decides)."""
+    if backend == "serial":
+        return 1
+    if backend == "local":
+        return workers or min(jobs, os.cpu_count() or 1)
+    return None
+
+
 def _sigterm_raises() -> Callable[[], None]:
     """Make SIGTERM raise KeyboardInterrupt in the main thread (as Ctrl-C does); returns the undo."""
     if threading.current_thread() is not threading.main_thread():
@@ -55,10 +66,10 @@ def _sigterm_raises() -> Callable[[], None]:
 
 
 def run(
-    fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]], backend: str, workers: int | None,
-    address: str | None, tick: Callable[[], None], on_stop: Callable[[], None],
+    fn: Callable[..., Any], jobs: Sequence[Job], backend: str, workers: int | None,
+    address: str | None, tick: Callable[[Job], None], on_stop: Callable[[], None],
 ) -> None:
-    """Call ``fn(*args)`` for every ``args`` in ``jobs`` on ``backend``; ``tick()`` after each.
+    """Call ``fn(*args)`` for every ``args`` in ``jobs`` on ``backend``; ``tick(args)`` after each.
 
     ``on_stop`` runs in a worker that is being stopped (it removes the worker's partial files).
     """
@@ -70,9 +81,9 @@ def run(
         if backend == "serial":
             for args in jobs:
                 fn(*args)
-                tick()
+                tick(args)
         elif backend == "local":
-            _local(fn, jobs, workers or min(len(jobs), os.cpu_count() or 1), tick, on_stop)
+            _local(fn, jobs, parallel(backend, workers, len(jobs)) or 1, tick, on_stop)
         else:
             _ray(fn, jobs, address, tick)
     finally:
@@ -103,14 +114,15 @@ def _worker_init(parent: int, on_stop: Callable[[], None]) -> None:
         _die(on_stop)
 
 
-def _local(fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]], workers: int,
-           tick: Callable[[], None], on_stop: Callable[[], None]) -> None:
+def _local(fn: Callable[..., Any], jobs: Sequence[Job], workers: int,
+           tick: Callable[[Job], None], on_stop: Callable[[], None]) -> None:
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
                                initializer=_worker_init, initargs=(os.getpid(), on_stop))
     try:
-        for future in as_completed([pool.submit(fn, *args) for args in jobs]):
+        futures = {pool.submit(fn, *args): args for args in jobs}
+        for future in as_completed(futures):
             future.result()
-            tick()
+            tick(futures[future])
     except BaseException:
         _stop(pool)
         raise
@@ -173,20 +185,21 @@ def wait_for_ray(address: str, timeout: float | None = None) -> None:
             time.sleep(0.5)
 
 
-def _ray(fn: Callable[..., Any], jobs: Sequence[tuple[Any, ...]], address: str | None,
-         tick: Callable[[], None]) -> None:
+def _ray(fn: Callable[..., Any], jobs: Sequence[Job], address: str | None,
+         tick: Callable[[Job], None]) -> None:
     import ray
 
     if address is not None:
         wait_for_ray(address)
     ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
     remote = ray.remote(num_cpus=1)(fn)
-    waiting = [remote.remote(*args) for args in jobs]
+    job_of = {remote.remote(*args): args for args in jobs}
+    waiting = list(job_of)
     try:
         while waiting:
             done, waiting = ray.wait(waiting, num_returns=1)
             ray.get(done)
-            tick()
+            tick(job_of[done[0]])
     except BaseException:
         for ref in waiting:
             ray.cancel(ref, force=True)

@@ -7,6 +7,11 @@ meta), then, once every job is done, ``tests.csv`` (one row per test episode), `
 (one row per learning block), ``summary.csv`` and ``meta.json``. Wall-clock times go to the
 meta files only, so the CSVs of two runs of the same config are byte-identical. A running study
 holds a lock on its folder; an interrupted one leaves only whole files.
+
+Progress goes to stderr (with the harness's other messages; stdout stays free for a caller's
+output): a bar on a terminal; otherwise (a file, a pipe, CI) a line as each job ends and one
+every `PROGRESS_INTERVAL_S` seconds, each with the jobs done of the total, how many run, the
+time elapsed and an ETA. ``quiet`` prints none of it.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import io
 import json
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -37,6 +43,8 @@ FIRST_COLUMNS = (
     "length", "outcome", "sense", "move", "distance",
 )
 WALL_KEYS = ("wall_s", "train_wall_s")
+PROGRESS_INTERVAL_S = 30.0
+"""Seconds between progress lines of a study whose stderr is not a terminal (besides one per finished job)."""
 
 
 _UNVOUCHED: dict[str, Path] = {}
@@ -229,13 +237,62 @@ def pending_jobs(config: StudyConfig, folder: Path) -> list[RunSpec]:
     return pending
 
 
-def _progress(total: int, quiet: bool) -> Callable[[], None]:
-    if quiet or os.environ.get("CI") or not sys.stderr.isatty():
-        return lambda: None
-    from tqdm import tqdm
+def _duration(seconds: float) -> str:
+    minutes, hours = int(seconds // 60), int(seconds // 3600)
+    if hours:
+        return f"{hours} h {minutes % 60} min"
+    if minutes:
+        return f"{minutes} min {int(seconds % 60)} s"
+    return f"{seconds:.0f} s"
 
-    bar = tqdm(total=total, unit="run", desc="runs")
-    return lambda: bar.update(1)
+
+@contextmanager
+def _progress(total: int, quiet: bool, running: int | None) -> Iterator[Callable[[backends.Job], None]]:
+    """The tick a backend calls as each job ends (module docstring); ``running``: jobs at once, if known."""
+    if quiet or not total:
+        yield lambda job: None
+        return
+    if sys.stderr.isatty() and not os.environ.get("CI"):
+        from tqdm import tqdm
+
+        with tqdm(total=total, unit="run", desc="runs") as bar:
+            yield lambda job: bar.update(1)
+        return
+    start, done, lock, stop = time.monotonic(), 0, threading.Lock(), threading.Event()
+
+    def line(head: str) -> None:
+        left, elapsed = total - done, time.monotonic() - start
+        parts = [f"{done} of {total} done"]
+        if running is not None and left:
+            parts.append(f"{min(running, left)} running")
+        parts.append(f"{_duration(elapsed)} elapsed")
+        if done and left:  # by job count: the jobs run largest first, so it errs long
+            parts.append(f"ETA {_duration(elapsed / done * left)}")
+        print(f"{head}runs: {', '.join(parts)}", file=sys.stderr, flush=True)
+
+    def beat() -> None:
+        while not stop.wait(PROGRESS_INTERVAL_S):
+            with lock:
+                line("")
+
+    def tick(job: backends.Job) -> None:
+        nonlocal done
+        with lock:
+            done += 1
+            line(f"{_job_label(job)} ended; ")
+
+    thread = threading.Thread(target=beat, name="study-progress", daemon=True)
+    thread.start()
+    try:
+        yield tick
+    finally:
+        stop.set()
+        thread.join()
+
+
+def _job_label(job: backends.Job) -> str:
+    """``study/run_id`` of a job's `execute_job` arguments."""
+    return f"{job[0].study}/{job[0].run_id}"
 
 
 def run_jobs(
@@ -248,8 +305,9 @@ def run_jobs(
     """
     backends.check_backend(backend, workers, address)
     origin = origin or provenance.code_provenance()
-    backends.run(execute_job, [(s, str(f), origin) for s, f in jobs], backend, workers, address,
-                 _progress(len(jobs), quiet), remove_partial_files)
+    with _progress(len(jobs), quiet, backends.parallel(backend, workers, len(jobs))) as tick:
+        backends.run(execute_job, [(s, str(f), origin) for s, f in jobs], backend, workers, address,
+                     tick, remove_partial_files)
 
 
 def largest_first(jobs: Sequence[tuple[RunSpec, Path]]) -> list[tuple[RunSpec, Path]]:

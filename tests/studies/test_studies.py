@@ -398,3 +398,30 @@ def test_summaries_carry_the_expected_return_beside_the_return(tmp_path):
     curves = pd.read_csv(folder / "curves.csv")
     assert curves[curves["agent"] == "report_at_once"]["mean_expected_return"].tolist() == pytest.approx(
         [-8000 / 9] * 2, abs=1e-3)
+
+
+def test_a_study_not_on_a_terminal_prints_a_line_per_job_and_every_interval(tmp_path, monkeypatch, capsys):
+    """Piped to a file or under CI a study printed nothing until it ended (hours for some presets)."""
+    import studies.harness as harness
+
+    monkeypatch.setattr(harness, "PROGRESS_INTERVAL_S", 0.05)
+    real = harness.execute_job
+
+    def slow(spec, folder, *rest):
+        time.sleep(0.4)  # several intervals within the job
+        return real(spec, folder, *rest)
+
+    monkeypatch.setattr(harness, "execute_job", slow)
+    config = StudyConfig(name="progress", agents=("seek", "report_at_once", "centre"), grids=((2, 2),),
+                         test_episodes=5)
+    run_study(config, tmp_path, backend="serial")
+    lines = capsys.readouterr().err.splitlines()
+    ids = [spec.run_id for spec in config.runs()]
+    assert len(ids) == 3
+    for n, run_id in enumerate(ids, 1):  # serial: the jobs end in their order
+        assert any(run_id in line and f"{n} of 3 done" in line for line in lines), (run_id, lines)
+    beats = [line for line in lines if "0 of 3 done" in line]
+    assert beats and all("1 running" in line and "elapsed" in line for line in beats)
+    assert any("ETA" in line for line in lines if "1 of 3 done" in line)
+    run_study(config.replace(name="quiet"), tmp_path, backend="serial", quiet=True)
+    assert capsys.readouterr().err == ""
