@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "evaluate":
         return _evaluate(args, parser)
-    from studies.harness import StudyRefused
+    from studies.harness import StudyRefused, WorkerDied
 
     try:
         parts = _parts(args.preset, preset)
@@ -191,6 +191,9 @@ def main(argv: list[str] | None = None) -> int:
                               args.allow_mixed)
     except StudyRefused as err:
         _refuse(str(err))
+    except WorkerDied as err:  # the finished runs are kept; the message says what to change
+        print(f"python -m studies run: error: {err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"{args.preset}: stopped; every finished run is kept under {args.root}, and the same command "
               "resumes the rest", file=sys.stderr)

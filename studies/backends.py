@@ -5,6 +5,10 @@ jobs are cancelled, running ones are stopped and remove their partial file, fini
 on disk already (`studies.harness` writes each job atomically). Pool workers also die with
 their parent (``PR_SET_PDEATHSIG`` on Linux, a watchdog thread elsewhere), so a SIGKILLed
 study leaves no worker running on.
+
+A pool worker that dies (SIGKILL, the out-of-memory killer) breaks the local pool: the job it
+ran is named in one line, with the signal, and the unfinished jobs run once more in a fresh
+pool; a second death raises `WorkerDied`. Finished jobs stay finished either way.
 """
 
 from __future__ import annotations
@@ -14,11 +18,15 @@ import os
 import signal
 import socket
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
+from multiprocessing.process import BaseProcess
+from pathlib import Path
 from typing import Any
 
 BACKENDS = ("local", "ray", "serial")
@@ -27,8 +35,19 @@ RAY_CONNECT_TIMEOUT_S = 15.0
 STOP_GRACE_S = 5.0
 """How long a stopped worker gets to remove its partial file before it is killed."""
 _PR_SET_PDEATHSIG = 1
+_STOPPED_BY_POOL = (143, -signal.SIGTERM)
+"""Exit codes of a worker the pool stopped (`_die`'s, or SIGTERM's before `_worker_init` ran)."""
+
+
 Job = tuple[Any, ...]
 """The arguments of one call of a backend's job function."""
+
+
+class WorkerDied(RuntimeError):
+    """A local pool worker died running a job, again after a retry of the unfinished jobs in a fresh pool.
+
+    It died by a signal (SIGKILL from the out-of-memory killer, say) or exited mid-job.
+    """
 
 
 def check_backend(backend: str, workers: int | None, address: str | None) -> None:
@@ -68,10 +87,12 @@ def _sigterm_raises() -> Callable[[], None]:
 def run(
     fn: Callable[..., Any], jobs: Sequence[Job], backend: str, workers: int | None,
     address: str | None, tick: Callable[[Job], None], on_stop: Callable[[], None],
+    label: Callable[[Job], str] = repr,
 ) -> None:
     """Call ``fn(*args)`` for every ``args`` in ``jobs`` on ``backend``; ``tick(args)`` after each.
 
-    ``on_stop`` runs in a worker that is being stopped (it removes the worker's partial files).
+    ``on_stop`` runs in a worker that is being stopped (it removes the worker's partial files);
+    ``label(args)`` names a job in messages (the job a dead worker ran).
     """
     check_backend(backend, workers, address)
     if not jobs:
@@ -83,7 +104,7 @@ def run(
                 fn(*args)
                 tick(args)
         elif backend == "local":
-            _local(fn, jobs, parallel(backend, workers, len(jobs)) or 1, tick, on_stop)
+            _local(fn, jobs, parallel(backend, workers, len(jobs)) or 1, tick, on_stop, label)
         else:
             _ray(fn, jobs, address, tick)
     finally:
@@ -114,19 +135,76 @@ def _worker_init(parent: int, on_stop: Callable[[], None]) -> None:
         _die(on_stop)
 
 
-def _local(fn: Callable[..., Any], jobs: Sequence[Job], workers: int,
-           tick: Callable[[Job], None], on_stop: Callable[[], None]) -> None:
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                               initializer=_worker_init, initargs=(os.getpid(), on_stop))
-    try:
-        futures = {pool.submit(fn, *args): args for args in jobs}
-        for future in as_completed(futures):
-            future.result()
-            tick(futures[future])
-    except BaseException:
-        _stop(pool)
-        raise
-    pool.shutdown()
+def _local(fn: Callable[..., Any], jobs: Sequence[Job], workers: int, tick: Callable[[Job], None],
+           on_stop: Callable[[], None], label: Callable[[Job], str]) -> None:
+    """The jobs on a pool; those a dead worker left unfinished once more on a fresh one, then `WorkerDied`."""
+    left, death = _pool(fn, jobs, workers, tick, on_stop, label)
+    if not left:
+        return
+    print(f"{death}; running the {len(left)} unfinished job(s) again in a fresh pool", file=sys.stderr)
+    left, death = _pool(fn, left, workers, tick, on_stop, label)
+    if left:
+        raise WorkerDied(
+            f"{death}, again after a retry in a fresh pool; {len(jobs) - len(left)} of {len(jobs)} job(s) "
+            "finished and are kept. If the workers ran out of memory, use fewer --workers; the same command "
+            "then runs the rest")
+
+
+def _started(folder: str, index: int, fn: Callable[..., Any], args: Job) -> Any:
+    """In a pool worker: note that this process runs job ``index`` (read if it dies), then run it."""
+    Path(folder, str(os.getpid())).write_text(str(index))
+    return fn(*args)
+
+
+def _pool(fn: Callable[..., Any], jobs: Sequence[Job], workers: int, tick: Callable[[Job], None],
+          on_stop: Callable[[], None], label: Callable[[Job], str],
+          ) -> tuple[list[Job], str | None]:
+    """Run ``jobs`` on a fresh pool; return the ones left unfinished because a worker died, and how it died."""
+    with tempfile.TemporaryDirectory(prefix="studies-pool-") as started:
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=get_context("spawn"),
+                                   initializer=_worker_init, initargs=(os.getpid(), on_stop))
+        lost: list[int] = []
+        try:
+            futures = {pool.submit(_started, started, i, fn, args): i for i, args in enumerate(jobs)}
+            # Every worker is started by now (one per submit up to max_workers); the pool forgets
+            # a dead one's exit code, so keep the processes (a private dict, as in `_stop`).
+            processes = dict(getattr(pool, "_processes", None) or {})
+            for future in as_completed(futures):
+                try:
+                    future.result()
+                except BrokenProcessPool:  # the pool fails every unfinished job at once
+                    lost.append(futures[future])
+                    continue
+                tick(jobs[futures[future]])
+        except BaseException:
+            _stop(pool)
+            raise
+        pool.shutdown()  # a broken pool has stopped its other workers already
+        if not lost:
+            return [], None
+        return [jobs[i] for i in sorted(lost)], _death(processes, Path(started), jobs, label)
+
+
+def _death(processes: dict[int, BaseProcess], started: Path, jobs: Sequence[Job],
+           label: Callable[[Job], str]) -> str:
+    """Which job a broken pool's dead worker ran and why it died, in words."""
+    found = []
+    for pid, process in processes.items():
+        process.join(STOP_GRACE_S)
+        code = process.exitcode
+        if code is None or code == 0 or code in _STOPPED_BY_POOL:
+            continue
+        if code < 0:
+            name = signal.Signals(-code).name if -code in signal.valid_signals() else f"signal {-code}"
+            how = f"killed by {name}" + (": out of memory, or a kill -9" if -code == signal.SIGKILL else "")
+        else:
+            how = f"exit status {code}"
+        try:
+            job = f"running {label(jobs[int((started / str(pid)).read_text())])}"
+        except (OSError, ValueError, IndexError):
+            job = "before its first job"
+        found.append(f"a pool worker died {job} ({how})")
+    return "; ".join(found) or "a pool worker stopped (cause unknown: no worker died by a signal or an error)"
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:

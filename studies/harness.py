@@ -45,6 +45,7 @@ FIRST_COLUMNS = (
 WALL_KEYS = ("wall_s", "train_wall_s")
 PROGRESS_INTERVAL_S = 30.0
 """Seconds between progress lines of a study whose stderr is not a terminal (besides one per finished job)."""
+WorkerDied = backends.WorkerDied
 
 
 _UNVOUCHED: dict[str, Path] = {}
@@ -301,13 +302,14 @@ def run_jobs(
 ) -> None:
     """Execute ``(job, study folder)`` pairs on a backend (`studies.backends`), taken in the order given.
 
-    Each finished job is on disk as soon as it ends; a Ctrl-C or SIGTERM stops the rest.
+    Each finished job is on disk as soon as it ends; a Ctrl-C or SIGTERM stops the rest. A local
+    pool worker that dies is named and its unfinished jobs retried once (`backends.WorkerDied`).
     """
     backends.check_backend(backend, workers, address)
     origin = origin or provenance.code_provenance()
     with _progress(len(jobs), quiet, backends.parallel(backend, workers, len(jobs))) as tick:
         backends.run(execute_job, [(s, str(f), origin) for s, f in jobs], backend, workers, address,
-                     tick, remove_partial_files)
+                     tick, remove_partial_files, _job_label)
 
 
 def largest_first(jobs: Sequence[tuple[RunSpec, Path]]) -> list[tuple[RunSpec, Path]]:

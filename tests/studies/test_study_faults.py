@@ -341,7 +341,7 @@ def test_study_outputs_under_results_are_not_code_changes():
         folder.rmdir()
 
 
-# ---------------------------------------------------------------- issue 34: hashless metas, re-runs
+# ---------------------------------------------------------------- issue 34: hashless metas, re-runs, dead workers
 
 def test_a_run_whose_meta_records_no_hash_is_run_again(tmp_path, monkeypatch, capsys):
     """A meta without ``csv_sha256`` was checked by its row count only: an edited CSV passed."""
@@ -398,3 +398,55 @@ def test_a_study_rerun_by_the_same_code_resumes_or_recombines(tmp_path, monkeypa
     run_study(config, tmp_path, backend="serial", quiet=True)
     assert calls == [lost.stem] and (folder / "tests.csv").read_bytes() == clean
 
+
+def _dies_once(marker: str, index: int) -> int:
+    """Job 1 SIGKILLs its own worker (as the OOM killer would) the first time it runs."""
+    if index == 1 and not os.path.exists(marker):
+        Path(marker).touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    Path(f"{marker}.done{index}").touch()
+    return index
+
+
+def _last_always_dies(marker: str, index: int) -> int:
+    if index == 3:
+        os.kill(os.getpid(), signal.SIGKILL)
+    Path(f"{marker}.done{index}").touch()
+    return index
+
+
+def test_a_killed_worker_is_named_and_its_unfinished_jobs_run_again_once(tmp_path, capsys):
+    """One killed worker ended the study with a 23-line BrokenProcessPool traceback and no retry."""
+    from studies import backends
+
+    marker = str(tmp_path / "marker")
+    ticked: list[tuple] = []
+    backends.run(_dies_once, [(marker, i) for i in range(4)], "local", 2, None,
+                 lambda *args: ticked.append(args), harness.remove_partial_files)
+    assert sorted(args[0][1] for args in ticked) == [0, 1, 2, 3]  # each job once
+    assert all(Path(f"{marker}.done{i}").exists() for i in range(4))
+    (line,) = [line for line in capsys.readouterr().err.splitlines() if "died" in line]
+    assert repr((marker, 1)) in line and "SIGKILL" in line and "again in a fresh pool" in line
+
+
+def test_a_worker_killed_again_after_the_retry_ends_in_one_line_keeping_the_finished_jobs(tmp_path, capsys):
+    from studies import backends
+
+    marker = str(tmp_path / "marker")
+    with pytest.raises(RuntimeError, match=r"SIGKILL.*again.*3 of 4 job\(s\) finished") as died:
+        backends.run(_last_always_dies, [(marker, i) for i in range(4)], "local", 1, None,
+                     lambda *args: None, harness.remove_partial_files)
+    assert "\n" not in str(died.value) and repr((marker, 3)) in str(died.value)
+    assert all(Path(f"{marker}.done{i}").exists() for i in range(3))
+
+
+def test_the_command_line_prints_a_dead_worker_in_one_line(tmp_path, monkeypatch, capsys):
+    from studies import __main__ as cli
+
+    def dies(*args, **kwargs):
+        raise harness.WorkerDied("a pool worker died running tiny/seek (killed by SIGKILL), again")
+
+    monkeypatch.setattr(harness, "run_studies", dies)
+    assert cli.main(["run", "smoke", "--root", str(tmp_path), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "killed by SIGKILL" in err
