@@ -24,6 +24,8 @@ Figures of a study folder:
 from __future__ import annotations
 
 import json
+import os
+import secrets
 import textwrap
 import zlib
 from collections.abc import Sequence
@@ -674,6 +676,18 @@ def animate_study(folder: Path, seed: int, out: Path | None = None, fps: int = 4
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    """Save ``fig`` as the PNG ``path`` through a temporary file and a rename: a stop leaves no half file.
+
+    The temporary name is `leak_env.files.atomic_write`'s, beside the PNG.
+    """
+    path = Path(path)
+    tmp = path.parent / f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
+    try:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
     return path

@@ -1,5 +1,7 @@
 """studies.figures: every figure function drawn headless from small synthetic frames."""
 
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -211,3 +213,30 @@ def test_level_labels_sit_beside_their_lines_and_apart(report, ceiling):
     assert ax.get_ylim()[0] < -3000
     assert not boxes["report"].overlaps(boxes["information"]), (boxes["report"], boxes["information"])
     plt.close(fig)
+
+
+def test_an_interrupted_figure_write_leaves_no_partial_png(tmp_path, monkeypatch):
+    """A figure was saved in place: a stop mid-write left half a PNG under its final name."""
+    import matplotlib.figure
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [1, 0])
+    figures._save(fig, tmp_path / "curves.png")
+    whole = (tmp_path / "curves.png").read_bytes()
+    assert whole.startswith(b"\x89PNG")
+
+    def half_then_stop(self, fname, *args, **kwargs):
+        if hasattr(fname, "write"):
+            fname.write(whole[:100])
+        else:
+            Path(fname).write_bytes(whole[:100])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", half_then_stop)
+    fig, ax = plt.subplots()
+    with pytest.raises(KeyboardInterrupt):
+        figures._save(fig, tmp_path / "curves.png")
+    with pytest.raises(KeyboardInterrupt):
+        figures._save(fig, tmp_path / "profiles.png")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["curves.png"]  # the old, whole one
+    assert (tmp_path / "curves.png").read_bytes() == whole
