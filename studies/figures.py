@@ -59,6 +59,8 @@ AGENT_COLOURS: dict[str, str] = {
     "ppo_bc": "#393b79", "ppo_bc_sampled": "#9c9ede",
     "report_at_once": "#7f7f7f", "random": "#c7c7c7", "wait": "#bcbd22", "seek": "#8c564b",
     "centre": "#e377c2", "infotaxis": "#000000",
+    "seek_tuned": "#d6616b", "centre_tuned": "#ad494a", "wait_tuned": "#8ca252", "infotaxis_tuned": "#5254a3",
+    "ppo_scale": "#006d2c", "ppo_scale_sampled": "#74c476",
 }
 """Agent -> its colour in every figure (agents not listed get a fixed colour from their name)."""
 _SPARE = ("#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd", "#e6550d", "#31a354")
@@ -152,7 +154,8 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
         ax: where to draw.
     """
     ax = ax or plt.gca()
-    for _, curve in aligned_curves(curves, x, y).groupby(CURVE, sort=True):
+    aligned = aligned_curves(curves, x, y)
+    for _, curve in aligned.groupby(CURVE, sort=True):
         first = curve.iloc[0]
         kw = style(first["agent"], first["representation"], first["gamma"])
         name = label(first["agent"], first["representation"], first["gamma"])
@@ -168,29 +171,68 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
         else:
             ax.fill_between(curve[x], curve["ci_low"], curve["ci_high"], color=kw["color"], alpha=0.2, lw=0)
     if levels is not None:
-        _draw_levels(levels, y, ax)
+        _draw_levels(levels, y, ax, _focus(aligned, levels, y, ax))
     ax.xaxis.set_major_locator(MaxNLocator(5))
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:g}k" if abs(v) >= 1000 else f"{v:g}"))
     ax.set_xlabel("learning env steps" if x == "learning_steps" else "learning episodes")
-    ax.set_ylabel("mean test return" if y == "mean_return" else "normalised score (0 report at once, 1 ceiling)")
+    ax.set_ylabel({"mean_return": "mean test return", "mean_expected_return": "mean expected test return"}.get(
+        y, "normalised score (0 report at once, 1 ceiling)"))
     return ax
 
 
 _LEVEL_STYLE = {"report_at_once": ("#555555", ":"), "ceiling": ("#555555", "--"), "abort": ("#aa0000", "-.")}
 _LEVEL_TEXT = {"report_at_once": "report at once", "ceiling": "information ceiling", "abort": "abort (never reports)"}
+_REFERENCE_DASHES = ((0, (1, 1.5)), (0, (5, 2)), (0, (5, 1.5, 1, 1.5)), (0, (2, 1)), (0, (8, 2, 2, 2)),
+                     (0, (3, 1, 1, 1, 1, 1)))
+"""Dash patterns of the reference policies' lines, one per policy (in name order), besides its colour."""
 
 
-def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes) -> None:
-    """Reference policies as dotted lines in their colours (in the legend); the fixed levels labelled."""
+def _focus(aligned: pd.DataFrame, levels: pd.DataFrame, y: str, ax: plt.Axes) -> tuple[float, float]:
+    """Limit ``ax``'s y axis to what the curves (with their bands) and the reference policies span.
+
+    The fixed levels (report at once, the ceiling, the abort) widen it only where they lie close to
+    that span (within a third of it): an abort at -3,000 would squash every curve into the top
+    tenth. Returns the limits; `_draw_levels` marks the levels outside them at the edge.
+    """
+    values = [aligned["ci_low"].min(), aligned["ci_high"].max(), aligned["mean"].min(), aligned["mean"].max(),
+              *levels.loc[levels["kind"] == "reference", y]]
+    values = [v for v in values if pd.notna(v)]
+    low, high = min(values), max(values)
+    span = max(high - low, 1e-9)
+    for value in levels.loc[levels["kind"] != "reference", y]:
+        if low - span / 3 <= value <= high + span / 3:
+            low, high = min(low, value), max(high, value)
+    pad = 0.06 * max(high - low, 1e-9)
+    ax.set_ylim(low - pad, high + pad)
+    return low - pad, high + pad
+
+
+def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes, limits: tuple[float, float] | None = None) -> None:
+    """Reference policies as lines of their own colour and dash (in the legend); the fixed levels labelled.
+
+    A fixed level outside ``limits`` (the axis `_focus` chose) is written at that edge with an
+    arrow instead of drawn.
+    """
     text = blended_transform_factory(ax.transAxes, ax.transData)
+    names = sorted(levels.loc[levels["kind"] == "reference", "label"].unique())
     for _, level in levels.iterrows():
         if level["kind"] == "reference":
-            ax.axhline(level[y], color=agent_colour(level["label"]), ls=(0, (1, 1.5)), lw=1.2,
+            ax.axhline(level[y], color=agent_colour(level["label"]), lw=1.3,
+                       ls=_REFERENCE_DASHES[names.index(level["label"]) % len(_REFERENCE_DASHES)],
                        label=f"{level['label']} (reference)")
+        elif limits is not None and not limits[0] <= level[y] <= limits[1]:
+            colour, _ = _LEVEL_STYLE[level["kind"]]
+            value = f"{level[y]:,.0f}" if y != "normalised_score" else f"{level[y]:.2f}"
+            above = level[y] > limits[1]
+            ax.annotate(f"{_LEVEL_TEXT[level['kind']]} {value} {'↑ (above)' if above else '↓ (below)'}",
+                        (0.99, 1.0 if above else 0.0), xycoords="axes fraction", xytext=(0, -2 if above else 2),
+                        textcoords="offset points", fontsize="x-small", color=colour, ha="right",
+                        va="top" if above else "bottom", zorder=5,
+                        bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.75})
         else:
             colour, ls = _LEVEL_STYLE[level["kind"]]
             ax.axhline(level[y], color=colour, ls=ls, lw=1.0)
-            value = f"{level[y]:,.0f}" if y == "mean_return" else f"{level[y]:.2f}"
+            value = f"{level[y]:,.0f}" if y != "normalised_score" else f"{level[y]:.2f}"
             # The ceiling is the highest return there is, the abort the lowest, and report at once
             # lies close below the ceiling on the larger grids: the ceiling's label goes above its
             # line, the others below theirs, so that no two overlap; a light box keeps each
@@ -205,23 +247,30 @@ def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes) -> None:
 def reference_levels(summary: pd.DataFrame, max_steps: int, latents: str = "episode") -> pd.DataFrame:
     """Per setting: each reference policy's mean test return, report-at-once, ceiling and abort.
 
-    Columns ``SETTING + [label, kind, mean_return, normalised_score]``.
+    Columns ``SETTING + [label, kind, mean_return, normalised_score]``, and ``mean_expected_return``
+    where the summary has it. Report at once is its measured mean where the study ran it (the
+    bank's, as the tables give it), else its expectation ``-1000 (1 - 1/N)``; the ceiling and the
+    abort are bounds of the model.
     """
-    from studies.summary import ceiling_return, report_at_once_return
+    from studies.summary import EXPECTED, ceiling_return, report_at_once_return
 
+    metrics = ["mean_return"] + ([EXPECTED] if f"{EXPECTED}_mean" in summary else [])
     out = []
     refs = summary[summary["gamma"].astype(str).isin(["na", "nan"])]
     for key in summary[SETTING].drop_duplicates().sort_values(SETTING).itertuples(index=False):
         rows, cols, _ = key
         low, high = report_at_once_return(rows, cols), ceiling_return(rows, cols, latents)
         found = refs[(refs[SETTING] == pd.Series(key, index=SETTING)).all(axis=1)]
-        entries = [(r["agent"], "reference", r["mean_return_mean"]) for _, r in found.iterrows()
+        entries = [(r["agent"], "reference", {m: r[f"{m}_mean"] for m in metrics}) for _, r in found.iterrows()
                    if r["agent"] != "report_at_once"]
-        entries += [("report at once", "report_at_once", low), ("ceiling", "ceiling", high),
-                    ("abort", "abort", -1.0 * max_steps - 2000.0)]  # max_steps steps of -1, then -2000
-        for name, kind, value in entries:
-            out.append({**dict(zip(SETTING, key, strict=True)), "label": name, "kind": kind, "mean_return": value,
-                        "normalised_score": float(stats.normalised_score(value, low, high))})
+        at_once = found[found["agent"] == "report_at_once"]
+        entries += [("report at once", "report_at_once",
+                     {m: (at_once.iloc[0][f"{m}_mean"] if len(at_once) else low) for m in metrics}),
+                    ("ceiling", "ceiling", dict.fromkeys(metrics, high)),
+                    ("abort", "abort", dict.fromkeys(metrics, -1.0 * max_steps - 2000.0))]  # max_steps -1s, -2000
+        for name, kind, values in entries:
+            out.append({**dict(zip(SETTING, key, strict=True)), "label": name, "kind": kind, **values,
+                        "normalised_score": float(stats.normalised_score(values["mean_return"], low, high))})
     return pd.DataFrame(out)
 
 
@@ -586,13 +635,15 @@ def draw_study(folder: Path) -> list[Path]:
         normalised = with_normalised_score(learners, latents)
         by_episodes = config.get("budget", "episodes") == "episodes"
         for name, x, y, frame in (("curves_steps", "learning_steps", "mean_return", learners),
+                                  ("curves_expected", "learning_steps", "mean_expected_return", learners),
                                   ("curves_normalised", "learning_steps", "normalised_score", normalised),
                                   ("curves_episodes", "learning_episodes", "mean_return", learners)):
-            if name == "curves_episodes" and not by_episodes:
+            if (name == "curves_episodes" and not by_episodes) or y not in frame:
                 continue
             axes = curve_grid(frame, levels, x, y)
-            axes[0, 0].figure.suptitle(f"{folder.name}: test return over learning" if y == "mean_return" else
-                                       f"{folder.name}: normalised test score over learning", x=0.02, ha="left")
+            title = {"mean_return": "test return", "mean_expected_return": "expected test return given the readings",
+                     "normalised_score": "normalised test score"}[y]
+            axes[0, 0].figure.suptitle(f"{folder.name}: {title} over learning", x=0.02, ha="left")
             paths.append(_save(axes[0, 0].figure, out_dir / f"{name}.png"))
     paths += _draw_aggregates(out_dir, pd.read_csv(folder / "aggregate.csv", keep_default_na=False,
                                                    na_values=[""]), runs, folder.name)

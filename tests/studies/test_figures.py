@@ -56,6 +56,47 @@ def test_curves_have_aligned_x_and_a_band_at_every_x():
     plt.close(fig)
 
 
+def test_the_y_axis_spans_the_curves_and_references_and_marks_a_far_abort_at_its_edge():
+    curves = _curves()  # -900 to -600
+    fig, ax = plt.subplots()
+    figures.learning_curves(curves, LEVELS, ax=ax)
+    low, high = ax.get_ylim()
+    assert -1200 < low < -850 and -620 < high < -450  # the curves, seek, the ceiling and report at once; not -3000
+    edge = [t.get_text() for t in ax.texts if t.get_text().startswith("abort")]
+    assert edge == ["abort (never reports) -3,000 ↓ (below)"]
+    plt.close(fig)
+    aborting = curves.assign(mean_return=curves["mean_return"] - 2000)  # a learner near the abort level
+    fig, ax = plt.subplots()
+    figures.learning_curves(aborting, LEVELS, ax=ax)
+    assert ax.get_ylim()[0] < -3000  # the abort line is drawn now: the curves reach it
+    plt.close(fig)
+
+
+def test_every_reference_policy_has_its_own_colour_and_dash():
+    levels = pd.concat([LEVELS, pd.DataFrame([
+        dict(rows=3, cols=3, scenario="corr_corr", label=name, kind="reference", mean_return=value)
+        for name, value in (("seek_tuned", -560.0), ("infotaxis", -625.0), ("wait_tuned", -580.0))])])
+    fig, ax = plt.subplots()
+    figures.learning_curves(_curves(), levels, ax=ax)
+    lines = {line.get_label(): line for line in ax.get_lines() if line.get_label().endswith("(reference)")}
+    assert len(lines) == 4
+    from matplotlib.colors import to_hex
+
+    assert len({to_hex(line.get_color()) for line in lines.values()}) == 4
+    assert len({line._unscaled_dash_pattern for line in lines.values()}) == 4  # four dash patterns
+    plt.close(fig)
+
+
+def test_report_at_once_is_drawn_at_its_measured_mean_where_the_study_ran_it():
+    row = dict(agent="report_at_once", representation="belief_state", gamma="na", rows=3, cols=3, scenario="corr_corr",
+               mean_return_mean=-899.0, mean_expected_return_mean=-8000 / 9)
+    levels = figures.reference_levels(pd.DataFrame([row]), max_steps=1000)
+    at_once = levels[levels["kind"] == "report_at_once"].iloc[0]
+    assert at_once["mean_return"] == -899.0 and at_once["mean_expected_return"] == pytest.approx(-888.89, abs=0.01)
+    assert figures.reference_levels(pd.DataFrame([{**row, "agent": "seek"}]), 1000).query(
+        "kind == 'report_at_once'")["mean_return"].iloc[0] == pytest.approx(-8000 / 9)  # not run: its expectation
+
+
 def test_fewer_than_five_runs_draw_runs_not_a_band():
     curves = _curves(runs=2, agents=("ppo",))
     assert figures.aligned_curves(curves)["ci_low"].isna().all()
