@@ -1,4 +1,4 @@
-"""A short episode, printed, then the throughput benchmark: ``python -m leak_env.demo``."""
+"""A short episode, printed, in seconds: ``python -m leak_env.demo`` (``--benchmark`` then times the envs)."""
 
 from __future__ import annotations
 
@@ -31,16 +31,17 @@ def show_episode(seed: int = 0) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    """Parse the command line, show the episode, then (unless ``--no-benchmark``) time the env."""
+    """Parse the command line, show the episode, then (with ``--benchmark``) time the env."""
     from leak_env.cli_help import HelpFormatter
 
     parser = argparse.ArgumentParser(prog="python -m leak_env.demo", description=__doc__, formatter_class=HelpFormatter)
     parser.add_argument("--seed", type=int, default=0, help="seed of the episode shown")
+    parser.add_argument("--benchmark", action="store_true",
+                        help="then time the envs (python -m leak_env.benchmark: minutes; with --quick seconds)")
     parser.add_argument("--quick", action="store_true", help="the benchmark's short form")
-    parser.add_argument("--no-benchmark", action="store_true", help="show the episode only")
     args = parser.parse_args(argv)
     show_episode(args.seed)
-    if not args.no_benchmark:
+    if args.benchmark:
         benchmark.main(["--quick"] if args.quick else [])
 
 

@@ -16,6 +16,17 @@ def test_demo_episode_prints_an_ending(capsys):
     assert out.count("\n|") >= 6  # two rendered 3x3 grids
 
 
+def test_the_demo_shows_its_episode_and_times_the_envs_only_when_asked(capsys, monkeypatch):
+    import leak_env.benchmark
+
+    timed = []
+    monkeypatch.setattr(leak_env.benchmark, "main", lambda argv=None: timed.append(argv))
+    demo.main(["--seed", "3"])
+    assert "outcome " in capsys.readouterr().out and timed == []
+    demo.main(["--seed", "3", "--benchmark", "--quick"])
+    assert timed == [["--quick"]]
+
+
 def test_benchmark_quick_prints_every_figure():
     out = subprocess.run(
         [sys.executable, "-m", "leak_env.benchmark", "--quick"], capture_output=True, text=True, check=True
