@@ -50,6 +50,21 @@ from studies import stats  # noqa: E402
 CURVE = ["agent", "representation", "gamma"]
 SETTING = ["rows", "cols", "scenario"]
 
+
+def find_results(start: str | Path | None = None) -> Path:
+    """The nearest ``results/`` folder in ``start`` (the working directory) or a folder above it.
+
+    The notebooks run from ``studies/notebooks/`` or the repository root; outside the repository
+    there is none, and the search ends at the filesystem root with an error saying so.
+    """
+    here = (Path.cwd() if start is None else Path(start)).resolve()
+    for folder in (here, *here.parents):
+        if (folder / "results").is_dir():
+            return folder / "results"
+    raise FileNotFoundError(f"there is no results/ folder in {here} or any folder above it; run the notebook "
+                            "from inside the repository or set RESULTS in its parameters cell to a results folder")
+
+
 # --- one colour per agent, everywhere ------------------------------------------------------
 
 AGENT_COLOURS: dict[str, str] = {
