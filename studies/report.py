@@ -88,6 +88,27 @@ def compare_step(results: Path) -> str:
     return "\n".join(lines) + "\n\n" + "\n".join(versus) + "\n"
 
 
+def headroom(results: Path) -> str:
+    """Under reading B, per grid and scenario: the ceiling, the best tuned reference, the best learner, what is left."""
+    refs = pd.read_csv(results / "references_tuned_step" / "summary.csv")
+    lines = ["| grid | scenario | information ceiling | best tuned reference (expected return) | best learner "
+             "(`compare_step`) | ceiling - best reference | ceiling - best learner |", "|---|---|---|---|---|---|---|"]
+    for (rows, cols, scenario), part in refs.groupby(["rows", "cols", "scenario"], sort=True):
+        ceiling = ceiling_return(rows, cols, "step")
+        best = part[part["agent"].str.endswith("_tuned")].sort_values(f"{EXPECTED}_mean").iloc[-1]
+        learner, left = "not run", ""
+        folder = results / f"compare_step_{rows}x{cols}"
+        if (folder / "summary.csv").exists():
+            summary = pd.read_csv(folder / "summary.csv")
+            mine = summary[(summary["scenario"] == scenario) & ~summary["agent"].isin(REFERENCE_AGENTS)]
+            top = mine.sort_values(f"{EXPECTED}_mean").iloc[-1]
+            learner = f"{top['agent']} {top[f'{EXPECTED}_mean']:.1f}"
+            left = f"{ceiling - top[f'{EXPECTED}_mean']:.1f}"
+        lines.append(f"| {rows}x{cols} | {scenario} | {ceiling:.1f} | {best['agent']} {best[f'{EXPECTED}_mean']:.1f} | "
+                     f"{learner} | {ceiling - best[f'{EXPECTED}_mean']:.1f} | {left} |")
+    return "\n".join(lines) + "\n"
+
+
 def _label(row: pd.Series) -> str:
     gamma = "na" if pd.isna(row["gamma"]) or row["gamma"] == "na" else f"{float(row['gamma']):g}"
     return f"{row['agent']}/{row['representation']}/{gamma}"
@@ -130,7 +151,8 @@ def presets(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-TABLES: dict[str, Callable[[Path], str]] = {"references_tuned": references_tuned, "compare_step": compare_step}
+TABLES: dict[str, Callable[[Path], str]] = {"references_tuned": references_tuned, "compare_step": compare_step,
+                                            "headroom": headroom}
 """results/README.md's tables: name (its markers' name) -> the function that writes it from a results folder."""
 README_TABLES: dict[str, Callable[[Path], str]] = {"presets": presets}
 """README.md's tables, the same way."""

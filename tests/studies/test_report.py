@@ -68,15 +68,16 @@ def results(tmp_path):
     pd.DataFrame(blocks).to_csv(step / "curves.csv", index=False)
     (tmp_path / "README.md").write_text("# Results\n\nprose\n<!-- report:references_tuned -->\nold\n"
                                         "<!-- /report:references_tuned -->\nmore prose\n<!-- report:compare_step -->\n"
-                                        "<!-- /report:compare_step -->\nend\n")
+                                        "<!-- /report:compare_step -->\n<!-- report:headroom -->\n"
+                                        "<!-- /report:headroom -->\nend\n")
     return tmp_path
 
 
 def test_the_tables_come_from_the_csvs_between_their_markers(results):
     readme = results / "README.md"
-    assert report.report(readme, check=True) == ["references_tuned", "compare_step"]
+    assert report.report(readme, check=True) == ["references_tuned", "compare_step", "headroom"]
     assert "old" in readme.read_text()  # --check writes nothing
-    assert report.report(readme) == ["references_tuned", "compare_step"]
+    assert report.report(readme) == ["references_tuned", "compare_step", "headroom"]
     text = readme.read_text()
     assert text.startswith("# Results\n\nprose\n<!-- report:references_tuned -->\n|") and text.endswith("end\n")
     assert "old" not in text and "more prose" in text
@@ -88,6 +89,9 @@ def test_the_tables_come_from_the_csvs_between_their_markers(results):
     # The learner 10 points below the best tuned reference, significantly; each run gains 5 per block.
     assert ("| 3x3 | corr_corr | ppo_scale | seek_tuned | -10.0 [-14.0, -6.0] | 0.003 | below (significant) | "
             "still improving: +25.0 [+25.0, +25.0] (block 10 - 5) |") in text
+    # Headroom: the ceiling less the best tuned reference (-243.7) and the best learner (-250.0).
+    assert (f"| 3x3 | corr_corr | {ceiling_b:.1f} | seek_tuned -243.7 | ppo_scale -250.0 | {ceiling_b + 243.7:.1f} | "
+            f"{ceiling_b + 250.0:.1f} |") in text
     assert report.report(readme, check=True) == []  # written once, it is what the code gives
 
 
@@ -97,7 +101,7 @@ def test_a_marker_without_a_table_or_a_table_without_markers_is_an_error(results
     with pytest.raises(ValueError, match="README.md: the file marks a table 'nothing' that no code writes"):
         report.report(readme)
     readme.write_text("<!-- report:compare_step -->\n<!-- /report:compare_step -->\n")
-    with pytest.raises(ValueError, match="lacks the markers of references_tuned"):
+    with pytest.raises(ValueError, match="lacks the markers of headroom, references_tuned"):
         report.report(readme)
 
 
