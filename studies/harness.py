@@ -140,9 +140,11 @@ def execute_job(spec: RunSpec, folder: str, origin: dict[str, Any] | None = None
     it started); the job's meta records it.
     """
     from baselines.arithmetic import pin_torch_arithmetic
-    from studies.agents import AGENTS
+    from studies.agents import AGENTS, SB3_ALGOS
 
-    pinned = pin_torch_arithmetic(spec.torch_arithmetic)  # before the job's first torch import
+    # Before the job's first torch import. Only the SB3 jobs use torch: the others (mode "default")
+    # may run in a worker that an SB3 job of the study pinned already.
+    pinned = pin_torch_arithmetic(spec.torch_arithmetic) if spec.agent in SB3_ALGOS else {}
     start = time.perf_counter()
     rows: list[dict[str, Any]] = []
     walls: dict[str, dict[str, float]] = {}  # block -> its wall keys (rows of a block repeat them)

@@ -53,11 +53,13 @@ def test_the_mode_enters_the_sb3_runs_ids_only_and_default_keeps_every_id():
 def test_a_pinned_study_records_its_mode_in_its_config_meta_and_runs(tmp_path):
     from studies.harness import run_study
 
-    config = StudyConfig(name="pinned", agents=("ppo",), torch_arithmetic="avx2", timesteps=256, test_episodes=5,
+    # One worker runs the SB3 job, which pins torch, then the reference policy's, which must not re-pin.
+    config = StudyConfig(name="pinned", agents=("ppo", "seek"), torch_arithmetic="avx2", timesteps=256, test_episodes=5,
                          learning_episodes=0, agent_options={"ppo": {"n_envs": 4, "n_steps": 32, "batch_size": 64}})
     folder = run_study(config, tmp_path, backend="local", workers=1, quiet=True)
     assert json.loads((folder / "config.json").read_text())["torch_arithmetic"] == "avx2"
     assert json.loads((folder / "meta.json").read_text())["torch_arithmetic"] == "avx2"
-    (run,) = (folder / "runs").glob("*.meta.json")
-    assert json.loads(run.read_text())["torch_arithmetic"] == {
+    metas = {path.name.split("-")[0]: json.loads(path.read_text()) for path in (folder / "runs").glob("*.meta.json")}
+    assert metas["ppo"]["torch_arithmetic"] == {
         "mode": "avx2", "environment": {"MKL_CBWR": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}}
+    assert "torch_arithmetic" not in metas["seek"]
