@@ -87,10 +87,11 @@ CATALOGUE: dict[str, Entry] = {
                               "3x3 to 10x10, corr_corr and wrong_corr, both readings",
                               "1 seeds, 1,000 test episodes", "a few minutes"),
     **{f"compare_step_{n}x{n}": Entry(f"compare_step's {n}x{n} part", "5 seeds, 10,485,760 env steps", wall)
-       for n, wall in ((3, "not yet measured"), (5, "not yet measured"), (10, "not yet measured"))},
+       for n, wall in ((3, "about 55 min beside other work (5,369 job-seconds measured)"), (5, "not yet measured"),
+                       (10, "not yet measured"))},
     "compare_step": Entry("under reading B: PPO on 1,024 envs (ppo_scale) beside the tuned reference policies, "
                           "3x3 to 10x10, corr_corr and wrong_corr", "5 seeds, 10,485,760 env steps",
-                          "not yet measured (about 8 min of one core per run on 3x3)"),
+                          "3x3 about 55 min (5,369 job-seconds); 5x5 and 10x10 not yet measured"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

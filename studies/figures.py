@@ -188,11 +188,18 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
     if levels is not None:
         _draw_levels(levels, y, ax, _focus(aligned, levels, y, ax))
     ax.xaxis.set_major_locator(MaxNLocator(5))
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:g}k" if abs(v) >= 1000 else f"{v:g}"))
+    ax.xaxis.set_major_formatter(FuncFormatter(_steps_text))
     ax.set_xlabel("learning env steps" if x == "learning_steps" else "learning episodes")
     ax.set_ylabel({"mean_return": "mean test return", "mean_expected_return": "mean expected test return"}.get(
         y, "normalised score (0 report at once, 1 ceiling)"))
     return ax
+
+
+def _steps_text(value: float, _position: object = None) -> str:
+    """An axis tick of env steps or episodes: 25.6k, 2.5M."""
+    if abs(value) >= 1_000_000:
+        return f"{value / 1_000_000:g}M"
+    return f"{value / 1000:g}k" if abs(value) >= 1000 else f"{value:g}"
 
 
 _LEVEL_STYLE = {"report_at_once": ("#555555", ":"), "ceiling": ("#555555", "--"), "abort": ("#aa0000", "-.")}
@@ -230,6 +237,7 @@ def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes, limits: tuple[float
     """
     text = blended_transform_factory(ax.transAxes, ax.transData)
     names = sorted(levels.loc[levels["kind"] == "reference", "label"].unique())
+    stacked = {True: 0, False: 0}  # labels written at the top and bottom edges so far
     for _, level in levels.iterrows():
         if level["kind"] == "reference":
             ax.axhline(level[y], color=agent_colour(level["label"]), lw=1.3,
@@ -239,8 +247,11 @@ def _draw_levels(levels: pd.DataFrame, y: str, ax: plt.Axes, limits: tuple[float
             colour, _ = _LEVEL_STYLE[level["kind"]]
             value = f"{level[y]:,.0f}" if y != "normalised_score" else f"{level[y]:.2f}"
             above = level[y] > limits[1]
+            shift = 2 + 9 * stacked[above]  # one above the other, not on top of each other
+            stacked[above] += 1
             ax.annotate(f"{_LEVEL_TEXT[level['kind']]} {value} {'↑ (above)' if above else '↓ (below)'}",
-                        (0.99, 1.0 if above else 0.0), xycoords="axes fraction", xytext=(0, -2 if above else 2),
+                        (0.99, 1.0 if above else 0.0), xycoords="axes fraction",
+                        xytext=(0, -shift if above else shift),
                         textcoords="offset points", fontsize="x-small", color=colour, ha="right",
                         va="top" if above else "bottom", zorder=5,
                         bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.75})

@@ -133,7 +133,8 @@ def _plateau(curves: pd.DataFrame, learner: pd.Series) -> str:
     if "bank" in rows:
         rows = rows[rows["bank"] != FINAL_BANK]
     blocks = sorted(rows["block"].unique())
-    last, half = blocks[-1], blocks[len(blocks) // 2]
+    last = blocks[-1]
+    half = min(blocks, key=lambda b: (abs(b - last / 2), b))  # the test point at half the budget
     by_block = rows.pivot_table(index="run_seed", columns="block", values=EXPECTED)
     difference = stats.block_difference(by_block[last].to_numpy(), by_block[half].to_numpy())
     return f"{stats.plateau_verdict(difference)}: {_signed(*difference)} (block {last} - {half})"

@@ -64,6 +64,7 @@ def test_the_y_axis_spans_the_curves_and_references_and_marks_a_far_abort_at_its
     assert -1200 < low < -850 and -620 < high < -450  # the curves, seek, the ceiling and report at once; not -3000
     edge = [t.get_text() for t in ax.texts if t.get_text().startswith("abort")]
     assert edge == ["abort (never reports) -3,000 ↓ (below)"]
+    assert figures._steps_text(2_500_000) == "2.5M" and figures._steps_text(25_600) == "25.6k"
     plt.close(fig)
     aborting = curves.assign(mean_return=curves["mean_return"] - 2000)  # a learner near the abort level
     fig, ax = plt.subplots()
