@@ -129,7 +129,12 @@ def _skip_unless_recorded_cpu(part: str) -> None:
 
     from studies.provenance import code_provenance
 
-    recorded = json.loads((RESULTS / part / "meta.json").read_text())["provenance"]
+    meta = json.loads((RESULTS / part / "meta.json").read_text())
+    # A study resumed by other code (mixed) records each run's provenance; its runs share one CPU here.
+    recorded = meta["provenance"] or next(iter(meta["provenance_per_run"].values()))
+    cpus = {(p["cpu_model"], p["cpu_flags"]) for p in (meta["provenance_per_run"] or {}).values()}
+    if len(cpus) > 1:
+        pytest.skip(f"{part}'s runs were made on several CPUs")
     here = code_provenance()
     if (here["cpu_model"], here["cpu_flags"]) != (recorded["cpu_model"], recorded["cpu_flags"]):
         pytest.skip(f"{part} was committed on {recorded['cpu_model']!r} with other CPU flags")
@@ -368,3 +373,78 @@ def test_the_committed_compare_full_ranking_is_what_its_committed_parts_give(tmp
         pd.testing.assert_frame_equal(ours, theirs, rtol=1e-5, obj=name)
     scores = pd.read_csv(RESULTS / "compare_full_parts" / "scores.csv")
     assert set(scores.groupby("agent").size()) == {9 * 5}
+
+
+@same_machine_type
+def test_a_committed_tuned_reference_job_regenerates(tmp_path):
+    """The tuned seek-and-sense of ``references_tuned_step`` on 3x3 corr_corr (its tuned file read
+    again) gives the committed curve row, expected return included, byte for byte."""
+    from studies.summary import curves_table, load_all_tests
+
+    part = "references_tuned_step"
+    committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
+    config = committed.replace(agents=("seek_tuned",), grids=((3, 3),), scenarios=("corr_corr",))
+    folder = run_study(config, tmp_path, backend="serial", quiet=True)
+    ours = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g").splitlines()
+    theirs = (RESULTS / part / "curves.csv").read_text().splitlines()
+    mine = [line for line in theirs[1:] if line.split(",")[0] == "seek_tuned" and line.split(",")[3:6] == ["3", "3",
+                                                                                                          "corr_corr"]]
+    assert ours[0] == theirs[0] and "mean_expected_return" in ours[0]
+    assert ours[1:] == mine and len(mine) == 1
+
+
+@pytest.fixture(scope="module")
+def ppo_scale_block_1(tmp_path_factory):
+    """compare_step_3x3's ppo_scale, run seed 0, corr_corr, its first test block (1,048,576 env
+    steps, about a minute: PPO's constant schedules make it the first block of the whole run), re-run
+    once in a fresh worker (the study pins torch's arithmetic, which must happen before torch
+    loads): its curve lines as the committed curves.csv writes them."""
+    from studies.summary import curves_table, load_all_tests
+
+    committed = StudyConfig.from_json((RESULTS / "compare_step_3x3" / "config.json").read_text())
+    config = committed.replace(agents=("ppo_scale",), seeds=(0,), scenarios=("corr_corr",),
+                               timesteps=committed.block_steps, final_test_episodes=0)
+    folder = run_study(config, tmp_path_factory.mktemp("step"), backend="local", workers=1, quiet=True)
+    return curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g").splitlines()
+
+
+def _committed_step_lines(block: str) -> tuple[list[str], list[str]]:
+    """compare_step_3x3's curves.csv header, and its ppo_scale lines of run seed 0, corr_corr, ``block``."""
+    lines = (RESULTS / "compare_step_3x3" / "curves.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    col = {name: header.index(name) for name in ("agent", "scenario", "run_seed", "block", "bank")}
+    mine = [line for line in lines[1:] if (lambda f: f[col["agent"]] in ("ppo_scale", "ppo_scale_sampled")
+            and f[col["scenario"]] == "corr_corr" and f[col["run_seed"]] == "0" and f[col["block"]] == block
+            and f[col["bank"]] == "block")(line.split(","))]
+    return header, mine
+
+
+def test_a_committed_ppo_scale_job_regenerates_on_the_recorded_cpu(ppo_scale_block_1):
+    """On a CPU of the model and flags compare_step_3x3's meta.json records: block 1's curve points
+    of the greedy and the sampled policy, byte for byte."""
+    _skip_unless_recorded_cpu("compare_step_3x3")
+    header, mine = _committed_step_lines("1")
+    bank, block = header.index("bank"), ppo_scale_block_1[0].split(",").index("block")  # the re-run has no bank
+    ours = [line for line in ppo_scale_block_1[1:] if line.split(",")[block] == "1"]
+    assert ppo_scale_block_1[0].split(",") == [name for name in header if name != "bank"]
+    assert len(mine) == 2 and [",".join(f for i, f in enumerate(line.split(",")) if i != bank)
+                               for line in mine] == ours
+
+
+def test_a_committed_ppo_scale_job_lands_in_the_committed_spread_on_any_cpu(ppo_scale_block_1):
+    """Elsewhere torch (or NumPy's last bit) may train another policy: its sampled policy's expected
+    return after block 1 lies in the 99% prediction interval of the 5 committed runs', which
+    excludes report-at-once's -8000/9 (a learner that learned nothing fails)."""
+    import numpy as np
+
+    header = ppo_scale_block_1[0].split(",")
+    rows = [dict(zip(header, line.split(","), strict=True)) for line in ppo_scale_block_1[1:]]
+    (ours,) = [r for r in rows if r["agent"] == "ppo_scale_sampled" and r["block"] == "1"]
+    committed = [r for r in read_csv(RESULTS / "compare_step_3x3" / "curves.csv")
+                 if r["agent"] == "ppo_scale_sampled" and r["scenario"] == "corr_corr" and r["block"] == "1"
+                 and r["bank"] == "block"]
+    runs = np.array([float(r["mean_expected_return"]) for r in committed])
+    assert runs.size == 5
+    half = _prediction_half_width(runs)
+    assert abs(-8000 / 9 - runs.mean()) > half, (runs.mean(), half)
+    assert abs(float(ours["mean_expected_return"]) - runs.mean()) <= half, (ours["mean_expected_return"], half)
