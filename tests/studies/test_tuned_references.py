@@ -109,3 +109,14 @@ def test_the_committed_tuned_seek_beats_the_untuned_one_under_reading_b_as_measu
     lead = np.mean([a["expected_return"] - b["expected_return"] for a, b in zip(tuned, untuned, strict=True)])
     assert lead > 90.0
     assert np.mean([r["return"] for r in untuned]) == pytest.approx(-354.0, abs=0.05)  # seek's committed figure
+
+
+def test_the_committed_table_row_is_what_tuned_table_writes(tmp_path):
+    import shutil
+
+    name = "seek_3x3_corr_corr_step.json"
+    shutil.copy(reference_stats.TUNED_REFERENCES / name, tmp_path / name)
+    (row,) = [line for line in reference_eval.tuned_table(tmp_path).splitlines() if line.startswith("| seek |")]
+    readme = (reference_stats.TUNED_REFERENCES / "README.md").read_text()
+    assert row in readme.splitlines()
+    assert row.startswith("| seek | 3x3 | corr_corr | B | patience=24 threshold=0.97 |")  # SPEC.md section 7's rule
