@@ -131,7 +131,16 @@ def curves_table(frame: pd.DataFrame) -> pd.DataFrame:
 
 def _expected(tests: pd.DataFrame) -> dict[str, tuple[str, str]]:
     """The aggregation of `EXPECTED` where the rows have ``expected_return`` (studies since it exists)."""
-    return {EXPECTED: ("expected_return", "mean")} if "expected_return" in tests else {}
+    return {EXPECTED: ("expected_return", "mean")} if has_expected(tests) else {}
+
+
+def has_expected(tests: pd.DataFrame) -> bool:
+    """Whether every row of ``tests`` has an ``expected_return``.
+
+    A study resumed across the change that added it holds rows without one: its tables then leave
+    the expected return out rather than average a part of the rows.
+    """
+    return "expected_return" in tests and bool(tests["expected_return"].notna().all())
 
 
 def per_run(tests: pd.DataFrame, latents: str = "episode") -> pd.DataFrame:
@@ -179,7 +188,7 @@ def metrics_of(frame: pd.DataFrame) -> tuple[str, ...]:
 
 def episode_values(tests: pd.DataFrame) -> pd.DataFrame:
     """Per test episode, the values `metrics_of` averages (outcomes as 0/1)."""
-    extra = {EXPECTED: tests["expected_return"]} if "expected_return" in tests else {}
+    extra = {EXPECTED: tests["expected_return"]} if has_expected(tests) else {}
     return tests.assign(mean_return=tests["return"], correct_rate=(tests["outcome"] == "correct").astype(float),
                         abort_rate=(tests["outcome"] == "abort").astype(float), mean_length=tests["length"],
                         **extra)
@@ -255,7 +264,7 @@ def paired_table(tests: pd.DataFrame) -> pd.DataFrame:
     Where the rows have ``expected_return`` the same columns prefixed ``expected_`` pair it (its
     own Holm family), and those are the ones to read: far less noise, the same expectation.
     """
-    values = [("return", "")] + ([("expected_return", "expected_")] if "expected_return" in tests else [])
+    values = [("return", "")] + ([("expected_return", "expected_")] if has_expected(tests) else [])
     out = []
     for key, group in tests.groupby(SETTING, sort=True):
         rows: list[dict] = []

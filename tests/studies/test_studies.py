@@ -425,3 +425,18 @@ def test_a_study_not_on_a_terminal_prints_a_line_per_job_and_every_interval(tmp_
     assert any("ETA" in line for line in lines if "1 of 3 done" in line)
     run_study(config.replace(name="quiet"), tmp_path, backend="serial", quiet=True)
     assert capsys.readouterr().err == ""
+
+
+def test_rows_without_an_expected_return_leave_it_out_of_every_table():
+    from studies.summary import curves_table, paired_table
+
+    rows = [dict(agent=a, representation="belief_state", gamma="na", rows=2, cols=2, scenario="corr_corr",
+                 run_seed=0, block=0, learning_episodes=0, learning_steps=0, episode_seed=j, outcome="correct",
+                 length=3, sense=1, move=1, **{"return": -2.0 - j},
+                 expected_return=(None if (a, j) == ("seek", 1) else -100.0 - j))
+            for a in ("seek", "wait") for j in range(3)]
+    tests = pd.DataFrame(rows)
+    assert "mean_expected_return" not in curves_table(tests)
+    assert "expected_diff_mean" not in paired_table(tests)
+    full = tests.assign(expected_return=tests["expected_return"].fillna(-101.0))
+    assert "mean_expected_return" in curves_table(full) and "expected_diff_mean" in paired_table(full)
