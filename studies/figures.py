@@ -344,20 +344,32 @@ def curve_grid(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x: str 
 _METRIC_TITLE = {"median": "Median", "iqm": "IQM", "mean": "Mean", "optimality_gap": "Optimality gap"}
 
 
-def interval_estimates(aggregate: pd.DataFrame, axes: Sequence[plt.Axes] | None = None) -> Sequence[plt.Axes]:
+def interval_estimates(aggregate: pd.DataFrame, axes: Sequence[plt.Axes] | None = None,
+                       prefix: str = "") -> Sequence[plt.Axes]:
     """The interval-estimate figure of rliable: per metric, each agent's estimate and 95% interval.
 
-    ``aggregate`` is ``aggregate.csv``; agents are ordered by IQM, best on top. An agent with
-    fewer than 5 runs shows its estimate alone (hollow marker, "runs < 5").
+    ``aggregate`` is ``aggregate.csv``; ``prefix`` picks its metrics (``"expected_"``: those of
+    the normalised expected return). Agents are ordered by IQM, best on top. An agent with
+    fewer than 5 runs shows its estimate alone (hollow marker, "runs < 5"). Over one setting
+    the figure has one panel, the mean over runs: the median and IQM of a handful of runs of
+    one setting add no view of their own, and the optimality gap is one minus the mean where no
+    run passes the ceiling.
     """
     frame = aggregate[aggregate["other"].fillna("") == ""]
+    frame = frame[frame["metric"].isin([prefix + m for m in stats.AGGREGATES])]
+    frame = frame.assign(metric=frame["metric"].str[len(prefix):])
+    if frame.empty:
+        raise ValueError(f"aggregate has no metric named {prefix}median, {prefix}iqm, ...; "
+                         f"its metrics are {sorted(set(aggregate['metric']))}")
     order = frame[frame["metric"] == "iqm"].sort_values("estimate")["agent"].tolist()
     # Scores of agents that abort run to -15 and would squash the axis where the others differ:
     # the axis stops at -1 and such an agent gets an arrow with its value.
     floor = -1.0
-    metrics = list(stats.AGGREGATES)
+    metrics = ["mean"] if int(frame["tasks"].iloc[0]) == 1 else list(stats.AGGREGATES)
     if axes is None:
-        _, axes = plt.subplots(1, len(metrics), sharey=True, figsize=(3.2 * len(metrics), 0.35 * len(order) + 1.6))
+        _, axes = plt.subplots(1, len(metrics), sharey=True, squeeze=False,
+                               figsize=(3.2 * max(len(metrics), 2), 0.35 * len(order) + 1.6))
+        axes = list(axes[0])
     for ax, metric in zip(axes, metrics, strict=True):
         part = frame[frame["metric"] == metric].set_index("agent").reindex(order)
         gap = metric == "optimality_gap"
@@ -374,8 +386,13 @@ def interval_estimates(aggregate: pd.DataFrame, axes: Sequence[plt.Axes] | None 
                 ax.plot([row["estimate"]] * 2, [i - 0.3, i + 0.3], color="black", lw=1.5)
             else:
                 ax.plot(row["estimate"], i, marker="o", mfc="white", mec=colour, mew=1.8, ls="none")
-        ax.set_xlim(*((-0.05, 1.05 - floor) if gap else (floor - 0.05, 1.05)))
-        ax.set_title(_METRIC_TITLE[metric])
+        # The axis spans the estimates and intervals drawn (an agent beyond the floor has its arrow).
+        drawn = part[["estimate", "ci_low", "ci_high"]].to_numpy(dtype=float).ravel()
+        drawn = drawn[np.isfinite(drawn)]
+        drawn = np.clip(drawn, *((-0.0, 1 - floor) if gap else (floor, 1.0)))
+        pad = 0.05 * max(float(np.ptp(drawn)), 0.1)
+        ax.set_xlim(float(drawn.min()) - pad, float(drawn.max()) + pad)
+        ax.set_title(_METRIC_TITLE[metric] + (" over runs (one setting)" if len(metrics) == 1 else ""))
         ax.set_xlabel("normalised score" if metric != "optimality_gap" else "gap to the ceiling (lower is better)")
         ax.axvline(0.0 if metric != "optimality_gap" else 1.0, color="grey", lw=0.8, ls=":")
         ax.set_yticks(range(len(order)), [label(*_split(k)) + ("" if frame[(frame.agent == k)]["ci_over"].iloc[0]
@@ -384,18 +401,19 @@ def interval_estimates(aggregate: pd.DataFrame, axes: Sequence[plt.Axes] | None 
 
 
 def performance_profiles(runs: pd.DataFrame, ax: plt.Axes | None = None,
-                         thresholds: np.ndarray | None = None) -> plt.Axes:
+                         thresholds: np.ndarray | None = None, score: str = "normalised_score") -> plt.Axes:
     """Fraction of runs (over every setting) whose normalised score exceeds tau, with 95% bands.
 
-    ``runs`` holds one row per run and setting with ``normalised_score`` (`studies.summary.per_run`).
-    Only agents with every setting and seed enter, as in ``aggregate.csv``.
+    ``runs`` holds one row per run and setting with ``score`` (`studies.summary.per_run`:
+    ``normalised_score``, or ``normalised_expected_score``). Only agents with every setting and
+    seed enter, as in ``aggregate.csv``.
     """
     ax = ax or plt.gca()
     tau = np.linspace(-0.5, 1.0, 151) if thresholds is None else np.asarray(thresholds)
     frame = runs.assign(task=runs[SETTING].astype(str).agg("-".join, axis=1))
     tasks = sorted(frame["task"].unique())
     for key, group in frame.groupby(CURVE, sort=True):
-        table = group.pivot_table(index="run_seed", columns="task", values="normalised_score")
+        table = group.pivot_table(index="run_seed", columns="task", values=score)
         if list(table.columns) != tasks or table.isna().any().any():
             continue
         fraction, low, high = stats.performance_profile(table.to_numpy(), tau)
@@ -414,17 +432,18 @@ def performance_profiles(runs: pd.DataFrame, ax: plt.Axes | None = None,
 
 
 def improvement_probabilities(aggregate: pd.DataFrame, ax: plt.Axes | None = None,
-                              agent: str | None = None) -> plt.Axes:
+                              agent: str | None = None, prefix: str = "") -> plt.Axes:
     """P(``agent`` > each other agent) with 95% intervals, from ``aggregate.csv``.
 
-    ``agent`` defaults to the learner (gamma given) with the best IQM, else the best agent.
+    ``agent`` defaults to the learner (gamma given) with the best IQM, else the best agent;
+    ``prefix`` picks the metrics as in `interval_estimates`.
     """
     ax = ax or plt.gca()
-    iqm = aggregate[aggregate["metric"] == "iqm"].sort_values("estimate", ascending=False)
+    iqm = aggregate[aggregate["metric"] == prefix + "iqm"].sort_values("estimate", ascending=False)
     if agent is None:
         learners = iqm[~iqm["agent"].str.endswith("/na")]
         agent = (learners if len(learners) else iqm)["agent"].iloc[0]
-    pairs = aggregate[(aggregate["metric"] == "p_improvement") & (aggregate["agent"] == agent)]
+    pairs = aggregate[(aggregate["metric"] == prefix + "p_improvement") & (aggregate["agent"] == agent)]
     pairs = pairs.set_index("other").reindex([a for a in iqm["agent"] if a != agent]).dropna(subset=["estimate"])
     for i, (other, row) in enumerate(pairs.iloc[::-1].iterrows()):
         colour = style(*_split(other))["color"]
@@ -700,24 +719,37 @@ def with_normalised_score(curves: pd.DataFrame, latents: str = "episode") -> pd.
     return curves.assign(normalised_score=score)
 
 
+AGGREGATE_WORDS = {"normalised_score": ("normalised scores", ""),
+                   "normalised_expected_score": ("normalised expected scores", "_expected")}
+"""Per score `studies.summary.AGGREGATE_PREFIX` aggregates: its words in titles, its files' suffix."""
+
+
 def _draw_aggregates(out_dir: Path, aggregate: pd.DataFrame, runs: pd.DataFrame, name: str) -> list[Path]:
+    """aggregate, profiles and improvement PNGs of each normalised score ``aggregate`` holds."""
+    from studies.summary import AGGREGATE_PREFIX
+
     aggregate = aggregate.assign(other=aggregate["other"].fillna(""))
     tasks = int(aggregate["tasks"].iloc[0]) if len(aggregate) else 0
-    axes = interval_estimates(aggregate)
-    axes[0].figure.suptitle(f"{name}: normalised scores over {tasks} setting(s), 95% stratified-bootstrap intervals",
-                            x=0.02, ha="left")
-    paths = [_save(axes[0].figure, out_dir / "aggregate.png")]
-    fig, ax = plt.subplots(figsize=(9, 4.5))
-    performance_profiles(runs, ax)
-    ax.set_title(f"{name}: performance profiles over {tasks} setting(s)", fontsize="medium")
-    paths.append(_save(fig, out_dir / "profiles.png"))
-    pairs = aggregate[aggregate["metric"] == "p_improvement"]
-    if len(pairs):
-        n = pairs["agent"].nunique()
-        fig, ax = plt.subplots(figsize=(6.5, 0.35 * n + 1.6))
-        improvement_probabilities(aggregate, ax)
-        ax.set_title(f"{name}: probability of improvement, 95% intervals", fontsize="medium")
-        paths.append(_save(fig, out_dir / "improvement.png"))
+    paths = []
+    for score, prefix in AGGREGATE_PREFIX.items():
+        words, suffix = AGGREGATE_WORDS[score]
+        if not (aggregate["metric"] == prefix + "iqm").any() or score not in runs:
+            continue
+        axes = interval_estimates(aggregate, prefix=prefix)
+        axes[0].figure.suptitle(f"{name}: {words} over {tasks} setting(s), 95% stratified-bootstrap intervals",
+                                x=0.02, ha="left")
+        paths.append(_save(axes[0].figure, out_dir / f"aggregate{suffix}.png"))
+        fig, ax = plt.subplots(figsize=(9, 4.5))
+        performance_profiles(runs, ax, score=score)
+        ax.set_title(f"{name}: performance profiles of {words} over {tasks} setting(s)", fontsize="medium")
+        paths.append(_save(fig, out_dir / f"profiles{suffix}.png"))
+        pairs = aggregate[aggregate["metric"] == prefix + "p_improvement"]
+        if len(pairs):
+            n = pairs["agent"].nunique()
+            fig, ax = plt.subplots(figsize=(6.5, 0.35 * n + 1.6))
+            improvement_probabilities(aggregate, ax, prefix=prefix)
+            ax.set_title(f"{name}: probability of improvement ({words}), 95% intervals", fontsize="medium")
+            paths.append(_save(fig, out_dir / f"improvement{suffix}.png"))
     return paths
 
 

@@ -309,10 +309,14 @@ def aggregate_table(runs: pd.DataFrame) -> pd.DataFrame:
     runs = runs.assign(label=runs[AGENT].astype(str).agg("/".join, axis=1))
     tasks = sorted(set(runs["task"]))
     out: list[dict] = []
-    for score, prefix in (("normalised_score", ""), ("normalised_expected_score", "expected_")):
+    for score, prefix in AGGREGATE_PREFIX.items():
         if score in runs:
             out.extend(_aggregates(runs, tasks, score, prefix))
     return pd.DataFrame(out)
+
+
+AGGREGATE_PREFIX = {"normalised_score": "", "normalised_expected_score": "expected_"}
+"""The per-run score each block of ``aggregate.csv`` aggregates, and its metrics' prefix."""
 
 
 def _aggregates(runs: pd.DataFrame, tasks: list[str], score: str, prefix: str) -> list[dict]:

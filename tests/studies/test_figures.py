@@ -167,6 +167,35 @@ def test_interval_estimates_and_probability_of_improvement():
     plt.close(fig)
 
 
+
+def test_one_setting_draws_one_panel_and_the_expected_metrics_their_own():
+    one = _aggregate().assign(tasks=1)
+    axes = figures.interval_estimates(one)
+    assert [a.get_title() for a in axes] == ["Mean over runs (one setting)"]
+    plt.close(axes[0].figure)
+    # The expected-return metrics are drawn from their own rows, not the realised ones.
+    both = pd.concat([_aggregate(), _aggregate().assign(metric=lambda f: "expected_" + f["metric"],
+                                                        estimate=lambda f: f["estimate"] - 0.4,
+                                                        ci_low=lambda f: f["ci_low"] - 0.4,
+                                                        ci_high=lambda f: f["ci_high"] - 0.4)])
+    axes = figures.interval_estimates(both, prefix="expected_")
+    # Estimates 0.2, 0.5, 0.7 less 0.4, and the reference line at 0.
+    assert sorted(round(float(line.get_xdata()[0]), 6) for line in axes[2].lines) == [-0.2, 0.0, 0.1, 0.3]
+    # The axis spans what is drawn, not a fixed -1 to 1.
+    low, high = axes[2].get_xlim()
+    assert -0.3 < low < -0.2 and 0.4 < high < 0.5  # -0.2 to 0.4 drawn
+    plt.close(axes[0].figure)
+    axes = figures.interval_estimates(both)  # the realised return's, without the expected rows
+    assert sorted(round(float(line.get_xdata()[0]), 6) for line in axes[2].lines) == [0.0, 0.2, 0.5, 0.7]
+    plt.close(axes[0].figure)
+    with pytest.raises(ValueError, match="no metric named expected_median"):
+        figures.interval_estimates(_aggregate(), prefix="expected_")
+    fig, ax = plt.subplots()
+    figures.improvement_probabilities(both.assign(estimate=lambda f: f["estimate"].where(
+        f["metric"] != "expected_p_improvement", 0.9)), ax, prefix="expected_")
+    assert sorted(round(line.get_xdata()[0], 6) for line in ax.lines) == [0.5, 0.9, 0.9]  # and the line at 0.5
+    plt.close(fig)
+
 def _trace():
     # A 3x3 corr_corr episode: east, sense twice, report the cell it is in.
     return figures.replay({"rows": 3, "cols": 3, "scenario": "corr_corr"}, 1_000_000, [2, 4, 4, 5])
