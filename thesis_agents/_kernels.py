@@ -7,6 +7,7 @@ depend on how many lanes share the batch: batched runs reproduce sequential ones
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -19,6 +20,42 @@ from leak_env.observations import entropies as _entropies  # noqa: F401
 from leak_env.observations import entropy as _entropy  # noqa: F401
 from leak_env.observations import features_row as _features_row
 from leak_env.observations import features_rows as _features_rows
+
+
+class LinearValues(NamedTuple):
+    """The linear learners of every lane: their weights, updated in place, and TD step sizes."""
+
+    weights: np.ndarray  # (lanes, 6, F) float64 theta per action (what acts; double Q: the halves' mean)
+    halves: np.ndarray  # (2, lanes, 6, F) float64 double Q-learning's weight sets; (0, lanes, 6, F) without
+    updates: np.ndarray  # (lanes,) int64 TD updates so far (double Q's alternation)
+    gamma: float  # discount factor
+    alpha: float  # step size
+
+
+class Exploration(NamedTuple):
+    """Epsilon-greedy's pre-drawn uniforms (`select_actions`; a `thesis_agents.policy.LaneUniforms`)."""
+
+    uniforms: np.ndarray  # (lanes, chunk, 3) float64 per decision: explore?, random action, tie-break
+    cursor: np.ndarray  # (lanes,) int64 next unused row per lane
+    epsilon: float  # probability of a uniformly random action
+
+
+class LockStep(NamedTuple):
+    """What one lock-step of the lanes hands the next (`linear_block_loop`), updated in place."""
+
+    x: np.ndarray  # (lanes, F) float64 features of the states the lanes act in
+    x_next: np.ndarray  # (lanes, F) float64 features after the step (scratch between steps)
+    actions: np.ndarray  # (lanes,) int64 the lanes' actions
+    act: np.ndarray  # (lanes,) bool lanes that take the step
+
+
+class StepScratch(NamedTuple):
+    """Scratch of `_linear_steps`, allocated by `linear_block_loop` (uncounted code may not)."""
+
+    rewards: np.ndarray  # (lanes,) float64 the step's rewards
+    queues: tuple  # leak_env.kernels.step_queues of the lanes
+    g: np.ndarray  # (cells + 1,) float64 zeros, `features`'s scratch
+    q: np.ndarray  # (lanes, 6) float64 q-values of the next states
 
 
 @nb.njit(cache=True, inline="always")
@@ -116,23 +153,25 @@ def linear_q(weights: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 @no_refcount
 def linear_td(
-    weights: np.ndarray, x: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-    terminal: np.ndarray, x_next: np.ndarray, learn: np.ndarray, gamma: float, alpha: float,
-    halves: np.ndarray, updates: np.ndarray,
+    values: tuple, x: np.ndarray, actions: np.ndarray, rewards: np.ndarray, terminal: np.ndarray,
+    x_next: np.ndarray, learn: np.ndarray,
 ) -> None:
     """Semi-gradient Q-learning step (eqs. 29, 30, 59) of the lanes in ``learn``, in place.
+
+    ``values`` is a `LinearValues`.
 
     ``theta_a += alpha * (v - theta_a . phi(B)) * phi(B)`` for the taken action ``a`` only, with
     ``v = r`` on a terminal step (report or abort) and ``r + gamma * max_a' Q(B', a')`` otherwise.
 
-    With double Q-learning (``halves`` of shape (2, lanes, 6, F); else (0, ...)), a lane's
-    step updates half ``h = updates[i] % 2`` of its two weight sets, with the target's action
-    chosen by that half and valued by the other, and ``weights`` (what acts) is kept the mean
-    of the halves (`linear_double_td`).
+    With double Q-learning (``values.halves`` of shape (2, lanes, 6, F); else (0, ...)), a
+    lane's step updates half ``h = updates[i] % 2`` of its two weight sets, with the target's
+    action chosen by that half and valued by the other, and ``weights`` (what acts) is kept the
+    mean of the halves (`linear_double_td`).
     """
-    if halves.shape[0]:
-        linear_double_td(weights, x, actions, rewards, terminal, x_next, learn, gamma, alpha, halves, updates)
+    if values.halves.shape[0]:
+        linear_double_td(values, x, actions, rewards, terminal, x_next, learn)
         return
+    weights, gamma, alpha = values.weights, values.gamma, values.alpha
     lanes, n_feat = weights.shape[0], weights.shape[2]
     for i in range(lanes):
         if not learn[i]:
@@ -154,9 +193,8 @@ def linear_td(
 
 @no_refcount
 def linear_double_td(
-    weights: np.ndarray, x: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-    terminal: np.ndarray, x_next: np.ndarray, learn: np.ndarray, gamma: float, alpha: float,
-    halves: np.ndarray, updates: np.ndarray,
+    values: tuple, x: np.ndarray, actions: np.ndarray, rewards: np.ndarray, terminal: np.ndarray,
+    x_next: np.ndarray, learn: np.ndarray,
 ) -> None:
     """Double Q-learning (van Hasselt 2010) with linear halves ``theta^0``, ``theta^1``.
 
@@ -166,6 +204,7 @@ def linear_double_td(
     else ``r + gamma * theta^(1-h)_b . phi(B')`` with ``b = argmax_b' theta^h_b' . phi(B')``
     (the lowest action on a tie). ``weights[i, a] = (theta^0_a + theta^1_a) / 2`` after.
     """
+    weights, halves, updates, gamma, alpha = values
     n_feat = weights.shape[2]
     for i in range(weights.shape[0]):
         if not learn[i]:
@@ -268,18 +307,19 @@ def episode_ends(
 
 @no_refcount
 def linear_lockstep(
-    weights: np.ndarray, x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-    terminal: np.ndarray, act: np.ndarray, next_act: np.ndarray, belief: np.ndarray, pos: np.ndarray,
-    t: np.ndarray, feats: tuple, uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
-    g: np.ndarray, q: np.ndarray, halves: np.ndarray, updates: np.ndarray,
+    values: tuple, step: tuple, explore: tuple, feats: tuple, state: tuple, books: tuple, scratch: tuple,
 ) -> bool:
-    """After a step: next features, the TD update of ``act`` lanes, next actions of ``next_act``
-    lanes; returns `select_actions`'s flag. ``g`` (cells + 1,) zeros and ``q`` (lanes, 6) are
-    scratch (`features`, `linear_q`); ``halves``, ``updates``: see `linear_td`."""
-    _features_rows(belief, pos, t, feats, g, x_next)
-    linear_td(weights, x, actions, rewards, terminal, x_next, act, gamma, alpha, halves, updates)
-    _q_rows(weights, x_next, q)
-    return select_actions(q, uniforms, cursor, epsilon, next_act, actions)
+    """After a step: next features, the TD update of ``step.act`` lanes, next actions of
+    ``books.next_act`` lanes (into ``step.actions``); returns `select_actions`'s flag.
+
+    The arguments are named tuples (`LinearValues`, `LockStep`, `Exploration`, the
+    representation's `thesis_agents.features.FeatureTables`, the env's `leak_env.core.StateArrays`,
+    a `thesis_agents.runner.Books`, `StepScratch`).
+    """
+    _features_rows(state.belief, state.pos, state.t, feats, scratch.g, step.x_next)
+    linear_td(values, step.x, step.actions, scratch.rewards, books.terminal, step.x_next, step.act)
+    _q_rows(values.weights, step.x_next, scratch.q)
+    return select_actions(scratch.q, explore.uniforms, explore.cursor, explore.epsilon, books.next_act, step.actions)
 
 
 DONE, SPENT = 1, 2
@@ -308,49 +348,46 @@ def lanes_step(
 
 @nb.njit(cache=True)
 def linear_block_loop(
-    tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, weights: np.ndarray,
-    x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, act: np.ndarray, feats: tuple,
-    uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
-    halves: np.ndarray, updates: np.ndarray,
+    tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, values: tuple,
+    step: tuple, explore: tuple, feats: tuple,
 ) -> int:
     """The time steps of a linear learning block, until it is over or a lane needs uniforms.
 
     Per step, what ``thesis_agents.runner.generic_block`` does in Python: `lanes_step`, then
-    `linear_lockstep`. The
-    features and actions of the next step are left in ``x`` and ``actions``, the lanes that
-    take it in ``act``, so a call after a refill carries on where this one stopped.
+    `linear_lockstep`. The features and actions of the next step are left in ``step.x`` and
+    ``step.actions``, the lanes that take it in ``step.act``, so a call after a refill carries
+    on where this one stopped.
 
     Args:
         tables, state, books: see `lanes_step`.
+        values: the lanes' `LinearValues`, updated in place.
+        step: the `LockStep` carried between steps and calls.
+        explore: the lanes' `Exploration` uniforms (``cursor`` advanced).
         feats: the representation's `thesis_agents.features.FeatureTables`.
-        The learner's arrays (`linear_lockstep`) are updated in place.
 
     Returns:
         `DONE` and/or `SPENT` flags (refill the uniforms on `SPENT`, stop on `DONE`).
     """
-    lanes, cells = actions.shape[0], tables.rows * tables.cols
-    return _linear_steps(
-        tables, state, books, episodes, step_quota, weights, x, x_next, actions, act, feats, uniforms,
-        cursor, epsilon, gamma, alpha, np.empty(lanes), kernels.step_queues(lanes, cells, tables.q.shape[0]),
-        np.zeros(cells + 1), np.empty((lanes, N_ACTIONS)), halves, updates,
+    lanes, cells = step.actions.shape[0], tables.rows * tables.cols
+    scratch = StepScratch(
+        np.empty(lanes), kernels.step_queues(lanes, cells, tables.q.shape[0]), np.zeros(cells + 1),
+        np.empty((lanes, N_ACTIONS)),
     )
+    return _linear_steps(tables, state, books, episodes, step_quota, values, step, explore, feats, scratch)
 
 
 @no_refcount
 def _linear_steps(
-    tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, weights: np.ndarray,
-    x: np.ndarray, x_next: np.ndarray, actions: np.ndarray, act: np.ndarray, feats: tuple,
-    uniforms: np.ndarray, cursor: np.ndarray, epsilon: float, gamma: float, alpha: float,
-    rewards: np.ndarray, queues: tuple, g: np.ndarray, q: np.ndarray, halves: np.ndarray,
-    updates: np.ndarray,
+    tables: tuple, state: tuple, books: tuple, episodes: int, step_quota: int, values: tuple,
+    step: tuple, explore: tuple, feats: tuple, scratch: tuple,
 ) -> int:
     """`linear_block_loop`'s steps, uncounted, with the scratch it allocates."""
+    x, x_next, act = step.x, step.x_next, step.act
     while True:
-        n_next = lanes_step(tables, state, books, episodes, step_quota, actions, act, rewards, queues)
-        spent = linear_lockstep(
-            weights, x, x_next, actions, rewards, books.terminal, act, books.next_act, state.belief,
-            state.pos, state.t, feats, uniforms, cursor, epsilon, gamma, alpha, g, q, halves, updates,
+        n_next = lanes_step(
+            tables, state, books, episodes, step_quota, step.actions, act, scratch.rewards, scratch.queues,
         )
+        spent = linear_lockstep(values, step, explore, feats, state, books, scratch)
         for i in range(x.shape[0]):  # x[:] = x_next; act[:] = next_act (slice copies allocate)
             act[i] = books.next_act[i]
             for f in range(x.shape[1]):

@@ -50,10 +50,11 @@ class LinearQ:
         x_next: np.ndarray, learn: np.ndarray,
     ) -> None:
         """One semi-gradient TD step per lane in ``learn`` (see `_kernels.linear_td`)."""
-        _kernels.linear_td(
-            self.weights, x, actions, rewards, terminal, x_next, learn, self.config.gamma,
-            self.config.alpha, self.halves, self.updates,
-        )
+        _kernels.linear_td(self.arrays(), x, actions, rewards, terminal, x_next, learn)
+
+    def arrays(self) -> _kernels.LinearValues:
+        """The weights (shared, not copied) and step sizes as the compiled loops take them."""
+        return _kernels.LinearValues(self.weights, self.halves, self.updates, self.config.gamma, self.config.alpha)
 
     def size(self) -> np.ndarray:
         """(lanes,) Euclidean norm of each lane's weights (the learning rows' ``weight_norm``)."""

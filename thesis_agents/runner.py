@@ -148,11 +148,11 @@ def linear_block(
     _kernels.features(state.belief, state.pos, state.t, feats, x)
     actions = np.empty(lanes, np.int64)
     explore.select(values.q_values(x), cfg.epsilon, act, actions)
+    arrays, step = state.arrays(), _kernels.LockStep(x, x_next, actions, act)
+    draws = _kernels.Exploration(explore.uniforms, explore.cursor, cfg.epsilon)  # refill writes in place
     while True:
         flags = _kernels.linear_block_loop(
-            tables, state.arrays(), books, episodes, step_quota, values.weights, x, x_next, actions,
-            act, feats, explore.uniforms, explore.cursor, cfg.epsilon, cfg.gamma, cfg.alpha, values.halves,
-            values.updates,
+            tables, arrays, books, episodes, step_quota, values.arrays(), step, draws, feats,
         )
         if flags & _kernels.SPENT:
             explore.refill()
