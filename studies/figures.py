@@ -16,6 +16,9 @@ Figures of a study folder:
 - ``aggregate.png``: rliable's interval estimates (median, IQM, mean, optimality gap) of
   normalised scores across the study's settings; ``profiles.png``: performance profiles;
   ``improvement.png``: probability of improvement of the best learner over every other agent;
+  over one setting ``aggregate.png`` has one panel, the mean; where the rows carry the
+  expected return given the readings, ``curves_expected.png`` and ``aggregate_expected.png``,
+  ``profiles_expected.png`` and ``improvement_expected.png`` draw it the same way;
 - ``episode.png``: one test episode of the best learner (belief on an absolute scale, path,
   senses, leak and declared cell, caption); ``gallery.png``: a correct, a wrong and the
   longest recorded learner episode (seek-and-sense's where no learner's is correct or wrong).

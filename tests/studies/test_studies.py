@@ -106,8 +106,10 @@ def test_parts_of_a_preset_are_ranked_together(tmp_path):
     poi = aggregate[aggregate["metric"] == "p_improvement"].set_index(["agent", "other"])["estimate"]
     assert poi[("seek/per part/na", "report_at_once/per part/na")] == 1.0
     assert len(pd.read_csv(tmp_path / "both" / "scores.csv")) == 2 * 2 * 3  # agents x grids x runs
-    assert [p.name for p in draw_combined(tmp_path / "both")] == ["aggregate.png", "profiles.png",
-                                                                  "improvement.png"]
+    # Every row has the expected return given the readings, so its aggregates are drawn too.
+    assert [p.name for p in draw_combined(tmp_path / "both")] == [
+        "aggregate.png", "profiles.png", "improvement.png",
+        "aggregate_expected.png", "profiles_expected.png", "improvement_expected.png"]
 
 
 def test_an_agent_two_parts_ran_on_the_same_setting_is_ranked_once(tmp_path):
