@@ -280,3 +280,25 @@ def plateau_verdict(difference: Interval) -> str:
     if difference.ci_high < 0:
         return DECLINING
     return PLATEAU
+
+
+def difference_of_means(a: np.ndarray, b: np.ndarray, n_boot: int = 2000, seed: int = 0,
+                        level: float = 0.95) -> Interval:
+    """``mean(a) - mean(b)`` of two independent samples (the runs of two studies), bootstrapped.
+
+    Each sample is resampled with replacement on its own (nothing pairs a run of one with a run
+    of the other); the percentile interval of the difference. NaN bounds where either has fewer
+    than `MIN_RUNS` values.
+    """
+    x, y = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if x.ndim != 1 or y.ndim != 1 or x.size == 0 or y.size == 0:
+        raise ValueError(f"a and b must be non-empty 1-d arrays; got shapes {x.shape} and {y.shape}")
+    point = float(x.mean() - y.mean())
+    if min(x.size, y.size) < MIN_RUNS:
+        return Interval(point, NAN, NAN)
+    rng = np.random.default_rng(seed)
+    values = (x[rng.integers(0, x.size, size=(n_boot, x.size))].mean(axis=1)
+              - y[rng.integers(0, y.size, size=(n_boot, y.size))].mean(axis=1))
+    alpha = (1 - level) / 2
+    low, high = np.quantile(values, [alpha, 1 - alpha])
+    return Interval(point, float(low), float(high))

@@ -166,3 +166,18 @@ def test_aggregate_table_is_long_form_with_intervals(runs):
     assert "dqn/ego_0/1" in set(table.agent)  # 2 runs: estimates, no intervals
     dqn = table[table.agent == "dqn/ego_0/1"]
     assert set(dqn["ci_over"]) == {"runs < 5"} and dqn["ci_low"].isna().all()
+
+
+def test_difference_of_means_resamples_each_sample_on_its_own():
+    same = stats.difference_of_means(np.full(5, 5.0), np.full(6, 2.0))
+    assert same == (3.0, 3.0, 3.0)  # no spread, no interval width
+    a, b = np.array([1.0, 2.0, 3.0, 4.0, 5.0]), np.array([5.0, 4.0, 3.0, 2.0, 1.0])
+    unpaired = stats.difference_of_means(a, b)
+    assert unpaired.mean == 0.0
+    # Paired, a - b is -4..4 (mean 0); unpaired, each mean of 5 resampled values stays within 1..5
+    # and the interval is about +-2 wide: neither paired nor degenerate.
+    assert -4.0 < unpaired.ci_low < -0.5 and 0.5 < unpaired.ci_high < 4.0
+    few = stats.difference_of_means(np.array([1.0, 3.0]), np.arange(5.0))
+    assert few.mean == 0.0 and np.isnan(few.ci_low)
+    with pytest.raises(ValueError, match="non-empty 1-d"):
+        stats.difference_of_means(np.array([]), np.ones(5))
