@@ -15,27 +15,19 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import pandas as pd
 
+from studies import report_compare as compare
+from studies import report_thesis as thesis
 from studies import stats
-from studies.summary import EXPECTED, FINAL_BANK, ceiling_return
+from studies.report_format import READING, REFERENCE_AGENTS, interval, learner_runs, pair, parts, signed
+from studies.summary import EXPECTED, ceiling_return
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
-READING = {"episode": "A", "step": "B"}
 _MARKER = re.compile(r"<!-- (/?)report:([a-z0-9_]+) -->")
-
-
-def _interval(row: pd.Series, metric: str, digits: int = 1) -> str:
-    mean, low, high = (row[f"{metric}_{part}"] for part in ("mean", "ci_low", "ci_high"))
-    if pd.isna(low):
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
-
-
-def _signed(mean: float, low: float, high: float) -> str:
-    return f"{mean:+.1f} [{low:+.1f}, {high:+.1f}]"
 
 
 def references_tuned(results: Path) -> str:
@@ -49,14 +41,9 @@ def references_tuned(results: Path) -> str:
         for _, r in summary.iterrows():
             lines.append(
                 f"| {READING[latents]} | {r['rows']}x{r['cols']} | {r['scenario']} | {r['agent']} | "
-                f"{_interval(r, EXPECTED)} | {_interval(r, 'mean_return')} | {r['correct_rate_mean']:.1%} | "
+                f"{interval(r, EXPECTED)} | {interval(r, 'mean_return')} | {r['correct_rate_mean']:.1%} | "
                 f"{r['mean_length_mean']:.1f} | {ceiling_return(r['rows'], r['cols'], latents):.1f} |")
     return "\n".join(lines) + "\n"
-
-
-REFERENCE_AGENTS = ("report_at_once", "seek", "seek_tuned", "centre_tuned", "wait_tuned", "infotaxis_tuned",
-                    "centre", "wait", "infotaxis", "random")
-"""The hand-written policies, as a study names them (untuned and tuned)."""
 
 
 def compare_step(results: Path) -> str:
@@ -66,25 +53,25 @@ def compare_step(results: Path) -> str:
     versus = ["| grid | scenario | learner | best tuned reference | expected return difference [95% CI] | "
               "Holm p | verdict | plateau (last block - block at half the budget) |",
               "|---|---|---|---|---|---|---|---|"]
-    for folder in sorted(results.glob("compare_step_*"), key=lambda f: int(f.name.split("_")[-1].split("x")[0])):
+    for folder in parts(results, "compare_step"):
         summary, paired = pd.read_csv(folder / "summary.csv"), pd.read_csv(folder / "paired.csv")
         curves = pd.read_csv(folder / "curves.csv")
         for scenario, part in summary.groupby("scenario", sort=True):
             part = part.sort_values(f"{EXPECTED}_mean", ascending=False)
             for _, r in part.iterrows():
-                lines.append(f"| {r['rows']}x{r['cols']} | {scenario} | {r['agent']} | {_interval(r, EXPECTED)} | "
-                             f"{_interval(r, 'mean_return')} | {r['correct_rate_mean']:.1%} | "
+                lines.append(f"| {r['rows']}x{r['cols']} | {scenario} | {r['agent']} | {interval(r, EXPECTED)} | "
+                             f"{interval(r, 'mean_return')} | {r['correct_rate_mean']:.1%} | "
                              f"{r['abort_rate_mean']:.1%} | {r['mean_length_mean']:.1f} |")
             tuned = part[part["agent"].str.endswith("_tuned")]
             best = tuned.iloc[0]
             for _, learner in part[~part["agent"].isin(REFERENCE_AGENTS)].iterrows():
-                pair = _pair(paired, scenario, learner, best)
-                plateau = _plateau(curves[curves["scenario"] == scenario], learner)
-                verdict = ("above" if pair["low"] > 0 else "below" if pair["high"] < 0 else "within")
-                verdict += " (significant)" if pair["p_holm"] < 0.05 else " (not significant)"
+                difference = pair(paired, scenario, learner, best, prefix="expected_")
+                plateau = _plateau(curves, learner)
+                verdict = ("above" if difference["low"] > 0 else "below" if difference["high"] < 0 else "within")
+                verdict += " (significant)" if difference["p_holm"] < 0.05 else " (not significant)"
                 versus.append(f"| {learner['rows']}x{learner['cols']} | {scenario} | {learner['agent']} | "
-                              f"{best['agent']} | {_signed(pair['mean'], pair['low'], pair['high'])} | "
-                              f"{pair['p_holm']:.2g} | {verdict} | {plateau} |")
+                              f"{best['agent']} | {signed(*(difference[k] for k in ('mean', 'low', 'high')))} | "
+                              f"{difference['p_holm']:.2g} | {verdict} | {plateau} |")
     return "\n".join(lines) + "\n\n" + "\n".join(versus) + "\n"
 
 
@@ -109,35 +96,13 @@ def headroom(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _label(row: pd.Series) -> str:
-    gamma = "na" if pd.isna(row["gamma"]) or row["gamma"] == "na" else f"{float(row['gamma']):g}"
-    return f"{row['agent']}/{row['representation']}/{gamma}"
-
-
-def _pair(paired: pd.DataFrame, scenario: str, a: pd.Series, b: pd.Series) -> dict[str, float]:
-    """The expected-return pair of ``a - b`` from ``paired.csv`` (its rows hold each pair once, in label order)."""
-    la, lb = _label(a), _label(b)
-    rows = paired[(paired["scenario"] == scenario) & (paired["agent_a"].isin([la, lb]))
-                  & (paired["agent_b"].isin([la, lb]))]
-    if len(rows) != 1:
-        raise ValueError(f"paired.csv holds {len(rows)} rows of {la} and {lb} on {scenario}; expected 1")
-    r = rows.iloc[0]
-    sign = 1.0 if r["agent_a"] == la else -1.0
-    low, high = sorted((sign * r["expected_diff_ci_low"], sign * r["expected_diff_ci_high"]))
-    return {"mean": sign * r["expected_diff_mean"], "low": low, "high": high, "p_holm": r["expected_p_holm"]}
-
-
 def _plateau(curves: pd.DataFrame, learner: pd.Series) -> str:
     """`stats.plateau_verdict` of the learner's last test block against the block at half its budget."""
-    rows = curves[(curves["agent"] == learner["agent"]) & (curves["representation"] == learner["representation"])]
-    if "bank" in rows:
-        rows = rows[rows["bank"] != FINAL_BANK]
-    blocks = sorted(rows["block"].unique())
-    last = blocks[-1]
-    half = min(blocks, key=lambda b: (abs(b - last / 2), b))  # the test point at half the budget
-    by_block = rows.pivot_table(index="run_seed", columns="block", values=EXPECTED)
+    by_block = learner_runs(curves, learner, EXPECTED)
+    last = by_block.columns.max()
+    half = min(by_block.columns, key=lambda b: (abs(b - last / 2), b))  # the test point at half the budget
     difference = stats.block_difference(by_block[last].to_numpy(), by_block[half].to_numpy())
-    return f"{stats.plateau_verdict(difference)}: {_signed(*difference)} (block {last} - {half})"
+    return f"{stats.plateau_verdict(difference)}: {signed(*difference)} (block {last} - {half})"
 
 
 def presets(results: Path) -> str:
@@ -152,8 +117,46 @@ def presets(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-TABLES: dict[str, Callable[[Path], str]] = {"references_tuned": references_tuned, "compare_step": compare_step,
-                                            "headroom": headroom}
+def _study(study: str, others: tuple[tuple[str, str], ...] = ()) -> dict[str, Callable[[Path], str]]:
+    """A comparison study's four tables, named ``<table>_<study>``.
+
+    Its final bank, its best learner against the best reference, every learner's plateau, and the
+    ranking of its combined folder.
+    """
+    return {f"final_{study}": partial(compare.final_bank, study=study, others=others),
+            f"versus_{study}": partial(compare.versus_best, study=study),
+            f"plateaus_{study}": partial(compare.plateaus, study=study),
+            f"ranking_{study}": partial(compare.ranking, folder=study)}
+
+
+_COMPARE_LEARNERS = (("compare", "dqn"), ("compare", "ppo_sampled"))
+"""`compare`'s learners that the later parts set beside their own."""
+TABLES: dict[str, Callable[[Path], str]] = {
+    "references_tuned": references_tuned, "compare_step": compare_step, "headroom": headroom,
+    "ceiling": thesis.ceiling, "references_both": thesis.references_both, "ablation": thesis.ablation,
+    **{f"set_{name}": partial(thesis.thesis_set, name=name)
+       for name in ("a1_2x2", "a1_3x3", "a2_2x2", "a2_3x3", "b_reps", "b_models", "c")},
+    "full_parts": compare.full_parts,
+    "ranking_compare_full_parts": partial(compare.ranking, folder="compare_full_parts"),
+    **_study("compare"),
+    **_study("compare_tuned", (("compare", "dqn"), ("compare", "ppo"), ("compare", "ppo_sampled"))),
+    **_study("compare_qrdqn", _COMPARE_LEARNERS),
+    **_study("compare_soft"),
+    **_study("compare_wrong_qrdqn", _COMPARE_LEARNERS),
+    **_study("compare_rppo", (("compare", "ppo_sampled"), ("compare_qrdqn", "qrdqn"))),
+    **_study("compare_rppo_models"),
+    **_study("compare_belief", _COMPARE_LEARNERS),
+    "parts_compare_belief": partial(compare.versus_part, study="compare_belief"),
+    **_study("compare_argmax"),
+    "parts_compare_argmax": partial(compare.versus_part, study="compare_argmax"),
+    "final_compare_bc": partial(compare.final_bank, study="compare_bc"),
+    "pairs_compare_bc": partial(compare.pairs, study="compare_bc", wanted=(
+        ("ppo_bc_sampled", compare.BEST_REFERENCE), ("ppo_bc", compare.BEST_REFERENCE),
+        ("ppo_bc_sampled", "ppo_sampled"), ("ppo_bc", "ppo"))),
+    "clone_compare_bc": partial(compare.clone_blocks, study="compare_bc", learners=("ppo_bc", "ppo_bc_sampled")),
+    "ranking_compare_bc": partial(compare.ranking, folder="compare_bc"),
+    "imitation": thesis.imitation, "wall_times": thesis.wall_times,
+}
 """results/README.md's tables: name (its markers' name) -> the function that writes it from a results folder."""
 README_TABLES: dict[str, Callable[[Path], str]] = {"presets": presets}
 """README.md's tables, the same way."""

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from studies import report, stats
+from studies import report_compare as compare
+from studies import report_format as format_
+from studies import report_thesis as thesis
 from studies.summary import ceiling_return
 
 # --- the plateau statistics -------------------------------------------------------------------
@@ -73,11 +78,14 @@ def results(tmp_path):
     return tmp_path
 
 
+B_TABLES = {name: report.TABLES[name] for name in ("references_tuned", "compare_step", "headroom")}
+
+
 def test_the_tables_come_from_the_csvs_between_their_markers(results):
     readme = results / "README.md"
-    assert report.report(readme, check=True) == ["references_tuned", "compare_step", "headroom"]
+    assert report.report(readme, check=True, tables=B_TABLES) == ["references_tuned", "compare_step", "headroom"]
     assert "old" in readme.read_text()  # --check writes nothing
-    assert report.report(readme) == ["references_tuned", "compare_step", "headroom"]
+    assert report.report(readme, tables=B_TABLES) == ["references_tuned", "compare_step", "headroom"]
     text = readme.read_text()
     assert text.startswith("# Results\n\nprose\n<!-- report:references_tuned -->\n|") and text.endswith("end\n")
     assert "old" not in text and "more prose" in text
@@ -92,18 +100,180 @@ def test_the_tables_come_from_the_csvs_between_their_markers(results):
     # Headroom: the ceiling less the best tuned reference (-243.7) and the best learner (-250.0).
     assert (f"| 3x3 | corr_corr | {ceiling_b:.1f} | seek_tuned -243.7 | ppo_scale -250.0 | {ceiling_b + 243.7:.1f} | "
             f"{ceiling_b + 250.0:.1f} |") in text
-    assert report.report(readme, check=True) == []  # written once, it is what the code gives
+    assert report.report(readme, check=True, tables=B_TABLES) == []  # written once, it is what the code gives
 
 
 def test_a_marker_without_a_table_or_a_table_without_markers_is_an_error(results):
     readme = results / "README.md"
     readme.write_text(readme.read_text() + "<!-- report:nothing -->\n<!-- /report:nothing -->\n")
     with pytest.raises(ValueError, match="README.md: the file marks a table 'nothing' that no code writes"):
-        report.report(readme)
+        report.report(readme, tables=B_TABLES)
     readme.write_text("<!-- report:compare_step -->\n<!-- /report:compare_step -->\n")
     with pytest.raises(ValueError, match="lacks the markers of headroom, references_tuned"):
-        report.report(readme)
+        report.report(readme, tables=B_TABLES)
 
 
 def test_the_committed_readmes_are_what_the_code_writes():
     assert report.report_all(check=True) == {path: [] for path in report.DOCUMENTS}
+
+
+# --- reading A's comparison tables, on a hand-made study ``compare_x`` beside ``compare`` -----------
+
+
+def _write(folder, name, rows):
+    folder.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows).to_csv(folder / name, index=False)
+
+
+@pytest.fixture
+def study(tmp_path):
+    part = tmp_path / "compare_x_3x3"
+    _write(part, "summary.csv", [
+        _summary_row("seek", (-600.0, -630.0, -570.0), (-600.0, -630.0, -570.0), correct=0.41),
+        _summary_row("centre", (-670.0, -700.0, -640.0), (-670.0, -700.0, -640.0), correct=0.34),
+        _summary_row("dqn", (-650.0, -660.0, -640.0), (-650.0, -660.0, -640.0), correct=0.37, representation="ego_0",
+                     gamma=1.0)])
+    part_summary = pd.read_csv(part / "summary.csv")
+    part_summary.loc[part_summary["agent"] == "dqn", ["abort_rate_mean", "mean_length_mean"]] = [0.004, 20.0]
+    part_summary.to_csv(part / "summary.csv", index=False)
+    # dqn - seek is -50 [-70, -30]; paired.csv names the pair in label order (dqn/... before seek/...).
+    _write(part, "paired.csv", [{"rows": 3, "cols": 3, "scenario": "corr_corr", "agent_a": "dqn/ego_0/1",
+                                 "agent_b": "seek/belief_state/na", "diff_mean": -50.0, "diff_ci_low": -70.0,
+                                 "diff_ci_high": -30.0, "p_holm": 0.001}])
+    learner = {"agent": "dqn", "representation": "ego_0", "gamma": 1.0, "rows": 3, "cols": 3, "scenario": "corr_corr"}
+    seek = {**learner, "agent": "seek", "representation": "belief_state", "gamma": "na"}
+    # Each run gains 5 points a block (15 from block 7 to 10); the clone-less seek scores -593 on every block.
+    curves = [{**learner, "run_seed": s, "block": b, "bank": "block", "mean_return": -700.0 + 5 * b + s}
+              for s in range(5) for b in range(11)]
+    curves += [{**seek, "run_seed": s, "block": b, "bank": "block", "mean_return": -593.0}
+               for s in range(5) for b in range(11)]
+    curves += [{**learner, "run_seed": s, "block": 10, "bank": "final", "mean_return": -654.0 + 2 * s}
+               for s in range(5)]
+    _write(part, "curves.csv", curves)
+    base = tmp_path / "compare_3x3"
+    _write(base, "summary.csv", [_summary_row("dqn", (-684.0, -690.0, -678.0), (-684.0, -690.0, -678.0),
+                                              correct=0.33, representation="ego_0", gamma=1.0)])
+    _write(base, "curves.csv", [{**learner, "run_seed": s, "block": 10, "bank": "final",
+                                 "mean_return": -690.0 + 3 * s} for s in range(5)])
+    for name in ("compare_x_models_3x3", "compare_x_10x10"):  # another study's part, and a part of this one
+        _write(tmp_path / name, "summary.csv", [_summary_row("seek", (-1.0, -1.0, -1.0), (-1.0, -1.0, -1.0))])
+    _write(tmp_path / "compare_x", "aggregate.csv", [
+        {"agent": "seek/belief_state/na", "metric": "iqm", "other": "", "estimate": 0.8, "ci_low": 0.8,
+         "ci_high": 0.8},
+        {"agent": "seek/belief_state/na", "metric": "mean", "other": "", "estimate": 0.81, "ci_low": 0.81,
+         "ci_high": 0.81},
+        {"agent": "dqn/ego_0/1", "metric": "iqm", "other": "", "estimate": 0.5, "ci_low": 0.4, "ci_high": 0.6},
+        {"agent": "dqn/ego_0/1", "metric": "mean", "other": "", "estimate": 0.45, "ci_low": 0.3, "ci_high": 0.55},
+        {"agent": "seek/belief_state/na", "metric": "p_improvement", "other": "dqn/ego_0/1", "estimate": 0.9,
+         "ci_low": 0.8, "ci_high": 1.0}])
+    return tmp_path
+
+
+def test_a_study_s_parts_are_found_by_glob_smallest_grid_first(study):
+    assert [f.name for f in format_.parts(study, "compare_x")] == ["compare_x_3x3", "compare_x_10x10"]
+
+
+def test_the_final_bank_ranks_every_agent_with_other_studies_rows_beside(study):
+    (study / "compare_x_10x10" / "summary.csv").unlink()
+    text = compare.final_bank(study, "compare_x", others=(("compare", "dqn"),))
+    assert text.splitlines() == [
+        "| agent | 3x3 corr_corr |", "|---|---|",
+        "| seek | -600 [-630, -570], 41%, 0%, 31.0 |",
+        "| dqn | -650 [-660, -640], 37%, 0.4%, 20.0 |",
+        "| centre | -670 [-700, -640], 34%, 0%, 31.0 |",
+        "| dqn (`compare`) | -684 [-690, -678], 33%, 0%, 31.0 |"]
+
+
+def test_the_best_learner_against_the_best_reference_with_its_plateau(study):
+    (study / "compare_x_10x10" / "summary.csv").unlink()
+    assert ("| 3x3 corr_corr | seek -600 | dqn -650 | -50.0 [-70.0, -30.0], Holm p 0.001 | "
+            "+15.0 [+15.0, +15.0], still improving |") in compare.versus_best(study, "compare_x")
+    assert ("| dqn | 3x3 corr_corr | -663 / -648 | +15.0 [+15.0, +15.0] | still improving |"
+            in compare.plateaus(study, "compare_x"))
+    assert ("| 3x3 corr_corr | seek -600 | -50.0 [-70.0, -30.0], Holm p 0.001 |"
+            in compare.pairs(study, "compare_x", (("dqn", compare.BEST_REFERENCE),)))
+
+
+def test_a_warm_started_learner_s_blocks_against_its_clone(study):
+    (study / "compare_x_10x10" / "summary.csv").unlink()
+    # Block 0 -698 (the mean of -700..-696), block 10 -648: +50 over the whole, +15 over the last three.
+    assert ("| 3x3 corr_corr | dqn | -593 | -698 | -648 | +50.0 [+50.0, +50.0], still improving | "
+            "+15.0 [+15.0, +15.0], still improving |") in compare.clone_blocks(study, "compare_x", ("dqn",))
+
+
+def test_a_learner_against_the_same_learner_of_another_part(study):
+    (study / "compare_x_10x10" / "summary.csv").unlink()
+    row = [line for line in compare.versus_part(study, "compare_x").splitlines() if "| dqn |" in line][0]
+    cells = row.strip("| ").split(" | ")
+    assert cells[:4] == ["3x3 corr_corr", "dqn", "ego_0 -650", "ego_0 -684"]
+    mean, low, high = (float(v) for v in cells[4].replace("[", "").replace("]", "").replace(",", "").split())
+    # -650 - -684 = +34; run means resampled on their own stay within (-654..-646) - (-690..-678)
+    assert mean == 34.0 and 24.0 <= low < 34.0 < high <= 44.0
+
+
+def test_the_ranking_of_a_combined_folder(study):
+    assert compare.ranking(study, "compare_x").splitlines()[2:] == [
+        "| 1 | seek | 0.800 [0.800, 0.800] | 0.810 [0.810, 0.810] | 0.90 [0.80, 1.00] |",
+        "| 2 | dqn (gamma 1) | 0.500 [0.400, 0.600] | 0.450 [0.300, 0.550] |  |"]
+
+
+def test_full_parts_gives_every_agent_s_mean_per_setting(tmp_path):
+    _write(tmp_path / "compare_full_parts", "summary.csv", [
+        _summary_row("seek", (-600.0, -630.0, -570.0), (-600.4, -630.0, -570.0)),
+        _summary_row("dqn", (-650.0, -660.0, -640.0), (-649.6, -660.0, -640.0))])
+    assert compare.full_parts(tmp_path).splitlines() == [
+        "| setting | seek | dqn |", "|---|---|---|", "| 3x3 corr_corr | -600 | -650 |"]
+
+
+# --- the thesis's sets, the reference policies, imitation and wall times ----------------------------
+
+
+def _thesis_row(representation, gamma, ret, correct, abort):
+    return {**_summary_row("linear_q", (ret, ret, ret), (ret, ret - 10, ret + 10), correct=correct, gamma=gamma,
+                           representation=representation), "rows": 2, "cols": 2, "abort_rate_mean": abort}
+
+
+def test_a_thesis_set_under_both_readings_takes_missing_b_rows_from_another_set(tmp_path):
+    _write(tmp_path / "thesis_s_2x2", "summary.csv", [_thesis_row("ego_0", g, -3000.0, 0.0, 1.0) for g in (0.99, 1)]
+           + [_thesis_row("bins_10", g, -2900.0, 0.01, 0.97) for g in (0.99, 1)])
+    _write(tmp_path / "thesis_step_s_2x2", "summary.csv", [_thesis_row("ego_0", g, -1600.0 + 100 * g, 0.45, 0.5)
+                                                           for g in (0.99, 1)])
+    _write(tmp_path / "thesis_step_t_2x2", "summary.csv", [_thesis_row("bins_10", 1, -1585.0, 0.441, 0.509)])
+    assert compare_rows(thesis.thesis_set(tmp_path, "s_2x2")) == [
+        ["2x2", "ego_0", "-3000 [-3010, -2990], 0.0% correct, 100% abort",
+         "-3000 [-3010, -2990], 0.0% correct, 100% abort", "-1501 [-1511, -1491], 45.0% correct, 50% abort",
+         "-1500 [-1510, -1490], 45.0% correct, 50% abort"],
+        ["2x2", "bins_10", "-2900 [-2910, -2890], 1.0% correct, 97% abort",
+         "-2900 [-2910, -2890], 1.0% correct, 97% abort", "", "-1585 [-1595, -1575], 44.1% correct, 51% abort"]]
+
+
+def compare_rows(text: str) -> list[list[str]]:
+    return [line[2:-2].split(" | ") for line in text.splitlines()[2:]]
+
+
+def test_the_reference_policies_under_both_readings(tmp_path):
+    for latents, ret in (("episode", -599.0), ("step", -354.0)):
+        _write(tmp_path / f"references_{latents}", "summary.csv",
+               [_summary_row("seek", (ret, ret, ret), (ret, ret - 30, ret + 30), correct=0.41)])
+    assert compare_rows(thesis.references_both(tmp_path)) == [
+        ["seek", "-599 [-629, -569], 41%", "-354 [-384, -324], 41%"]]
+
+
+def test_the_imitation_table_summarises_each_file_over_its_run_seeds(tmp_path):
+    _write(tmp_path / "imitation", "seek_3x3_ego_0+t_rounds3.csv", [
+        {"rows": 3, "cols": 3, "representation": "ego_0+t", "rounds": 3, "run_seed": s,
+         "train_accuracy": 0.80 + s / 200, "clone_return": -660.0 + s, "clone_correct_rate": 0.39 + s / 200,
+         "clone_abort_rate": 0.0, "teacher_return": -598.762, "diff_mean": -10.0} for s in range(5)])
+    assert compare_rows(thesis.imitation(tmp_path)) == [
+        ["3x3 `ego_0+t`", "seek + 3 DAgger rounds", "0.800-0.820", "-660, -659, -658, -657, -656", "39.0%-41.0%",
+         "0.0%", "-599", "-10.0 [-10.0, -10.0]"]]
+
+
+def test_wall_times_group_the_parts_of_one_invocation(tmp_path):
+    for name, runs in (("p_3x3", {"a": 10.0, "b": 20.0}), ("p_5x5", {"c": 1234.4})):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "meta.json").write_text(json.dumps({
+            "started": "2026-12-17T19:08:05+00:00", "wall_s_this_invocation": 5249.76, "git_commit": "019d00dd93",
+            "wall_s_per_run": runs, "studies_run_together": ["p_3x3", "p_5x5"]}))
+    assert compare_rows(thesis.wall_times(tmp_path)) == [
+        ["2026-12-17 19:08", "019d00d", "5,250", "`p_3x3` 30, `p_5x5` 1,234", ""]]

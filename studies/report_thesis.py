@@ -1,0 +1,192 @@
+"""The tables of results/README.md's thesis sections, reference policies, imitation runs and wall times.
+
+The thesis's sets (``thesis_<set>`` under reading A, ``thesis_step_<set>`` under B) report the
+last test block, mean over the runs; the reference policies the 1,000 episodes of the shared
+bank; the imitation runs one CSV per command (``imitation/*.csv``); the wall times each part's
+``meta.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from studies import stats
+from studies.report_format import READING, interval, table
+from studies.summary import CEILING_SAMPLES, CEILING_SEED
+
+GAMMAS = (0.99, 1.0)
+_KEY = ["rows", "cols", "scenario", "representation", "gamma"]
+
+
+def _summaries(results: Path, first: str, pattern: str | None = None) -> pd.DataFrame:
+    """The summary rows of ``first`` followed by those of every other folder matching ``pattern``, once each."""
+    frames = [pd.read_csv(results / first / "summary.csv")]
+    frames += [pd.read_csv(f / "summary.csv") for f in sorted(results.glob(pattern or first))
+               if f.name != first and (f / "summary.csv").exists()]
+    rows = pd.concat(frames, ignore_index=True)
+    rows["gamma"] = rows["gamma"].astype(float)
+    return rows.drop_duplicates(_KEY, keep="first").set_index(_KEY)
+
+
+def _learner_cell(rows: pd.DataFrame, key: tuple) -> str:
+    if key not in rows.index:
+        return ""
+    r = rows.loc[key]
+    return f"{interval(r, 'mean_return', 0)}, {r['correct_rate_mean']:.1%} correct, {r['abort_rate_mean']:.0%} abort"
+
+
+def thesis_set(results: Path, name: str) -> str:
+    """One set of the thesis under both readings and both gammas: a row per setting and representation.
+
+    Under B a setting the set's folder lacks (Set A 7.2's tabular rows are Set A 7.1's) comes
+    from the other ``thesis_step_*`` folders of the same grid.
+    """
+    a = _summaries(results, f"thesis_{name}", "thesis_[!s]*")
+    b = _summaries(results, f"thesis_step_{name}", "thesis_step_*")
+    own = pd.read_csv(results / f"thesis_{name}" / "summary.csv")
+    several = own["scenario"].nunique() > 1
+    keys = own.drop_duplicates(["rows", "cols", "scenario", "representation"])
+    body = []
+    for _, k in keys.iterrows():
+        setting = [f"{k['rows']}x{k['cols']}"] + ([k["scenario"]] if several else []) + [k["representation"]]
+        body.append(setting + [_learner_cell(rows, (k["rows"], k["cols"], k["scenario"], k["representation"], g))
+                               for rows in (a, b) for g in GAMMAS])
+    header = ["grid"] + (["scenario"] if several else []) + ["representation"]
+    return table(header + [f"{r}, gamma {g:g}" for r in "AB" for g in GAMMAS], body)
+
+
+def references_both(results: Path) -> str:
+    """The untuned reference policies under both readings: mean return [95% CI over episodes], correct reports."""
+    rows = {latents: pd.read_csv(results / f"references_{latents}" / "summary.csv") for latents in READING}
+    grids = sorted({(r, c) for r, c in rows["episode"][["rows", "cols"]].itertuples(index=False)})
+    body = []
+    for agent in rows["episode"]["agent"].unique():
+        cells = []
+        for r, c in grids:
+            for latents in READING:
+                frame = rows[latents]
+                mine = frame[(frame["agent"] == agent) & (frame["rows"] == r) & (frame["cols"] == c)]
+                cells.append(f"{interval(mine.iloc[0], 'mean_return', 0)}, {mine.iloc[0]['correct_rate_mean']:.0%}"
+                             if len(mine) else "")
+        body.append([agent] + cells)
+    return table(["policy"] + [f"{r}x{c} {READING[latents]}" for r, c in grids for latents in READING], body)
+
+
+def ceiling(results: Path) -> str:
+    """The information ceiling's share of correct reports per grid and reading, with its 95% Wilson interval.
+
+    `baselines.information_ceiling` with the samples and seed of `studies.summary.ceiling_return`.
+    """
+    from baselines import information_ceiling
+
+    refs = pd.read_csv(results / "references_episode" / "summary.csv")
+    grids = sorted({(r, c) for r, c in refs[["rows", "cols"]].itertuples(index=False)})
+    body = []
+    for r, c in grids:
+        cells = [information_ceiling(r, c, CEILING_SAMPLES, CEILING_SEED, latents=latents) for latents in READING]
+        body.append([f"{r}x{c}"] + [f"{mean:.1%} [{low:.1%}, {high:.1%}]" for mean, low, high in cells])
+    return table(["grid"] + [f"correct, reading {READING[latents]}" for latents in READING], body)
+
+
+ABLATIONS = {"30-step learning deadline": ("deadline", "ego_0"), "double Q": ("double_q", "ego_0"),
+             "evidence feature (`ego_0+t`)": ("evidence", "ego_0+t")}
+"""An ablation's column -> its folders ``ablation_<name>_<latents>`` and the representation they learn on."""
+
+
+def ablation(results: Path) -> str:
+    """The thesis protocol on ``ego_0`` beside each ablation's one change, and wait and seek.
+
+    A row per grid, reading and gamma of the ablation folders.
+    """
+    body = []
+    for latents, reading in READING.items():
+        prefix = "thesis_" if latents == "episode" else "thesis_step_"
+        protocol = _summaries(results, f"{prefix}a2_2x2", f"{prefix}a2_*")
+        changed = [(_summaries(results, f"ablation_{name}_{latents}"), representation)
+                   for name, representation in ABLATIONS.values()]
+        references = pd.read_csv(results / f"references_{latents}" / "summary.csv").set_index(
+            ["agent", "rows", "cols", "scenario"])
+        for rows, cols, scenario, _, gamma in changed[0][0].index:
+            cells = [_learner_cell(protocol, (rows, cols, scenario, "ego_0", gamma))]
+            cells += [_learner_cell(frame, (rows, cols, scenario, representation, gamma))
+                      for frame, representation in changed]
+            cells += [interval(references.loc[(agent, rows, cols, scenario)], "mean_return", 0)
+                      for agent in ("wait", "seek")]
+            body.append(((rows, reading, gamma), [f"{rows}x{cols}", reading, f"{gamma:g}"] + cells))
+    return table(["grid", "reading", "gamma", "thesis protocol", *ABLATIONS, "wait", "seek"],
+                 [cells for _, cells in sorted(body)])
+
+
+def _span(values: np.ndarray, form: str) -> str:
+    """``low-high`` of ``values`` in ``form`` (one value where they agree to that precision)."""
+    low, high = format(values.min(), form), format(values.max(), form)
+    return low if low == high else f"{low}-{high}"
+
+
+def imitation(results: Path) -> str:
+    """Every imitation run (``imitation/*.csv``): how well the clone copies seek, closed-loop on the final bank."""
+    runs = sorted((pd.read_csv(f) for f in (results / "imitation").glob("*.csv")),
+                  key=lambda r: (r["rows"].iloc[0], r["representation"].iloc[0], r["rounds"].iloc[0]))
+    body = []
+    for r in runs:
+        difference = stats.mean_over_runs(r["diff_mean"].to_numpy())
+        collection = "seek only" if r["rounds"].iloc[0] == 0 else f"seek + {r['rounds'].iloc[0]} DAgger rounds"
+        body.append([f"{r['rows'].iloc[0]}x{r['cols'].iloc[0]} `{r['representation'].iloc[0]}`", collection,
+                     _span(r["train_accuracy"], ".3f"), ", ".join(f"{v:.0f}" for v in r["clone_return"]),
+                     _span(r["clone_correct_rate"], ".1%"), _span(r["clone_abort_rate"], ".1%"),
+                     f"{r['teacher_return'].iloc[0]:.0f}", f"{stats.TOO_FEW_RUNS}: {difference.mean:+.1f}"
+                     if np.isnan(difference.ci_low) else
+                     f"{difference.mean:+.1f} [{difference.ci_low:+.1f}, {difference.ci_high:+.1f}]"])
+    return table(["grid, observation", "collection", "train accuracy", "clone return, per run seed", "correct",
+                  "aborts", "seek", "clone - seek [95% CI over run seeds]"], body)
+
+
+WALL_NOTES = {
+    "ablation_evidence_step": "both evidence parts on one worker beside two other studies and the tests",
+    "compare_3x3": "some of the jobs ran in an earlier, stopped invocation of the same commit, beside the tests",
+    "compare_belief_3x3": "one worker beside the two of `compare_rppo_models`",
+    "compare_bc_10x10": "the 3x3 and 5x5 parts' runs were kept",
+    "compare_rppo_models_3x3": "partly beside `compare_belief` and the imitation runs",
+    "compare_rppo_models_10x10": "the 3x3 and 5x5 parts' runs were kept; partly beside the imitation runs",
+    "compare_rppo_10x10": "uncommitted changes to tests only; partly beside the imitation runs",
+    "compare_soft_3x3": "uncommitted changes to no code a job runs",
+    "compare_step_3x3": "its first PPO jobs in an earlier invocation beside the reference tuning; `mixed`",
+    "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",
+    "references_tuned_episode": "one worker, beside `compare_step_3x3` and the reference tuning",
+    "thesis_a2_2x2": "re-run for `paired.csv`'s Holm and effect-size columns; the other CSVs byte-identical",
+    "thesis_b_models": "re-run for `paired.csv`'s Holm and effect-size columns; the other CSVs byte-identical",
+    "thesis_b_reps": "re-run for `paired.csv`'s Holm and effect-size columns; the other CSVs byte-identical",
+    "thesis_step_b_models": "its `ego_2` jobs at c8b3c6f, its `ego_1` jobs at e53a9ab",
+}
+"""A part's wall-time note: what its ``meta.json`` cannot say (what ran beside it, why it was re-run)."""
+
+
+def _commits(meta: dict) -> set[str]:
+    """The commit a part ran at, or the commits of its runs where it is `mixed`."""
+    if meta.get("git_commit"):
+        return {meta["git_commit"][:7]}
+    return {run["git_commit"][:7] for run in (meta.get("provenance_per_run") or {}).values() if run.get("git_commit")}
+
+
+def wall_times(results: Path) -> str:
+    """Every invocation that last wrote a part (``meta.json``): start, commit, wall seconds, each part's job-seconds.
+
+    Parts run in one invocation (one pool of workers) share its wall time; a part's job-seconds
+    are the sum of its runs' own (``wall_s_per_run``, kept runs of earlier invocations included).
+    """
+    invocations: dict[tuple, list[tuple[str, dict]]] = {}
+    for path in sorted(results.glob("*/meta.json")):
+        meta = json.loads(path.read_text())
+        invocations.setdefault((meta["started"], meta["wall_s_this_invocation"]), []).append((path.parent.name, meta))
+    body = []
+    for (started, wall), members in sorted(invocations.items()):
+        job_seconds = ", ".join(f"`{name}` {sum((meta.get('wall_s_per_run') or {}).values()):,.0f}"
+                                for name, meta in members)
+        notes = "; ".join(f"`{name}`: {WALL_NOTES[name]}" for name, _ in members if name in WALL_NOTES)
+        body.append([started[:16].replace("T", " "), ", ".join(sorted(set().union(*(_commits(m) for _, m in members)))),
+                     f"{wall:,.0f}", job_seconds, notes])
+    return table(["started (UTC)", "commit", "wall s", "job-seconds per part", "note"], body)
