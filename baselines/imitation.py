@@ -32,8 +32,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from baselines.reference import check_int
-from baselines.reference_stats import POLICY_NAMES, env_params, make_policy
+from baselines.reference import ReferencePolicy, check_int
+from baselines.reference_stats import POLICY_NAMES, TUNABLE, env_params, make_policy, tuned_reference_options
 from leak_env import core
 from leak_env.actions import REPORT
 from leak_env.env import LeakDetectionEnv
@@ -245,7 +245,7 @@ def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: i
 
     Args:
         model: an SB3 PPO model (its ``policy.evaluate_actions`` gives values and log-probabilities).
-        teacher: a deterministic reference policy (`POLICY_NAMES` but random).
+        teacher: one of `TEACHERS` (a deterministic reference policy, untuned or tuned).
         env_kwargs: the learning episodes' `LeakDetectionEnv` arguments, the representation included.
         steps: env steps to play (>= 1 + rounds); whole episodes, 64 side by side, so each of the
             ``1 + rounds`` collections plays at least 64 episodes and ends its last batch: a few
@@ -274,7 +274,7 @@ def warm_start(model: Any, teacher: str, env_kwargs: Mapping[str, Any], steps: i
         raise ValueError(f"the model observes {model.observation_space.shape} features; env_kwargs' representation "
                          f"{learner.representation.name!r}{' with the time feature' if time_horizon else ''} "
                          f"gives ({width},): pass the env_kwargs and time_horizon the model learns with")
-    policy = make_policy(teacher, learner.rows, learner.cols, env_params(kwargs))
+    policy = teacher_policy(teacher, kwargs)
     first = DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * run_seed
     optimiser = torch.optim.Adam(model.policy.parameters(), lr=1e-3)
     generator = torch.Generator().manual_seed(int(run_seed))
@@ -323,7 +323,7 @@ def clone_row(
     """
     check_run(teacher, steps, run_seed, episodes, epochs, rounds)
     env_kwargs = {"rows": rows, "cols": cols, "scenario": scenario, "max_steps": max_steps}
-    policy = make_policy(teacher, rows, cols, env_params({**env_kwargs, "representation": "belief_state"}))
+    policy = teacher_policy(teacher, env_kwargs)
     first, clone = DEMONSTRATION_BANK_START + RUN_SEED_EPISODES * run_seed, None
     obs, actions, demo_episodes = [], [], 0
     for part in collection_steps(steps, rounds):
@@ -351,11 +351,28 @@ def clone_row(
     }
 
 
+TEACHERS = (*(n for n in POLICY_NAMES if n != "random"), *(f"{n}_tuned" for n in TUNABLE))
+"""The teachers: every deterministic reference policy, untuned or (``<policy>_tuned``) with the
+parameters tuned for the learner's grid, scenario and reading (`tuned_reference_options`)."""
+
+
 def check_teacher(teacher: Any, name: str = "teacher") -> None:
-    """Raise a ValueError naming ``name`` unless ``teacher`` is a deterministic reference policy."""
-    if teacher not in POLICY_NAMES or teacher == "random":
+    """Raise a ValueError naming ``name`` unless ``teacher`` is one of `TEACHERS`."""
+    if teacher not in TEACHERS:
         raise ValueError(f"{name} {teacher!r} is not a deterministic reference policy; choose one of "
-                         f"{', '.join(n for n in POLICY_NAMES if n != 'random')}")
+                         f"{', '.join(TEACHERS)}")
+
+
+def teacher_policy(teacher: str, env_kwargs: Mapping[str, Any]) -> ReferencePolicy:
+    """The policy of `TEACHERS` ``teacher`` on the env of ``env_kwargs`` (a tuned one reads its setting's file)."""
+    kwargs = {**env_kwargs, "representation": "belief_state"}
+    rows, cols, params = kwargs["rows"], kwargs["cols"], env_params(kwargs)
+    if teacher.endswith("_tuned"):
+        policy = teacher.removesuffix("_tuned")
+        options = tuned_reference_options(policy, rows, cols, kwargs.get("scenario", "corr_corr"),
+                                          kwargs.get("latents", "episode"))
+        return make_policy(policy, rows, cols, params, **options)
+    return make_policy(teacher, rows, cols, params)
 
 
 def collection_steps(steps: int, rounds: int) -> list[int]:

@@ -201,6 +201,57 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     for g, rep in best_rep.items():
         p[f"compare_step_{g[0]}x{g[1]}"] = lambda g=g, rep=rep: [step_part(g, rep)]
     p["compare_step"] = lambda: [step_part(g, rep) for g, rep in best_rep.items()]
+
+    # compare_step's other learners, at compare's budget (256,000 env steps, 16 envs) under
+    # reading B, on the same banks as compare_step_<grid> (their rows pair across the folders):
+    # - compare_step_sb3_<grid>: DQN, QR-DQN, PPO, RecurrentPPO and ppo_bc (warm-started from the
+    #   seek tuned for its setting, `studies.agents.WARM_STARTED`, `baselines.imitation.TEACHERS`),
+    #   gamma 1, their learning episodes cut at `step_deadline`, beside the tuned references;
+    # - compare_step_linear_<grid>: linear Q with the thesis's protocol at its two discounts, on
+    #   the grid's representation and with the evidence feature (`+t`), the ablation's best
+    #   variant under both readings;
+    # - compare_step_deadline_<grid>: linear Q with the 30-step learning deadline, the ablation's
+    #   other good variant, gamma 1.
+    # A part is one product of factors, so the linear Q variants that differ in options or
+    # discount are parts of their own rather than agents of the SB3 part.
+    def step_learners(g: tuple[int, int], rep: str) -> list[StudyConfig]:
+        deadline = {"train_max_steps": step_deadline(*g)}
+        common = dict(grids=(g,), scenarios=("corr_corr", "wrong_corr"), seeds=tuple(range(5)), budget="steps",
+                      timesteps=256_000, block_steps=25_600, test_episodes=200, final_test_episodes=1000,
+                      max_steps=1000, latents="step")
+        sb3 = ("dqn", "qrdqn", "ppo", "recurrent_ppo", "ppo_bc")
+        return [
+            StudyConfig(name=f"compare_step_sb3_{g[0]}x{g[1]}", agents=(*sb3, *tuned_refs), representations=(rep,),
+                        gammas=(1.0,), torch_arithmetic="avx2",
+                        agent_options={**{a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline} for a in sb3},
+                                       "ppo_bc": {"warm_start_teacher": "seek_tuned", **deadline}},
+                        **common),
+            StudyConfig(name=f"compare_step_linear_{g[0]}x{g[1]}", agents=("linear_q",),
+                        representations=(rep, f"{rep}+t"), gammas=THESIS_GAMMAS, **common),
+            StudyConfig(name=f"compare_step_deadline_{g[0]}x{g[1]}", agents=("linear_q",), representations=(rep,),
+                        gammas=(1.0,), agent_options={"linear_q": {"learning_max_steps": 30}}, **common),
+        ]
+
+    for g, rep in best_rep.items():
+        p[f"compare_step_learners_{g[0]}x{g[1]}"] = lambda g=g, rep=rep: step_learners(g, rep)
+    p["compare_step_learners"] = lambda: [c for g, rep in best_rep.items() for c in step_learners(g, rep)]
+
+    # Reading A at 40 times compare's budget: PPO on 1,024 envs (`ppo_scale`, as compare_step)
+    # for 10,485,760 env steps on compare's settings (its representations, corr_corr, 5 seeds,
+    # gamma 1, its learning deadline `sb3_deadline`), beside compare's reference policies and the
+    # seek tuned for reading A: does compare's plateau at 256,000 env steps hold?
+    def scale_part(g: tuple[int, int], rep: str) -> StudyConfig:
+        return StudyConfig(
+            name=f"compare_scale_{g[0]}x{g[1]}", agents=("ppo_scale", *REFERENCE, "seek_tuned"),
+            representations=(rep,), grids=(g,), scenarios=("corr_corr",), gammas=(1.0,), seeds=tuple(range(5)),
+            budget="steps", timesteps=10_485_760, block_steps=1_048_576, test_episodes=200,
+            final_test_episodes=1000, max_steps=1000, torch_arithmetic="avx2",
+            agent_options={"ppo_scale": {"train_max_steps": sb3_deadline(*g)}},
+        )
+
+    for g, rep in best_rep.items():
+        p[f"compare_scale_{g[0]}x{g[1]}"] = lambda g=g, rep=rep: [scale_part(g, rep)]
+    p["compare_scale"] = lambda: [scale_part(g, rep) for g, rep in best_rep.items()]
     return p
 
 

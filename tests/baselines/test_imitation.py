@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.imitation import DEMONSTRATION_BANK_START, clone_row, demonstrations, fit, main
+from baselines.imitation import (
+    DEMONSTRATION_BANK_START,
+    check_teacher,
+    clone_row,
+    demonstrations,
+    fit,
+    main,
+    teacher_policy,
+)
 from baselines.reference_stats import make_policy
 from leak_env.actions import REPORT
 from leak_env.env import LeakDetectionEnv
@@ -296,3 +304,17 @@ def test_bad_warm_start_options_are_named(warm, message):
 
     with pytest.raises(ValueError, match=message):
         PPOConfig(**warm)
+
+
+def test_a_tuned_teacher_plays_with_the_parameters_tuned_for_the_learners_setting():
+    # SPEC.md's reading-B rule on 3x3 corr_corr (threshold 0.97, 24 senses) is the tuned file's choice.
+    kwargs = {"rows": 3, "cols": 3, "scenario": "corr_corr", "max_steps": 1000, "representation": "ego_0"}
+    tuned = teacher_policy("seek_tuned", {**kwargs, "latents": "step"})
+    assert (tuned.config.threshold, tuned.config.patience) == (0.97, 24)
+    untuned = teacher_policy("seek", {**kwargs, "latents": "step"})
+    assert (untuned.config.threshold, untuned.config.patience) == (0.6, 6)  # SeekConfig's defaults
+    # Another reading reads another file.
+    assert teacher_policy("seek_tuned", kwargs).config != tuned.config
+    check_teacher("seek_tuned")
+    with pytest.raises(ValueError, match="teacher 'random_tuned' is not a deterministic reference policy"):
+        check_teacher("random_tuned")

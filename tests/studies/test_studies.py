@@ -43,6 +43,29 @@ def test_config_round_trip():
     assert json.loads(config.to_json())["scenarios"][-1] == "wrong_hard"
 
 
+
+def test_compare_steps_learners_share_its_banks_and_compare_scale_reads_as_compare():
+    """The rows of compare_step's learner parts pair with compare_step's (the same test and final
+    banks, reading B); ppo_bc learns from the seek tuned for each run's setting; compare_scale
+    runs on compare's settings under reading A, with compare's learning deadline."""
+    step = {c.grids[0]: c for c in PRESETS["compare_step"]}
+    for part in PRESETS["compare_step_learners"]:
+        runs, other = part.runs(), step[part.grids[0]]
+        assert part.latents == other.latents == "step" and part.scenarios == other.scenarios
+        assert {tuple(r.test_seeds) for r in runs} <= {tuple(r.test_seeds) for r in other.runs()}
+        assert {tuple(r.final_seeds) for r in runs} <= {tuple(r.final_seeds) for r in other.runs()}
+        for run in runs:
+            if run.agent == "ppo_bc":
+                assert dict(run.options)["warm_start_teacher"] == "seek_tuned"
+    compare = {c.grids[0]: c for c in PRESETS["compare"]}
+    for part in PRESETS["compare_scale"]:
+        learner = next(r for r in part.runs() if r.agent == "ppo_scale")
+        ppo = next(r for r in compare[part.grids[0]].runs() if r.agent == "ppo")
+        assert (learner.latents, learner.representation, learner.scenario) == (ppo.latents, ppo.representation,
+                                                                              "corr_corr")
+        assert dict(learner.options)["train_max_steps"] == dict(ppo.options)["train_max_steps"]
+        assert learner.final_seeds == ppo.final_seeds and learner.timesteps == 40.96 * ppo.timesteps
+
 def test_unknown_agent_and_preset_name_the_valid_ones():
     with pytest.raises(ValueError, match=r"agent\(s\) \['dqm'\] unknown; choose from .*linear_q.*report_at_once"):
         StudyConfig(name="x", agents=("dqm",))
