@@ -7,7 +7,7 @@ measures and tunes them. The SB3 learners' configs are here; their training loop
 Stable-Baselines3.
 """
 
-from baselines.ceiling import ceiling_return, exact_information_ceiling, information_ceiling
+from baselines.ceiling import ceiling_estimate, ceiling_return, exact_information_ceiling, information_ceiling
 from baselines.reference import (
     CentreConfig,
     CentreThenSense,
@@ -58,6 +58,7 @@ __all__ = [
     "SeekConfig",
     "WaitConfig",
     "WaitThenReport",
+    "ceiling_estimate",
     "ceiling_return",
     "exact_information_ceiling",
     "information_ceiling",

@@ -22,6 +22,7 @@ configuration), feasible up to about 9 cells (12 under reading B).
 from __future__ import annotations
 
 import itertools
+from functools import lru_cache
 
 import numpy as np
 from scipy.stats import binom, norm
@@ -195,6 +196,25 @@ def exact_information_ceiling(
         tied = _argmax_set(_beliefs(logits[counts], rows, cols, p, rho), log_space=False)
         total += float((joint * tied / tied.sum(axis=1, keepdims=True)).sum())
     return total
+
+
+CHEAP_EXACT_CELLS = 9
+"""Grids up to this many cells get `exact_information_ceiling` from `ceiling_estimate` (under a second)."""
+
+
+@lru_cache(maxsize=64)
+def ceiling_estimate(rows: int, cols: int, samples: int = 200_000, seed: int = 0,
+                     scenario: str = "corr_corr", latents: str = "episode") -> tuple[float, float, float]:
+    """The information ceiling ``(accuracy, ci_low, ci_high)``: exact where it is cheap, else Monte Carlo.
+
+    Up to `CHEAP_EXACT_CELLS` cells the exact sum (an interval of width 0); beyond, ``samples``
+    Monte Carlo worlds from ``seed`` with their 95% Wilson interval (`information_ceiling`).
+    Cached: tables that show one grid's ceiling twice compute it once.
+    """
+    if rows * cols <= CHEAP_EXACT_CELLS:
+        accuracy = exact_information_ceiling(rows, cols, scenario, latents=latents)
+        return accuracy, accuracy, accuracy
+    return information_ceiling(rows, cols, samples, seed, scenario, latents=latents)
 
 
 def ceiling_return(accuracy: float, wrong_report_reward: float = -1000.0, correct_report_reward: float = 0.0) -> float:

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.ceiling import ceiling_return, exact_information_ceiling, information_ceiling
+from baselines.ceiling import ceiling_estimate, ceiling_return, exact_information_ceiling, information_ceiling
 from baselines.reference_stats import (
     POLICY_NAMES,
     TUNABLE,
@@ -99,12 +99,8 @@ def env_kwargs_of(rows: int, cols: int, scenario: str = "corr_corr", max_steps: 
 
 def ceiling(rows: int, cols: int, scenario: str = "corr_corr", samples: int = 200_000,
             seed: int = 0) -> dict[str, float]:
-    """The information ceiling: exact up to 9 cells (interval of width 0), else Monte Carlo."""
-    if rows * cols <= 9:
-        acc = exact_information_ceiling(rows, cols, scenario)
-        low = high = acc
-    else:
-        acc, low, high = information_ceiling(rows, cols, samples, seed, scenario)
+    """The information ceiling (`baselines.ceiling.ceiling_estimate`: exact up to 9 cells, else Monte Carlo)."""
+    acc, low, high = ceiling_estimate(rows, cols, samples, seed, scenario)
     return {"correct": acc, "correct_ci_low": low, "correct_ci_high": high,
             "return_bound": ceiling_return(acc)}
 

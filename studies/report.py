@@ -24,7 +24,7 @@ from studies import report_compare as compare
 from studies import report_thesis as thesis
 from studies import stats
 from studies.report_format import READING, REFERENCE_AGENTS, interval, learner_runs, pair, parts, signed
-from studies.summary import EXPECTED, ceiling_return
+from studies.summary import EXPECTED, ceiling_interval
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 _MARKER = re.compile(r"<!-- (/?)report:([a-z0-9_]+) -->")
@@ -42,8 +42,21 @@ def references_tuned(results: Path) -> str:
             lines.append(
                 f"| {READING[latents]} | {r['rows']}x{r['cols']} | {r['scenario']} | {r['agent']} | "
                 f"{interval(r, EXPECTED)} | {interval(r, 'mean_return')} | {r['correct_rate_mean']:.1%} | "
-                f"{r['mean_length_mean']:.1f} | {ceiling_return(r['rows'], r['cols'], latents):.1f} |")
+                f"{r['mean_length_mean']:.1f} | {ceiling_text(r['rows'], r['cols'], latents)} |")
     return "\n".join(lines) + "\n"
+
+
+def ceiling_bound(rows: int, cols: int, latents: str) -> tuple[float, float, float]:
+    """The ceiling's return bound ``-1000 * (1 - accuracy)`` and its 95% interval (`ceiling_interval`)."""
+    from baselines import ceiling_return
+
+    return tuple(ceiling_return(a) for a in ceiling_interval(rows, cols, latents))
+
+
+def ceiling_text(rows: int, cols: int, latents: str) -> str:
+    """``-206.7 (exact)`` or ``-229.2 [-231.0, -227.5]``: the ceiling's return bound as the tables print it."""
+    bound, low, high = ceiling_bound(rows, cols, latents)
+    return f"{bound:.1f} (exact)" if low == high else f"{bound:.1f} [{low:.1f}, {high:.1f}]"
 
 
 def compare_step(results: Path) -> str:
@@ -81,7 +94,7 @@ def headroom(results: Path) -> str:
     lines = ["| grid | scenario | information ceiling | best tuned reference (expected return) | best learner "
              "(`compare_step`) | ceiling - best reference | ceiling - best learner |", "|---|---|---|---|---|---|---|"]
     for (rows, cols, scenario), part in refs.groupby(["rows", "cols", "scenario"], sort=True):
-        ceiling = ceiling_return(rows, cols, "step")
+        ceiling = ceiling_bound(rows, cols, "step")[0]
         best = part[part["agent"].str.endswith("_tuned")].sort_values(f"{EXPECTED}_mean").iloc[-1]
         learner, left = "not run", ""
         folder = results / f"compare_step_{rows}x{cols}"
@@ -91,7 +104,8 @@ def headroom(results: Path) -> str:
             top = mine.sort_values(f"{EXPECTED}_mean").iloc[-1]
             learner = f"{top['agent']} {top[f'{EXPECTED}_mean']:.1f}"
             left = f"{ceiling - top[f'{EXPECTED}_mean']:.1f}"
-        lines.append(f"| {rows}x{cols} | {scenario} | {ceiling:.1f} | {best['agent']} {best[f'{EXPECTED}_mean']:.1f} | "
+        lines.append(f"| {rows}x{cols} | {scenario} | {ceiling_text(rows, cols, 'step')} "
+                     f"| {best['agent']} {best[f'{EXPECTED}_mean']:.1f} | "
                      f"{learner} | {ceiling - best[f'{EXPECTED}_mean']:.1f} | {left} |")
     return "\n".join(lines) + "\n"
 

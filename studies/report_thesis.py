@@ -16,7 +16,7 @@ import pandas as pd
 
 from studies import stats
 from studies.report_format import READING, interval, table
-from studies.summary import CEILING_SAMPLES, CEILING_SEED
+from studies.summary import ceiling_interval
 
 GAMMAS = (0.99, 1.0)
 _KEY = ["rows", "cols", "scenario", "representation", "gamma"]
@@ -77,18 +77,17 @@ def references_both(results: Path) -> str:
 
 
 def ceiling(results: Path) -> str:
-    """The information ceiling's share of correct reports per grid and reading, with its 95% Wilson interval.
+    """The information ceiling's share of correct reports per grid and reading, with its 95% interval.
 
-    `baselines.information_ceiling` with the samples and seed of `studies.summary.ceiling_return`.
+    `studies.summary.ceiling_interval`: exact up to 3x3 (no interval), else Monte Carlo.
     """
-    from baselines import information_ceiling
-
     refs = pd.read_csv(results / "references_episode" / "summary.csv")
     grids = sorted({(r, c) for r, c in refs[["rows", "cols"]].itertuples(index=False)})
     body = []
     for r, c in grids:
-        cells = [information_ceiling(r, c, CEILING_SAMPLES, CEILING_SEED, latents=latents) for latents in READING]
-        body.append([f"{r}x{c}"] + [f"{mean:.1%} [{low:.1%}, {high:.1%}]" for mean, low, high in cells])
+        cells = [ceiling_interval(r, c, latents) for latents in READING]
+        body.append([f"{r}x{c}"] + [f"{mean:.1%} (exact)" if low == high else f"{mean:.1%} [{low:.1%}, {high:.1%}]"
+                                    for mean, low, high in cells])
     return table(["grid"] + [f"correct, reading {READING[latents]}" for latents in READING], body)
 
 

@@ -59,6 +59,23 @@ def ceiling_return(rows: int, cols: int, latents: str = "episode") -> float:
     return -1000.0 * (1.0 - accuracy)
 
 
+CEILING_TABLE_SAMPLES = 200_000
+"""Monte Carlo worlds of the ceilings the reports print (`ceiling_interval`), beyond 3x3."""
+
+
+def ceiling_interval(rows: int, cols: int, latents: str = "episode") -> tuple[float, float, float]:
+    """The ceiling's share of correct reports, ``(accuracy, ci_low, ci_high)``, as the reports print it.
+
+    Exact up to 3x3 (``ci_low == ci_high``), else `CEILING_TABLE_SAMPLES` Monte Carlo worlds with a
+    95% Wilson interval (`baselines.ceiling_estimate`). The normalised scores keep `ceiling_return`'s
+    fixed 20,000-world estimate, a scale whose value the committed summaries were computed with:
+    on 3x3 it lies 0.2 (reading A) and 0.3 (B) points of accuracy above the exact ceiling.
+    """
+    from baselines import ceiling_estimate
+
+    return ceiling_estimate(rows, cols, CEILING_TABLE_SAMPLES, CEILING_SEED, latents=latents)
+
+
 def study_latents(folder: Path) -> str:
     """The reading of Mother Nature a study folder ran under (its ``config.json``; A if absent)."""
     path = Path(folder) / "config.json"

@@ -17,7 +17,7 @@ from baselines import (
     make_policy,
     parse_belief_state,
 )
-from baselines.ceiling import ceiling_return, wilson_interval
+from baselines.ceiling import ceiling_estimate, ceiling_return, wilson_interval
 from baselines.reference import REPORT, SENSE, BeliefView, step_toward
 from baselines.reference_infotaxis import BeliefLookahead, MemsModel, entropy_bits, mems_llr
 from baselines.reference_stats import POLICY_NAMES, paired_difference
@@ -135,6 +135,16 @@ def test_monte_carlo_ceiling_2x2_agrees_with_exact_and_spec():
     # SPEC.md section 7 says "about 60%"; the exact value is 58.5%: within 2 points plus the CI.
     assert low - 0.02 <= 0.60 <= high + 0.02
     assert ceiling_return(acc) == pytest.approx(-1000 * (1 - acc))
+
+
+def test_ceiling_estimate_is_exact_where_cheap_and_an_interval_beyond():
+    # 2x2: the full enumeration above, exactly; 3x3 under reading B: the 79.3% the Gas sum gives.
+    assert ceiling_estimate(2, 2) == (pytest.approx(_ceiling_by_full_enumeration(2, 2), abs=1e-12),) * 3
+    acc, low, high = ceiling_estimate(3, 3, latents="step")
+    assert acc == low == high and round(acc, 3) == 0.793
+    # 3x4 is past the cheap sum: Monte Carlo, its interval holding the exact value of its 12 cells under B.
+    acc, low, high = ceiling_estimate(3, 4, 20_000, 3, latents="step")
+    assert low < acc < high and low <= exact_information_ceiling(3, 4, latents="step") <= high
 
 
 def test_monte_carlo_ceiling_larger_grids_match_spec():

@@ -8,11 +8,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from baselines.ceiling import exact_information_ceiling
 from studies import report, stats
 from studies import report_compare as compare
 from studies import report_format as format_
 from studies import report_thesis as thesis
-from studies.summary import ceiling_return
 
 # --- the plateau statistics -------------------------------------------------------------------
 
@@ -89,16 +89,17 @@ def test_the_tables_come_from_the_csvs_between_their_markers(results):
     text = readme.read_text()
     assert text.startswith("# Results\n\nprose\n<!-- report:references_tuned -->\n|") and text.endswith("end\n")
     assert "old" not in text and "more prose" in text
-    ceiling_b = ceiling_return(3, 3, "step")
-    assert (f"| B | 3x3 | corr_corr | seek_tuned | -243.7 [-255.0, -232.0] | -256.4 [-282.0, -230.0] | 80.0% | "
-            f"31.0 | {ceiling_b:.1f} |") in text
+    # The ceiling on 3x3 is the exact sum over Gas patterns: 79.3% correct under reading B, -206.7.
+    ceiling_b = -1000 * (1 - exact_information_ceiling(3, 3, latents="step"))
+    assert ("| B | 3x3 | corr_corr | seek_tuned | -243.7 [-255.0, -232.0] | -256.4 [-282.0, -230.0] | 80.0% | "
+            "31.0 | -206.7 (exact) |") in text
     rows = [line for line in text.splitlines() if line.startswith("| 3x3 | corr_corr |")]
     assert [line.split(" | ")[2] for line in rows[:3]] == ["seek_tuned", "ppo_scale", "seek"]  # by expected return
     # The learner 10 points below the best tuned reference, significantly; each run gains 5 per block.
     assert ("| 3x3 | corr_corr | ppo_scale | seek_tuned | -10.0 [-14.0, -6.0] | 0.003 | below (significant) | "
             "still improving: +25.0 [+25.0, +25.0] (block 10 - 5) |") in text
     # Headroom: the ceiling less the best tuned reference (-243.7) and the best learner (-250.0).
-    assert (f"| 3x3 | corr_corr | {ceiling_b:.1f} | seek_tuned -243.7 | ppo_scale -250.0 | {ceiling_b + 243.7:.1f} | "
+    assert (f"| 3x3 | corr_corr | -206.7 (exact) | seek_tuned -243.7 | ppo_scale -250.0 | {ceiling_b + 243.7:.1f} | "
             f"{ceiling_b + 250.0:.1f} |") in text
     assert report.report(readme, check=True, tables=B_TABLES) == []  # written once, it is what the code gives
 
