@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "evaluate":
         return _evaluate(args, parser)
-    from studies.harness import StudyRefused, WorkerDied
+    from studies.harness import StudyInterrupted, StudyRefused, StudyStopped, WorkerDied
 
     try:
         parts = _parts(args.preset, preset)
@@ -185,24 +185,28 @@ def main(argv: list[str] | None = None) -> int:
         _refuse(str(err))
     from studies.summary import summarise
 
+    draw = None
+    if not args.no_figures:  # drawn by the harness, each study folder still locked
+        from studies.figures import draw_study
+
+        draw = draw_study
     start = time.perf_counter()
     try:
         folders = run_studies(parts, args.root, args.backend, args.workers, args.address, args.quiet, summarise,
-                              args.allow_mixed)
+                              args.allow_mixed, draw)
     except StudyRefused as err:
         _refuse(str(err))
-    except WorkerDied as err:  # the finished runs are kept; the message says what to change
+    except (StudyStopped, WorkerDied) as err:  # the finished runs are kept; the message says what to change
         print(f"python -m studies run: error: {err}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except StudyInterrupted as err:
+        print(f"python -m studies run: {err}", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:  # before the study folders were locked
         print(f"{args.preset}: stopped; every finished run is kept under {args.root}, and the same command "
               "resumes the rest", file=sys.stderr)
         return 130
     for part, folder in zip(parts, folders, strict=True):
-        if not args.no_figures:
-            from studies.figures import draw_study
-
-            draw_study(folder)
         print(f"{part.name}: done -> {folder}", file=sys.stderr)
     print(f"{args.preset}: {len(parts)} part(s) in {time.perf_counter() - start:.1f} s", file=sys.stderr)
     if args.preset in COMBINED:

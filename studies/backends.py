@@ -31,7 +31,11 @@ from typing import Any
 
 BACKENDS = ("local", "ray", "serial")
 RAY_CONNECT_TIMEOUT_S = 15.0
-"""How long `run` waits for a Ray cluster at ``address`` to accept a connection."""
+"""How long `connect_ray` waits for a Ray cluster at ``address`` to accept a connection."""
+RAY_ANSWER_TIMEOUT_S = 5.0
+"""How long `connect_ray` waits for what accepted the connection to answer an HTTP/2 greeting."""
+_HTTP2_GREETING = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes(3) + b"\x04" + bytes(5)
+"""A client's HTTP/2 connection preface and an empty SETTINGS frame (RFC 9113, section 3.4)."""
 STOP_GRACE_S = 5.0
 """How long a stopped worker gets to remove its partial file before it is killed."""
 _PR_SET_PDEATHSIG = 1
@@ -242,10 +246,11 @@ def _host_port(address: str) -> tuple[str, int] | None:
 
 
 def wait_for_ray(address: str, timeout: float | None = None) -> None:
-    """Raise a ValueError unless something accepts connections at ``address`` within ``timeout`` s.
+    """Raise a ValueError unless a Ray cluster answers at ``address`` within ``timeout`` s.
 
-    ``ray.init`` retries an unreachable address for minutes with warnings only. ``timeout``
-    defaults to `RAY_CONNECT_TIMEOUT_S`.
+    ``ray.init`` retries an unreachable address for minutes with warnings only, and takes
+    whatever accepts the connection (a web server, the dashboard's port) for a cluster, then
+    fails in a long traceback. ``timeout`` defaults to `RAY_CONNECT_TIMEOUT_S`.
     """
     timeout = RAY_CONNECT_TIMEOUT_S if timeout is None else timeout
     target = _host_port(address)
@@ -254,7 +259,8 @@ def wait_for_ray(address: str, timeout: float | None = None) -> None:
     deadline = time.monotonic() + timeout
     while True:
         try:
-            with socket.create_connection(target, timeout=max(0.1, min(2.0, deadline - time.monotonic()))):
+            with socket.create_connection(target, timeout=max(0.1, min(2.0, deadline - time.monotonic()))) as sock:
+                _check_http2(sock, address)
                 return
         except OSError as err:
             if time.monotonic() >= deadline:
@@ -263,13 +269,64 @@ def wait_for_ray(address: str, timeout: float | None = None) -> None:
             time.sleep(0.5)
 
 
+def _check_http2(sock: socket.socket, address: str) -> None:
+    """Raise a ValueError unless the server on ``sock`` answers HTTP/2, as Ray's GCS and Ray Client (gRPC) do.
+
+    A server's HTTP/2 preface is a SETTINGS frame: 9 header bytes, the fourth its type (4). A
+    cluster behind TLS (``RAY_USE_TLS``) answers a TLS handshake first, so it is not checked.
+    """
+    if os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
+        return
+    sock.settimeout(RAY_ANSWER_TIMEOUT_S)
+    reply = b""
+    try:
+        sock.sendall(_HTTP2_GREETING)
+        while len(reply) < 9:
+            more = sock.recv(64)
+            if not more:
+                break
+            reply += more
+    except OSError:  # a timeout, or a reset: judged by what came before it
+        pass
+    if len(reply) >= 9 and reply[3] == 0x04:
+        return
+    if not reply:
+        answered = f"it accepted the connection and sent nothing within {RAY_ANSWER_TIMEOUT_S:.0f} s"
+    else:
+        line = reply.splitlines()[0][:60]
+        shown = line.decode() if line.isascii() and line.decode().isprintable() else repr(reply[:16])
+        answered = f"it answered {shown!r}"
+    raise ValueError(f"address {address!r} is not a Ray cluster ({answered} where Ray's GCS answers in HTTP/2); "
+                     "give the address `ray start --head` printed (port 6379 unless changed) or ray://host:10001")
+
+
+def connect_ray(address: str | None) -> None:
+    """Connect to the Ray cluster at ``address`` (None: start one here) now, before a study writes anything.
+
+    Raise a ValueError in one line where Ray is missing, nothing or something other than Ray
+    answers (`wait_for_ray`), or ``ray.init`` fails (another Ray version, a refused client).
+    """
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("the ray backend needs Ray: pip install -e '.[ray]'") from None
+    if ray.is_initialized():
+        return
+    if address is not None:
+        wait_for_ray(address)
+    try:
+        ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
+    except Exception as err:  # Ray raises many kinds (ConnectionError, RuntimeError, its own): all one line
+        where = f"address {address!r}" if address is not None else "a local Ray cluster"
+        first = (str(err).strip().splitlines() or [""])[0]
+        raise ValueError(f"{where}: ray.init failed: {type(err).__name__}: {first}") from None
+
+
 def _ray(fn: Callable[..., Any], jobs: Sequence[Job], address: str | None,
          tick: Callable[[Job], None]) -> None:
     import ray
 
-    if address is not None:
-        wait_for_ray(address)
-    ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
+    connect_ray(address)  # a no-op where `studies.harness` connected already
     remote = ray.remote(num_cpus=1)(fn)
     job_of = {remote.remote(*args): args for args in jobs}
     waiting = list(job_of)

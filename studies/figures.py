@@ -27,8 +27,6 @@ Figures of a study folder:
 from __future__ import annotations
 
 import json
-import os
-import secrets
 import textwrap
 import zlib
 from collections.abc import Sequence
@@ -48,6 +46,7 @@ from matplotlib.patches import Rectangle  # noqa: E402
 from matplotlib.ticker import FuncFormatter, MaxNLocator  # noqa: E402
 from matplotlib.transforms import blended_transform_factory  # noqa: E402
 
+from leak_env.files import writing  # noqa: E402
 from studies import stats  # noqa: E402
 
 CURVE = ["agent", "representation", "gamma"]
@@ -790,16 +789,12 @@ def animate_study(folder: Path, seed: int, out: Path | None = None, fps: int = 4
 def _save(fig: plt.Figure, path: Path) -> Path:
     """Save ``fig`` as the PNG ``path`` through a temporary file and a rename: a stop leaves no half file.
 
-    The temporary name is `leak_env.files.atomic_write`'s, beside the PNG.
+    The write is `leak_env.files.writing`'s, as every other file's.
     """
     path = Path(path)
-    tmp = path.parent / f".{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp"
     try:
-        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+        with writing(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
     finally:
         plt.close(fig)
     return path

@@ -6,7 +6,8 @@ the code, packages and CPU that made it; a job is finished exactly when its CSV 
 meta), then, once every job is done, ``tests.csv`` (one row per test episode), ``learning.csv``
 (one row per learning block), ``summary.csv`` and ``meta.json``. Wall-clock times go to the
 meta files only, so the CSVs of two runs of the same config are byte-identical. A running study
-holds a lock on its folder; an interrupted one leaves only whole files.
+holds a lock on its folder (its figures are drawn under it too); an interrupted one leaves only
+whole files, and a stop or a failed write (a full disk) ends in one line saying what was kept.
 
 Progress goes to stderr (with the harness's other messages; stdout stays free for a caller's
 output): a bar on a terminal; otherwise (a file, a pipe, CI) a line as each job ends and one
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import errno
 import fcntl
 import hashlib
 import io
@@ -76,6 +78,9 @@ def write_run(runs: Path, run_id: str, rows: Sequence[dict[str, Any]], meta: dic
     try:
         atomic_write(csv_path, text)
         atomic_write(meta_path, json.dumps(meta, indent=2) + "\n")
+    except BaseException:  # a full disk, say: a CSV without its meta is no finished run, so none is left
+        csv_path.unlink(missing_ok=True)
+        raise
     finally:
         del _UNVOUCHED[str(csv_path)]
 
@@ -205,6 +210,62 @@ def _refusals() -> Iterator[None]:
         raise
     except ValueError as err:
         raise StudyRefused(str(err)) from None
+
+
+class StudyStopped(RuntimeError):
+    """A study stopped part way, by a failure its user can act on: a full disk, a read-only folder.
+
+    Its message is one line (`_kept_if_stopped`): what failed doing what, the finished runs kept,
+    what to do; the OSError is its ``__cause__``.
+    """
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM stopped a study part way; the message says what it was doing and what is kept.
+
+    A KeyboardInterrupt still, so a caller's ``except Exception`` does not swallow the stop.
+    """
+
+
+def _kept_runs(configs: Sequence[StudyConfig], folders: Sequence[Path]) -> str:
+    """``N finished run(s) of M are kept in <folder>``, then ``, N of M in <folder>`` for each other study."""
+    try:
+        counts = [(sum(run_problem(folder, spec.run_id) is None for spec in config.runs()), len(config.runs()),
+                   folder) for config, folder in zip(configs, folders, strict=True)]
+    except OSError:  # a folder that cannot be read now: what is on disk stays there
+        return f"every finished run is kept in {', '.join(map(str, folders))}"
+    (done, total, folder), *others = counts
+    return f"{done} finished run(s) of {total} are kept in {folder}" + "".join(
+        f", {done} of {total} in {folder}" for done, total, folder in others)
+
+
+def _failure(err: OSError) -> str:
+    if err.strerror is None:  # not the operating system's (a socket timeout, a refused Ray client)
+        return f"{type(err).__name__}: {(str(err).strip().splitlines() or [''])[0]}"
+    return f"{err.strerror}: {err.filename}" if err.filename else err.strerror
+
+
+def _remedy(err: OSError) -> str:
+    if err.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "free some space on its disk, then run the same command to resume"
+    if err.errno in (errno.EROFS, errno.EACCES, errno.EPERM) and err.filename:
+        return f"make {Path(err.filename).parent} writable, then run the same command to resume"
+    return "once that is fixed, run the same command to resume"
+
+
+@contextmanager
+def _kept_if_stopped(doing: str, configs: Sequence[StudyConfig], folders: Sequence[Path]) -> Iterator[None]:
+    """An OSError or a stop in the block as one line: ``doing``, what failed, the runs kept, what to do.
+
+    Raises `StudyStopped` for an OSError and `StudyInterrupted` for Ctrl-C or SIGTERM.
+    """
+    try:
+        yield
+    except OSError as err:
+        raise StudyStopped(f"{doing}: {_failure(err)}; {_kept_runs(configs, folders)}; {_remedy(err)}") from err
+    except KeyboardInterrupt as err:
+        raise StudyInterrupted(f"stopped {doing}; {_kept_runs(configs, folders)}; run the same command to resume"
+                               ) from err
 
 
 @contextmanager
@@ -386,16 +447,17 @@ def collect(config: StudyConfig, folder: Path) -> dict[str, list[dict[str, str]]
 def run_study(
     config: StudyConfig, root: str | Path = "results", backend: str = "local", workers: int | None = None,
     address: str | None = None, quiet: bool = False, summarise: Callable[[Path], None] | None = None,
-    allow_mixed: bool = False,
+    allow_mixed: bool = False, draw: Callable[[Path], None] | None = None,
 ) -> Path:
-    """Run (or resume) a study and write its combined CSVs; return the study folder."""
-    return run_studies([config], root, backend, workers, address, quiet, summarise, allow_mixed)[0]
+    """Run (or resume) a study and write its combined CSVs (and ``draw`` its figures); return the study folder."""
+    return run_studies([config], root, backend, workers, address, quiet, summarise, allow_mixed, draw)[0]
 
 
 def run_studies(
     configs: Sequence[StudyConfig], root: str | Path = "results", backend: str = "local",
     workers: int | None = None, address: str | None = None, quiet: bool = False,
     summarise: Callable[[Path], None] | None = None, allow_mixed: bool = False,
+    draw: Callable[[Path], None] | None = None,
 ) -> list[Path]:
     """Run (or resume) several studies (a preset's parts) with one pool; return their folders.
 
@@ -405,7 +467,11 @@ def run_studies(
     all the studies go to the backend together, `largest_first`, so no worker idles at the
     end of one study while another study's jobs wait; a setting that two studies share runs
     once (`shared_jobs`, `copy_job`). Then each study gets its combined CSVs, summary and
-    ``meta.json``, as if it had run alone: its CSVs do not depend on what ran beside it.
+    ``meta.json``, as if it had run alone: its CSVs do not depend on what ran beside it, and
+    ``draw(folder)`` draws its figures, the folders still locked (no other run rewrites the CSVs
+    being drawn). A Ray cluster is connected to before any folder is written. Once the folders
+    are prepared, an OSError (a full disk, a read-only folder) ends in `StudyStopped`, Ctrl-C or
+    SIGTERM in `StudyInterrupted`: one line saying what was kept; the same call resumes.
     """
     names = [config.name for config in configs]
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -414,8 +480,8 @@ def run_studies(
         if len(set(names)) < len(names):
             raise ValueError(f"studies run together need distinct names (one folder each); got {names}")
         backends.check_backend(backend, workers, address)
-        if backend == "ray" and address is not None:
-            backends.wait_for_ray(address)
+        if backend == "ray":
+            backends.connect_ray(address)
     with locked(Path(root) / name for name in names):
         with _refusals():
             folders = [prepare(config, Path(root)) for config in configs]
@@ -430,16 +496,21 @@ def run_studies(
                     provenance.check_unmixed(config.name, runs)
                     provenance.check_combined_by(config.name, runs, origin)
         t0 = time.perf_counter()
-        run_jobs(largest_first(to_run), backend, workers, address, quiet, origin)
-        for job in copies:
-            copy_job(*job)
+        with _kept_if_stopped(f"running {', '.join(names)}", configs, folders):
+            run_jobs(largest_first(to_run), backend, workers, address, quiet, origin)
+            for job in copies:
+                copy_job(*job)
         wall = time.perf_counter() - t0
         for config, folder, jobs in zip(configs, folders, pending, strict=True):
             copied = sum(copy[1] == folder for copy in copies)
-            _combine(config, folder, summarise, origin, {
-                "backend": backend, "started": started, "wall_s_this_invocation": wall,
-                "jobs_run_now": len(jobs) - copied, "jobs_copied_now": copied, "studies_run_together": names,
-            })
+            with _kept_if_stopped(f"combining {folder}", configs, folders):
+                _combine(config, folder, summarise, origin, {
+                    "backend": backend, "started": started, "wall_s_this_invocation": wall,
+                    "jobs_run_now": len(jobs) - copied, "jobs_copied_now": copied, "studies_run_together": names,
+                })
+        for folder in folders if draw is not None else []:
+            with _kept_if_stopped(f"drawing the figures of {folder}", configs, folders):
+                draw(folder)
     return folders
 
 

@@ -305,8 +305,9 @@ def test_study_folder_has_config_before_jobs(tmp_path, monkeypatch):
     monkeypatch.setattr(harness, "run_jobs",
                         lambda jobs, *a: seen.extend((f / "config.json").exists() for _, f in jobs))
     monkeypatch.setattr(harness, "collect", lambda c, f: {"test": [], "learning": []})
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(harness.StudyStopped) as stopped:  # no run was written: combining finds no meta
         run_study(StudyConfig(**TINY), tmp_path, backend="serial", quiet=True)
+    assert isinstance(stopped.value.__cause__, FileNotFoundError)
     assert seen == [True] * len(StudyConfig(**TINY).runs())
     assert StudyConfig.from_json(Path(tmp_path / "tiny" / "config.json").read_text()) == StudyConfig(**TINY)
 

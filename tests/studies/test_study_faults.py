@@ -3,12 +3,16 @@ permissions, an unreachable Ray cluster, and stopping with Ctrl-C, SIGTERM and S
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import re
 import signal
+import socket
 import stat
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -450,3 +454,201 @@ def test_the_command_line_prints_a_dead_worker_in_one_line(tmp_path, monkeypatch
     assert cli.main(["run", "smoke", "--root", str(tmp_path), "--quiet"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "killed by SIGKILL" in err
+
+
+# ---------------------------------------------------------------- issue 34: full disks, read-only folders, Ray, figures
+
+def _study_file(tmp_path: Path) -> str:
+    path = tmp_path / "tiny.json"
+    path.write_text(StudyConfig(**TINY).to_json())
+    return str(path)
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    return err.strip()
+
+
+_REAL_OPEN = os.open
+
+
+def _refuse_creating(monkeypatch, code: int, after: int) -> None:
+    """``os.open`` refuses, with ``code``, to create a run's .meta.json once ``after`` of them were written.
+
+    At the level of the operating system, so every writer meets it as it would a full or
+    read-only disk, and so it holds where tests run as root (chmod does not stop root's writes).
+    """
+    metas = []
+
+    def refusing_open(file, flags, *args, **kwargs):
+        if flags & os.O_CREAT and ".meta.json." in os.fsdecode(file):
+            if len(metas) >= after:
+                raise OSError(code, os.strerror(code), file)
+            metas.append(file)
+        return _REAL_OPEN(file, flags, *args, **kwargs)
+
+    monkeypatch.setattr(os, "open", refusing_open)
+
+
+@pytest.mark.parametrize("code", [errno.ENOSPC, errno.EROFS, errno.EACCES])
+def test_a_full_disk_or_a_read_only_folder_ends_in_one_line_and_keeps_the_finished_runs(
+        tmp_path, monkeypatch, capsys, code):
+    """A full disk or a read-only folder ended in a 16-82-line traceback, saying nothing of what was kept."""
+    from studies import __main__ as cli
+
+    _refuse_creating(monkeypatch, code, after=1)
+    argv = ["run", _study_file(tmp_path), "--root", str(tmp_path), "--backend", "serial", "--quiet", "--no-figures"]
+    assert cli.main(argv) == 1
+    line = _one_line(capsys)
+    folder = tmp_path / "tiny"
+    assert os.strerror(code) in line and "1 finished run(s) of 2 are kept in " + str(folder) in line
+    assert line.endswith("then run the same command to resume")
+    metas = sorted(p.name for p in (folder / "runs").glob("*.meta.json"))
+    assert re.search(r": \S+/runs/(\S+)\.meta\.json;", line)[1] + ".meta.json" not in metas  # the file, not its .tmp
+    # The run whose meta failed left no CSV (nothing a resume must check); no temporary file is left.
+    assert sorted(p.stem for p in (folder / "runs").glob("*.csv")) == [m.removesuffix(".meta.json") for m in metas]
+    assert not list(folder.rglob("*.tmp")) and not (folder / "tests.csv").exists()
+    monkeypatch.setattr(os, "open", _REAL_OPEN)
+    calls = _count_calls(monkeypatch)
+    assert cli.main(argv) == 0
+    assert len(calls) == 1 and calls[0] + ".meta.json" not in metas  # only the unfinished run ran
+
+
+def test_a_finished_study_in_a_read_only_folder_fails_in_one_line_and_loses_nothing(tmp_path, monkeypatch, capsys):
+    """Re-running a finished study combines it again: in a read-only folder that write fails."""
+    from studies import __main__ as cli
+
+    argv = ["run", _study_file(tmp_path), "--root", str(tmp_path), "--backend", "serial", "--quiet", "--no-figures"]
+    assert cli.main(argv) == 0
+    folder = tmp_path / "tiny"
+    before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    capsys.readouterr()
+
+    def read_only(file, flags, *args, **kwargs):
+        if flags & (os.O_WRONLY | os.O_RDWR | os.O_CREAT):
+            raise OSError(errno.EROFS, os.strerror(errno.EROFS), file)
+        return _REAL_OPEN(file, flags, *args, **kwargs)
+
+    monkeypatch.setattr(os, "open", read_only)
+    assert cli.main(argv) == 1
+    line = _one_line(capsys)
+    assert f"Read-only file system: {folder / 'tests.csv'}; 2 finished run(s) of 2 are kept in {folder}" in line
+    assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
+
+
+def _serve(reply: bytes) -> tuple[str, socket.socket]:
+    """A local server that answers every connection with ``reply``: something other than a Ray cluster."""
+    server = socket.create_server(("127.0.0.1", 0))
+
+    def answer() -> None:
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:  # closed: the test is over
+                return
+            with conn:
+                conn.sendall(reply)
+                conn.settimeout(2.0)
+                try:
+                    conn.recv(64)
+                except OSError:
+                    pass
+
+    threading.Thread(target=answer, daemon=True).start()
+    return f"127.0.0.1:{server.getsockname()[1]}", server
+
+
+def test_a_ray_address_where_something_else_answers_is_refused_before_anything_is_written(tmp_path, capsys):
+    """A web server's port passed the connection check: config.json was written, then ray.init failed
+    in a 30-line traceback (or retried for minutes)."""
+    from studies import __main__ as cli
+
+    address, server = _serve(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n")
+    try:
+        start = time.monotonic()
+        with pytest.raises(SystemExit) as refused:
+            cli.main(["run", _study_file(tmp_path), "--root", str(tmp_path), "--backend", "ray", "--address", address,
+                      "--quiet"])
+    finally:
+        server.close()
+    assert refused.value.code == 2 and time.monotonic() - start < 10
+    line = _one_line(capsys)
+    assert address in line and "not a Ray cluster" in line and "HTTP/1.1" in line
+    assert not (tmp_path / "tiny").exists()
+
+
+def test_a_ray_cluster_that_refuses_the_connection_is_one_line_before_anything_is_written(
+        tmp_path, monkeypatch, capsys):
+    """Past the protocol check (the server answers HTTP/2 as Ray's GCS does), ``ray.init`` can still
+    fail (no auth token, another Ray version): one line, and still no folder."""
+    ray = pytest.importorskip("ray")
+    from studies import __main__ as cli
+
+    def refused(*args, **kwargs):
+        raise ConnectionError("the GCS refused this client\nand a second line of detail")
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", refused)
+    address, server = _serve(bytes(3) + b"\x04" + bytes(5))  # an empty SETTINGS frame on stream 0
+    try:
+        with pytest.raises(SystemExit) as refused:
+            cli.main(["run", _study_file(tmp_path), "--root", str(tmp_path), "--backend", "ray", "--address", address,
+                      "--quiet"])
+    finally:
+        server.close()
+    assert refused.value.code == 2
+    line = _one_line(capsys)
+    assert address in line and "ConnectionError: the GCS refused this client" in line
+    assert not (tmp_path / "tiny").exists()
+
+
+@pytest.mark.parametrize("stop", [KeyboardInterrupt, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))],
+                         ids=["ctrl-c", "full-disk"])
+def test_a_stop_while_figures_are_drawn_is_one_line_under_the_lock_and_keeps_the_study(
+        tmp_path, monkeypatch, capsys, stop):
+    """Ctrl-C while the figures were drawn ended in a traceback; they were drawn after the folder's
+    lock was released, so another run could rewrite the CSVs being drawn."""
+    from matplotlib.figure import Figure
+
+    from studies import __main__ as cli
+
+    folder, saves, locked_out = tmp_path / "tiny", [], []
+    real_savefig = Figure.savefig
+
+    def savefig(self, fname, *args, **kwargs):
+        try:
+            with harness.locked([folder]):
+                pass
+        except StudyRefused:
+            locked_out.append(fname)
+        saves.append(fname)
+        if len(saves) == 2:  # the second figure stops half written
+            Path(fname).write_bytes(b"\x89PNG half")
+            raise stop
+        return real_savefig(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    code = cli.main(["run", _study_file(tmp_path), "--root", str(tmp_path), "--backend", "serial", "--quiet"])
+    line = _one_line(capsys)
+    assert code == (130 if stop is KeyboardInterrupt else 1)
+    assert f"drawing the figures of {folder}" in line and f"2 finished run(s) of 2 are kept in {folder}" in line
+    assert line.endswith("run the same command to resume")
+    assert len(locked_out) == len(saves) == 2, "a figure was drawn without the study folder's lock"
+    assert not list(tmp_path.rglob("*.tmp"))
+    assert [p.read_bytes()[:8] for p in (folder / "figures").glob("*.png")] == [b"\x89PNG\r\n\x1a\n"]
+    for name in ("tests.csv", "summary.csv", "meta.json"):
+        assert (folder / name).exists()
+
+
+def test_the_harness_draws_each_study_under_its_lock_once_it_is_combined(tmp_path):
+    drawn = []
+
+    def draw(folder: Path) -> None:
+        with pytest.raises(StudyRefused, match="in use by another run"):
+            with harness.locked([folder]):
+                pass
+        drawn.append(sorted(p.name for p in folder.iterdir()))
+
+    run_study(StudyConfig(**TINY), tmp_path, backend="serial", quiet=True, draw=draw)
+    assert len(drawn) == 1 and {"tests.csv", "meta.json"} <= set(drawn[0])
