@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from leak_env.cli_help import HelpFormatter as _HelpFormatter
     from studies.config import StudyConfig
-    from studies.harness import BACKENDS, run_studies
+    from studies.harness import BACKENDS, Combined, run_studies
     from studies.presets import ASSEMBLED, COMBINED, PRESETS, assembled_parts, preset
 
     parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__, formatter_class=_HelpFormatter)
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "evaluate":
         return _evaluate(args, parser)
-    from studies.harness import StudyInterrupted, StudyRefused, StudyStopped, WorkerDied
+    from studies.stops import StudyInterrupted, StudyRefused, StudyStopped, WorkerDied
 
     try:
         parts = _parts(args.preset, preset)
@@ -183,17 +183,19 @@ def main(argv: list[str] | None = None) -> int:
         parts = [p.replace(**changes) if changes else p for p in parts]
     except (ValueError, TypeError) as err:
         _refuse(str(err))
-    from studies.summary import summarise
+    from studies.summary import combine, summarise
 
-    draw = None
+    draw = draw_combined = None
     if not args.no_figures:  # drawn by the harness, each study folder still locked
-        from studies.figures import draw_study
+        from studies.figures import draw_combined, draw_study
 
         draw = draw_study
+    # A combined preset's ranking is written by the harness too, under its folder's lock and its parts'.
+    ranking = Combined(args.preset, combine, draw_combined) if args.preset in COMBINED else None
     start = time.perf_counter()
     try:
         folders = run_studies(parts, args.root, args.backend, args.workers, args.address, args.quiet, summarise,
-                              args.allow_mixed, draw)
+                              args.allow_mixed, draw, ranking)
     except StudyRefused as err:
         _refuse(str(err))
     except (StudyStopped, WorkerDied) as err:  # the finished runs are kept; the message says what to change
@@ -209,14 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     for part, folder in zip(parts, folders, strict=True):
         print(f"{part.name}: done -> {folder}", file=sys.stderr)
     print(f"{args.preset}: {len(parts)} part(s) in {time.perf_counter() - start:.1f} s", file=sys.stderr)
-    if args.preset in COMBINED:
-        from studies.summary import combine
-
-        combine(folders, Path(args.root) / args.preset)
-        if not args.no_figures:
-            from studies.figures import draw_combined
-
-            draw_combined(Path(args.root) / args.preset)
+    if ranking is not None:
         print(f"{args.preset}: ranking across its parts -> {Path(args.root) / args.preset}", file=sys.stderr)
     return 0
 

@@ -2,7 +2,7 @@
 
 Stopping is part of the contract. One Ctrl-C (SIGINT) or SIGTERM stops within seconds: queued
 jobs are cancelled, running ones are stopped and remove their partial file, finished ones are
-on disk already (`studies.harness` writes each job atomically). Pool workers also die with
+on disk already (`studies.run_files` writes each job atomically). Pool workers also die with
 their parent (``PR_SET_PDEATHSIG`` on Linux, a watchdog thread elsewhere), so a SIGKILLed
 study leaves no worker running on.
 
@@ -50,7 +50,9 @@ Job = tuple[Any, ...]
 class WorkerDied(RuntimeError):
     """A local pool worker died running a job, again after a retry of the unfinished jobs in a fresh pool.
 
-    It died by a signal (SIGKILL from the out-of-memory killer, say) or exited mid-job.
+    It died by a signal (SIGKILL from the out-of-memory killer, say) or exited mid-job. The
+    message names the job and how it died; `studies.stops.kept_if_stopped` adds the runs kept
+    and what to do.
     """
 
 
@@ -148,10 +150,7 @@ def _local(fn: Callable[..., Any], jobs: Sequence[Job], workers: int, tick: Call
     print(f"{death}; running the {len(left)} unfinished job(s) again in a fresh pool", file=sys.stderr)
     left, death = _pool(fn, left, workers, tick, on_stop, label)
     if left:
-        raise WorkerDied(
-            f"{death}, again after a retry in a fresh pool; {len(jobs) - len(left)} of {len(jobs)} job(s) "
-            "finished and are kept. If the workers ran out of memory, use fewer --workers; the same command "
-            "then runs the rest")
+        raise WorkerDied(f"{death}, again after a retry in a fresh pool")
 
 
 def _started(folder: str, index: int, fn: Callable[..., Any], args: Job) -> Any:

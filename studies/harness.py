@@ -5,9 +5,11 @@ CSV per finished job, then its ``.meta.json``, which records the CSV's row count
 the code, packages and CPU that made it; a job is finished exactly when its CSV matches its
 meta), then, once every job is done, ``tests.csv`` (one row per test episode), ``learning.csv``
 (one row per learning block), ``summary.csv`` and ``meta.json``. Wall-clock times go to the
-meta files only, so the CSVs of two runs of the same config are byte-identical. A running study
-holds a lock on its folder (its figures are drawn under it too); an interrupted one leaves only
-whole files, and a stop or a failed write (a full disk) ends in one line saying what was kept.
+meta files only, so the CSVs of two runs of the same config are byte-identical (`studies.run_files`
+writes and verifies the run files). A running study holds a lock on its folder (its figures are
+drawn under it too, and a ranking across the studies run together, `Combined`); an interrupted
+one leaves only whole files, and a stop or a failed write (a full disk) ends in one line saying
+what was kept (`studies.stops`).
 
 Progress goes to stderr (with the harness's other messages; stdout stays free for a caller's
 output): a bar on a terminal; otherwise (a file, a pipe, CI) a line as each job ends and one
@@ -17,12 +19,7 @@ time elapsed and an ETA. ``quiet`` prints none of it.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import errno
-import fcntl
-import hashlib
-import io
 import json
 import os
 import sys
@@ -32,110 +29,30 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
-from leak_env.files import atomic_write, remove_partial_writes
+from leak_env.files import atomic_write
 from studies import backends, provenance
 from studies.config import RunSpec, StudyConfig
+from studies.run_files import copy_job, read_csv, remove_partial_files, run_problem, to_csv, write_run
+from studies.stops import kept_if_stopped, locked, refusals
 
 BACKENDS = backends.BACKENDS
-FIRST_COLUMNS = (
-    "kind", "study", "agent", "representation", "rows", "cols", "scenario", "gamma", "run_seed",
-    "block", "learning_episodes", "learning_steps", "test_episode", "episode_seed", "return", "expected_return",
-    "length", "outcome", "sense", "move", "distance",
-)
 WALL_KEYS = ("wall_s", "train_wall_s")
 PROGRESS_INTERVAL_S = 30.0
 """Seconds between progress lines of a study whose stderr is not a terminal (besides one per finished job)."""
-WorkerDied = backends.WorkerDied
 
 
-_UNVOUCHED: dict[str, Path] = {}
-"""Run CSV -> its meta, while `write_run` is between the two (`remove_partial_files` removes a CSV without its meta)."""
+class Combined(NamedTuple):
+    """A ranking across the studies run together (a combined preset's), written once each is combined.
 
-
-def remove_partial_files() -> None:
-    """Remove the temporary files of writes in progress and a run CSV whose meta is not written yet.
-
-    A stopped worker calls it before it exits, so a stop leaves only finished runs.
+    Its folder ``<root>/<name>`` is locked with theirs from the start, so a second run of the
+    preset is refused before any job runs and none rewrites a part while it is read.
     """
-    remove_partial_writes()
-    for csv_path, meta_path in list(_UNVOUCHED.items()):
-        if not meta_path.exists():
-            Path(csv_path).unlink(missing_ok=True)
 
-
-def _sha256(text: str) -> str:
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def write_run(runs: Path, run_id: str, rows: Sequence[dict[str, Any]], meta: dict[str, Any]) -> None:
-    """A run's CSV, then its meta with the CSV's row count and sha256: the meta vouches for the CSV."""
-    text = to_csv(rows)
-    csv_path, meta_path = runs / f"{run_id}.csv", runs / f"{run_id}.meta.json"
-    meta = {**meta, "run_id": run_id, "rows": len(rows), "csv_sha256": _sha256(text)}
-    _UNVOUCHED[str(csv_path)] = meta_path
-    try:
-        atomic_write(csv_path, text)
-        atomic_write(meta_path, json.dumps(meta, indent=2) + "\n")
-    except BaseException:  # a full disk, say: a CSV without its meta is no finished run, so none is left
-        csv_path.unlink(missing_ok=True)
-        raise
-    finally:
-        del _UNVOUCHED[str(csv_path)]
-
-
-def run_problem(folder: Path, run_id: str) -> str | None:
-    """Why run ``run_id`` does not count as finished (None when its CSV matches its meta).
-
-    A meta written before the hash was recorded cannot vouch for its CSV (a row count misses an
-    edited number): such a run is unverified, and runs again.
-    """
-    csv_path, meta_path = folder / "runs" / f"{run_id}.csv", folder / "runs" / f"{run_id}.meta.json"
-    if not csv_path.exists():
-        return "no CSV"
-    try:
-        meta = json.loads(meta_path.read_text())
-        expected = int(meta["rows"])
-    except FileNotFoundError:
-        return "its CSV has no .meta.json (stopped between the two)"
-    except (ValueError, KeyError, TypeError):
-        return "its .meta.json is unreadable"
-    if "csv_sha256" not in meta:
-        return "its .meta.json records no sha256 of its CSV (written before the hash was), so the CSV is unverified"
-    text = csv_path.read_bytes().decode(errors="replace")
-    if _sha256(text) != meta["csv_sha256"]:
-        return "its CSV's sha256 differs from the one its .meta.json recorded"
-    found = len(list(csv.DictReader(io.StringIO(text))))
-    if found != expected or not text.endswith("\n"):
-        return f"its CSV has {found} rows where its .meta.json recorded {expected}"
-    return None
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def to_csv(rows: Sequence[dict[str, Any]]) -> str:
-    """Rows -> CSV text with `FIRST_COLUMNS` first, then the other keys in sorted order."""
-    keys = {k for row in rows for k in row}
-    columns = [c for c in FIRST_COLUMNS if c in keys] + sorted(keys - set(FIRST_COLUMNS))
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(columns)
-    for row in rows:
-        writer.writerow([_cell(row.get(c)) for c in columns])
-    return buffer.getvalue()
-
-
-def read_csv(path: Path) -> list[dict[str, str]]:
-    """A CSV as a list of dicts of strings."""
-    with open(path, newline="") as handle:
-        return list(csv.DictReader(handle))
+    name: str  # its folder's name under the root, e.g. "compare": not one of the studies'
+    combine: Callable[[Sequence[Path], Path], None]  # (the studies' folders, its folder): `studies.summary.combine`
+    draw: Callable[[Path], None] | None = None  # its figures from its folder: `studies.figures.draw_combined`
 
 
 def execute_job(spec: RunSpec, folder: str, origin: dict[str, Any] | None = None) -> float:
@@ -193,99 +110,6 @@ def prepare(config: StudyConfig, root: Path) -> Path:
     if not path.exists():
         atomic_write(path, text)
     return folder
-
-
-class StudyRefused(ValueError):
-    """A study cannot start as asked: raised before any job runs, with a message a user can act on.
-
-    Bad backend arguments, a changed or unreadable config, a held lock, mixed code.
-    """
-
-
-@contextmanager
-def _refusals() -> Iterator[None]:
-    try:
-        yield
-    except StudyRefused:
-        raise
-    except ValueError as err:
-        raise StudyRefused(str(err)) from None
-
-
-class StudyStopped(RuntimeError):
-    """A study stopped part way, by a failure its user can act on: a full disk, a read-only folder.
-
-    Its message is one line (`_kept_if_stopped`): what failed doing what, the finished runs kept,
-    what to do; the OSError is its ``__cause__``.
-    """
-
-
-class StudyInterrupted(KeyboardInterrupt):
-    """Ctrl-C or SIGTERM stopped a study part way; the message says what it was doing and what is kept.
-
-    A KeyboardInterrupt still, so a caller's ``except Exception`` does not swallow the stop.
-    """
-
-
-def _kept_runs(configs: Sequence[StudyConfig], folders: Sequence[Path]) -> str:
-    """``N finished run(s) of M are kept in <folder>``, then ``, N of M in <folder>`` for each other study."""
-    try:
-        counts = [(sum(run_problem(folder, spec.run_id) is None for spec in config.runs()), len(config.runs()),
-                   folder) for config, folder in zip(configs, folders, strict=True)]
-    except OSError:  # a folder that cannot be read now: what is on disk stays there
-        return f"every finished run is kept in {', '.join(map(str, folders))}"
-    (done, total, folder), *others = counts
-    return f"{done} finished run(s) of {total} are kept in {folder}" + "".join(
-        f", {done} of {total} in {folder}" for done, total, folder in others)
-
-
-def _failure(err: OSError) -> str:
-    if err.strerror is None:  # not the operating system's (a socket timeout, a refused Ray client)
-        return f"{type(err).__name__}: {(str(err).strip().splitlines() or [''])[0]}"
-    return f"{err.strerror}: {err.filename}" if err.filename else err.strerror
-
-
-def _remedy(err: OSError) -> str:
-    if err.errno in (errno.ENOSPC, errno.EDQUOT):
-        return "free some space on its disk, then run the same command to resume"
-    if err.errno in (errno.EROFS, errno.EACCES, errno.EPERM) and err.filename:
-        return f"make {Path(err.filename).parent} writable, then run the same command to resume"
-    return "once that is fixed, run the same command to resume"
-
-
-@contextmanager
-def _kept_if_stopped(doing: str, configs: Sequence[StudyConfig], folders: Sequence[Path]) -> Iterator[None]:
-    """An OSError or a stop in the block as one line: ``doing``, what failed, the runs kept, what to do.
-
-    Raises `StudyStopped` for an OSError and `StudyInterrupted` for Ctrl-C or SIGTERM.
-    """
-    try:
-        yield
-    except OSError as err:
-        raise StudyStopped(f"{doing}: {_failure(err)}; {_kept_runs(configs, folders)}; {_remedy(err)}") from err
-    except KeyboardInterrupt as err:
-        raise StudyInterrupted(f"stopped {doing}; {_kept_runs(configs, folders)}; run the same command to resume"
-                               ) from err
-
-
-@contextmanager
-def locked(folders: Iterable[Path]) -> Iterator[None]:
-    """Hold an exclusive lock on each study folder (created if need be); a held one is `StudyRefused`."""
-    fds: list[int] = []
-    try:
-        for folder in folders:
-            folder.mkdir(parents=True, exist_ok=True)
-            fd = os.open(folder, os.O_RDONLY)
-            fds.append(fd)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise StudyRefused(f"study folder {folder} is in use by another run (it holds the folder's "
-                                   "lock); wait for that run to end, or use another --name or --root") from None
-        yield
-    finally:
-        for fd in fds:
-            os.close(fd)  # closing releases the lock
 
 
 def pending_jobs(config: StudyConfig, folder: Path) -> list[RunSpec]:
@@ -412,20 +236,6 @@ def shared_jobs(
     return to_run, copies
 
 
-def copy_job(spec: RunSpec, folder: Path, twin: RunSpec, twin_folder: Path) -> None:
-    """Write ``spec``'s CSV and meta from its finished twin's (same setting, another study).
-
-    The rows are the twin's with this study's name: byte for byte what running the job
-    would write (a job's rows depend on its setting and seeds only). The meta keeps the
-    twin's wall seconds and provenance and names it (``shared_with``).
-    """
-    twin_runs = Path(twin_folder) / "runs"
-    meta = json.loads((twin_runs / f"{twin.run_id}.meta.json").read_text())
-    meta = {**meta, "shared_with": f"{twin.study}/{twin.run_id}"}
-    rows = [{**row, "study": spec.study} for row in read_csv(twin_runs / f"{twin.run_id}.csv")]
-    write_run(Path(folder) / "runs", spec.run_id, rows, meta)
-
-
 def _run_provenance(folder: Path, run_id: str) -> dict[str, Any] | None:
     return json.loads((folder / "runs" / f"{run_id}.meta.json").read_text()).get("provenance")
 
@@ -457,7 +267,7 @@ def run_studies(
     configs: Sequence[StudyConfig], root: str | Path = "results", backend: str = "local",
     workers: int | None = None, address: str | None = None, quiet: bool = False,
     summarise: Callable[[Path], None] | None = None, allow_mixed: bool = False,
-    draw: Callable[[Path], None] | None = None,
+    draw: Callable[[Path], None] | None = None, combined: Combined | None = None,
 ) -> list[Path]:
     """Run (or resume) several studies (a preset's parts) with one pool; return their folders.
 
@@ -469,21 +279,24 @@ def run_studies(
     once (`shared_jobs`, `copy_job`). Then each study gets its combined CSVs, summary and
     ``meta.json``, as if it had run alone: its CSVs do not depend on what ran beside it, and
     ``draw(folder)`` draws its figures, the folders still locked (no other run rewrites the CSVs
-    being drawn). A Ray cluster is connected to before any folder is written. Once the folders
-    are prepared, an OSError (a full disk, a read-only folder) ends in `StudyStopped`, Ctrl-C or
-    SIGTERM in `StudyInterrupted`: one line saying what was kept; the same call resumes.
+    being drawn); then ``combined`` ranks them together, still locked. A Ray cluster is connected
+    to before any folder is written. Once the folders are prepared, an OSError (a full disk, a
+    read-only folder) ends in `studies.stops.StudyStopped`, Ctrl-C or SIGTERM in `StudyInterrupted`
+    and a worker dead twice in `WorkerDied`: one line saying what was kept; the same call resumes.
     """
     names = [config.name for config in configs]
+    locks = [Path(root) / name for name in [*names, *([combined.name] if combined else [])]]
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     origin = provenance.code_provenance()  # the code that runs now, not whatever is checked out at the end
-    with _refusals():
-        if len(set(names)) < len(names):
-            raise ValueError(f"studies run together need distinct names (one folder each); got {names}")
+    with refusals():
+        if len(set(locks)) < len(locks):
+            raise ValueError(f"studies run together{' and their ranking' if combined else ''} need distinct names "
+                             f"(one folder each); got {[folder.name for folder in locks]}")
         backends.check_backend(backend, workers, address)
         if backend == "ray":
             backends.connect_ray(address)
-    with locked(Path(root) / name for name in names):
-        with _refusals():
+    with locked(locks):
+        with refusals():
             folders = [prepare(config, Path(root)) for config in configs]
             pending = [pending_jobs(config, folder) for config, folder in zip(configs, folders, strict=True)]
             finished = [(spec, folder) for config, folder, jobs in zip(configs, folders, pending, strict=True)
@@ -496,21 +309,28 @@ def run_studies(
                     provenance.check_unmixed(config.name, runs)
                     provenance.check_combined_by(config.name, runs, origin)
         t0 = time.perf_counter()
-        with _kept_if_stopped(f"running {', '.join(names)}", configs, folders):
+        with kept_if_stopped(f"running {', '.join(names)}", configs, folders):
             run_jobs(largest_first(to_run), backend, workers, address, quiet, origin)
             for job in copies:
                 copy_job(*job)
         wall = time.perf_counter() - t0
         for config, folder, jobs in zip(configs, folders, pending, strict=True):
             copied = sum(copy[1] == folder for copy in copies)
-            with _kept_if_stopped(f"combining {folder}", configs, folders):
+            with kept_if_stopped(f"combining {folder}", configs, folders):
                 _combine(config, folder, summarise, origin, {
                     "backend": backend, "started": started, "wall_s_this_invocation": wall,
                     "jobs_run_now": len(jobs) - copied, "jobs_copied_now": copied, "studies_run_together": names,
                 })
         for folder in folders if draw is not None else []:
-            with _kept_if_stopped(f"drawing the figures of {folder}", configs, folders):
+            with kept_if_stopped(f"drawing the figures of {folder}", configs, folders):
                 draw(folder)
+        if combined is not None:
+            ranking = locks[-1]
+            with kept_if_stopped(f"combining {ranking} from its parts", configs, folders):
+                combined.combine(folders, ranking)
+            with kept_if_stopped(f"drawing the figures of {ranking}", configs, folders):
+                if combined.draw is not None:
+                    combined.draw(ranking)
     return folders
 
 

@@ -14,6 +14,7 @@ import pytest
 from studies.config import StudyConfig
 from studies.harness import run_study
 from studies.presets import PRESETS, preset
+from studies.stops import StudyStopped
 from studies.summary import summarise
 
 TINY = dict(
@@ -238,7 +239,7 @@ def test_killed_study_resumes_to_the_same_bytes(tmp_path):
         text = csv_file.read_text()
         assert text.endswith("\n") and text.count("\n") == lines[csv_file.name.split("-")[0]]
     # A CSV whose meta the kill prevented does not count as finished: it runs again.
-    from studies.harness import run_problem
+    from studies.run_files import run_problem
 
     finished = sum(run_problem(runs.parent, csv_file.stem) is None for csv_file in runs.glob("*.csv"))
     resumed = subprocess.run(_study_cli(tmp_path / "killed", *over), capture_output=True, text=True)
@@ -305,7 +306,7 @@ def test_study_folder_has_config_before_jobs(tmp_path, monkeypatch):
     monkeypatch.setattr(harness, "run_jobs",
                         lambda jobs, *a: seen.extend((f / "config.json").exists() for _, f in jobs))
     monkeypatch.setattr(harness, "collect", lambda c, f: {"test": [], "learning": []})
-    with pytest.raises(harness.StudyStopped) as stopped:  # no run was written: combining finds no meta
+    with pytest.raises(StudyStopped) as stopped:  # no run was written: combining finds no meta
         run_study(StudyConfig(**TINY), tmp_path, backend="serial", quiet=True)
     assert isinstance(stopped.value.__cause__, FileNotFoundError)
     assert seen == [True] * len(StudyConfig(**TINY).runs())

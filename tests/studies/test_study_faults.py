@@ -18,9 +18,10 @@ from pathlib import Path
 
 import pytest
 
-from studies import harness, provenance
+from studies import harness, provenance, run_files, stops
 from studies.config import StudyConfig
-from studies.harness import StudyRefused, run_study
+from studies.harness import run_study
+from studies.stops import StudyRefused
 
 CODE_PROVENANCE = provenance.code_provenance  # the fixture below stands in for it in most tests
 TINY = dict(name="tiny", agents=("report_at_once", "seek"), grids=((2, 2),), seeds=(0, 1, 2),
@@ -140,7 +141,7 @@ def test_the_code_provenance_names_a_dirty_tree(tmp_path, monkeypatch):
 def test_a_study_folder_in_use_is_refused(tmp_path):
     """Two invocations at once were both accepted and left config.json beside other rows."""
     config = StudyConfig(**TINY)
-    with harness.locked([tmp_path / "tiny"]):
+    with stops.locked([tmp_path / "tiny"]):
         with pytest.raises(StudyRefused, match="in use by another run"):
             run_study(config, tmp_path, backend="serial", quiet=True)
         assert not (tmp_path / "tiny" / "config.json").exists()
@@ -166,7 +167,7 @@ def test_partial_files_of_a_killed_run_are_removed_and_results_follow_the_umask(
 
 def test_a_write_stopped_as_its_temporary_file_is_created_leaves_nothing(tmp_path, monkeypatch):
     """A stop can land right after the temporary file is created, before any other line of the
-    write runs: the stopped worker's `harness.remove_partial_files` must know the file already
+    write runs: the stopped worker's `run_files.remove_partial_files` must know the file already
     (it did not when the name was registered after ``mkstemp`` made the file: a CI run left one)."""
     real_open = os.open
     left: list[str] = []
@@ -174,7 +175,7 @@ def test_a_write_stopped_as_its_temporary_file_is_created_leaves_nothing(tmp_pat
     def stopped_after_open(file, flags, *args, **kwargs):
         fd = real_open(file, flags, *args, **kwargs)
         if str(file).endswith(".tmp"):
-            harness.remove_partial_files()  # what the worker's SIGTERM handler does, then it exits
+            run_files.remove_partial_files()  # what the worker's SIGTERM handler does, then it exits
             left.extend(p.name for p in tmp_path.iterdir())
             os.close(fd)
             raise KeyboardInterrupt
@@ -182,34 +183,34 @@ def test_a_write_stopped_as_its_temporary_file_is_created_leaves_nothing(tmp_pat
 
     monkeypatch.setattr(os, "open", stopped_after_open)
     with pytest.raises(KeyboardInterrupt):
-        harness.atomic_write(tmp_path / "run-1.csv", "a\n1\n")
+        run_files.atomic_write(tmp_path / "run-1.csv", "a\n1\n")
     monkeypatch.undo()
     assert left == [], "the temporary file outlived the stop"
     assert list(tmp_path.iterdir()) == []
 
 
 def test_a_worker_stopped_between_a_runs_csv_and_its_meta_leaves_neither(tmp_path, monkeypatch):
-    """A stopped worker runs `harness.remove_partial_files` and exits; stopped after the run's CSV
+    """A stopped worker runs `run_files.remove_partial_files` and exits; stopped after the run's CSV
     and before its meta (the stop lands in the meta's write), it must not leave the CSV behind:
     a stop leaves only finished runs (the interrupt tests below hit this window by chance)."""
-    write = harness.atomic_write
+    write = run_files.atomic_write
 
     def stopped_before_meta(path, text):
         if path.name.endswith(".meta.json"):
-            harness.remove_partial_files()  # what the worker's SIGTERM handler does, then it exits
+            run_files.remove_partial_files()  # what the worker's SIGTERM handler does, then it exits
             raise KeyboardInterrupt
         write(path, text)
 
     runs = tmp_path / "runs"
-    monkeypatch.setattr(harness, "atomic_write", stopped_before_meta)
+    monkeypatch.setattr(run_files, "atomic_write", stopped_before_meta)
     with pytest.raises(KeyboardInterrupt):
-        harness.write_run(runs, "run-1", [{"a": 1}], {})
+        run_files.write_run(runs, "run-1", [{"a": 1}], {})
     assert list(runs.iterdir()) == []
-    monkeypatch.setattr(harness, "atomic_write", write)
-    harness.write_run(runs, "run-1", [{"a": 1}], {})  # not stopped: both files, the meta vouching for the CSV
-    harness.remove_partial_files()  # after a finished write nothing is removed
+    monkeypatch.setattr(run_files, "atomic_write", write)
+    run_files.write_run(runs, "run-1", [{"a": 1}], {})  # not stopped: both files, the meta vouching for the CSV
+    run_files.remove_partial_files()  # after a finished write nothing is removed
     assert sorted(p.name for p in runs.iterdir()) == ["run-1.csv", "run-1.meta.json"]
-    assert harness.run_problem(tmp_path, "run-1") is None
+    assert run_files.run_problem(tmp_path, "run-1") is None
 
 
 def test_an_unreachable_ray_address_fails_in_bounded_time(tmp_path, monkeypatch):
@@ -284,14 +285,14 @@ def _finished(root: Path) -> int:
     """The number of finished runs (CSV and .meta.json agree) while the study runs: a worker may
     be writing a CSV, or be between a run's CSV and its .meta.json, right now."""
     runs = [p.stem for p in (root / "slow" / "runs").glob("*.csv")]
-    return sum(harness.run_problem(root / "slow", run_id) is None for run_id in runs)
+    return sum(run_files.run_problem(root / "slow", run_id) is None for run_id in runs)
 
 
 def _check_stopped(root: Path) -> int:
     """After the study stopped: no partial file is left, and every run with a CSV is whole."""
     assert not list((root / "slow").rglob("*.tmp")), "a partial file was left behind"
     finished = [p.stem for p in (root / "slow" / "runs").glob("*.csv")]
-    assert all(harness.run_problem(root / "slow", run_id) is None for run_id in finished)
+    assert all(run_files.run_problem(root / "slow", run_id) is None for run_id in finished)
     return len(finished)
 
 
@@ -426,7 +427,7 @@ def test_a_killed_worker_is_named_and_its_unfinished_jobs_run_again_once(tmp_pat
     marker = str(tmp_path / "marker")
     ticked: list[tuple] = []
     backends.run(_dies_once, [(marker, i) for i in range(4)], "local", 2, None,
-                 lambda *args: ticked.append(args), harness.remove_partial_files)
+                 lambda *args: ticked.append(args), run_files.remove_partial_files)
     assert sorted(args[0][1] for args in ticked) == [0, 1, 2, 3]  # each job once
     assert all(Path(f"{marker}.done{i}").exists() for i in range(4))
     (line,) = [line for line in capsys.readouterr().err.splitlines() if "died" in line]
@@ -437,23 +438,37 @@ def test_a_worker_killed_again_after_the_retry_ends_in_one_line_keeping_the_fini
     from studies import backends
 
     marker = str(tmp_path / "marker")
-    with pytest.raises(RuntimeError, match=r"SIGKILL.*again.*3 of 4 job\(s\) finished") as died:
+    with pytest.raises(stops.WorkerDied, match=r"killed by SIGKILL.*again after a retry in a fresh pool") as died:
         backends.run(_last_always_dies, [(marker, i) for i in range(4)], "local", 1, None,
-                     lambda *args: None, harness.remove_partial_files)
+                     lambda *args: None, run_files.remove_partial_files)
     assert "\n" not in str(died.value) and repr((marker, 3)) in str(died.value)
     assert all(Path(f"{marker}.done{i}").exists() for i in range(3))
 
 
-def test_the_command_line_prints_a_dead_worker_in_one_line(tmp_path, monkeypatch, capsys):
+_EXECUTE_JOB = harness.execute_job
+
+
+def _seek_always_dies(spec, folder, origin=None):
+    """`harness.execute_job`, but seek's job SIGKILLs its worker (in a spawned worker too: pickled by name)."""
+    if spec.agent == "seek":
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _EXECUTE_JOB(spec, folder, origin)
+
+
+def test_the_command_line_prints_a_dead_worker_in_one_line_saying_what_is_kept(tmp_path, monkeypatch, capsys):
+    """A worker dead twice said "N of M job(s) finished and are kept", not where, unlike every other failure."""
     from studies import __main__ as cli
 
-    def dies(*args, **kwargs):
-        raise harness.WorkerDied("a pool worker died running tiny/seek (killed by SIGKILL), again")
-
-    monkeypatch.setattr(harness, "run_studies", dies)
-    assert cli.main(["run", "smoke", "--root", str(tmp_path), "--quiet"]) == 1
+    monkeypatch.setattr(harness, "execute_job", _seek_always_dies)
+    argv = ["run", _study_file(tmp_path), "--root", str(tmp_path), "--backend", "local", "--workers", "1", "--quiet",
+            "--no-figures"]
+    assert cli.main(argv) == 1
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "killed by SIGKILL" in err
+    retry, line = err.splitlines()  # the first death's line (the retry), then the error's
+    assert "Traceback" not in err and retry.endswith("unfinished job(s) again in a fresh pool")
+    assert re.search(r"a pool worker died running tiny/seek\S* \(killed by SIGKILL", line), line
+    assert re.search(rf"; [01] finished run\(s\) of 2 are kept in {re.escape(str(tmp_path / 'tiny'))}; ", line), line
+    assert line.endswith("use fewer --workers, then run the same command to resume")
 
 
 # ---------------------------------------------------------------- issue 34: full disks, read-only folders, Ray, figures
@@ -618,7 +633,7 @@ def test_a_stop_while_figures_are_drawn_is_one_line_under_the_lock_and_keeps_the
 
     def savefig(self, fname, *args, **kwargs):
         try:
-            with harness.locked([folder]):
+            with stops.locked([folder]):
                 pass
         except StudyRefused:
             locked_out.append(fname)
@@ -646,9 +661,70 @@ def test_the_harness_draws_each_study_under_its_lock_once_it_is_combined(tmp_pat
 
     def draw(folder: Path) -> None:
         with pytest.raises(StudyRefused, match="in use by another run"):
-            with harness.locked([folder]):
+            with stops.locked([folder]):
                 pass
         drawn.append(sorted(p.name for p in folder.iterdir()))
 
     run_study(StudyConfig(**TINY), tmp_path, backend="serial", quiet=True, draw=draw)
     assert len(drawn) == 1 and {"tests.csv", "meta.json"} <= set(drawn[0])
+
+
+# ---------------------------------------------------------------- a combined preset's ranking across its parts
+
+def _tiny_combined_preset(monkeypatch) -> list[str]:
+    """``tinies``: a combined preset (`studies.presets.COMBINED`) of two tiny parts; returns their names."""
+    from studies import presets
+
+    parts = [StudyConfig(**{**TINY, "name": "tiny_a"}), StudyConfig(**{**TINY, "name": "tiny_b", "grids": ((3, 3),)})]
+    real = presets.preset
+    monkeypatch.setattr(presets, "preset", lambda name: parts if name == "tinies" else real(name))
+    monkeypatch.setattr(presets, "COMBINED", (*presets.COMBINED, "tinies"))
+    return [part.name for part in parts]
+
+
+_TINIES = ["run", "tinies", "--backend", "serial", "--quiet", "--no-figures"]
+
+
+@pytest.mark.parametrize("stop", [KeyboardInterrupt, OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))],
+                         ids=["ctrl-c", "full-disk"])
+def test_a_stop_while_a_combined_preset_is_ranked_is_one_line_under_the_locks(tmp_path, monkeypatch, capsys, stop):
+    """The ranking (results/compare from its parts) was written after every lock was released, and a
+    full disk or Ctrl-C there ended in a traceback."""
+    from studies import __main__ as cli
+    from studies import summary
+
+    names, ranking, locked_out = _tiny_combined_preset(monkeypatch), tmp_path / "tinies", []
+    real_combine = summary.combine
+
+    def combine(folders, out):
+        for folder in [out, *folders]:
+            try:
+                with stops.locked([folder]):
+                    pass
+            except StudyRefused:
+                locked_out.append(folder)
+        raise stop
+
+    monkeypatch.setattr(summary, "combine", combine)
+    code = cli.main([*_TINIES, "--root", str(tmp_path)])
+    line = _one_line(capsys)
+    assert code == (130 if stop is KeyboardInterrupt else 1)
+    assert f"combining {ranking} from its parts" in line
+    assert f"2 finished run(s) of 2 are kept in {tmp_path / names[0]}, 2 of 2 in {tmp_path / names[1]}" in line
+    assert line.endswith("run the same command to resume")
+    assert locked_out == [ranking, *(tmp_path / name for name in names)], "ranked without every folder's lock"
+    monkeypatch.setattr(summary, "combine", real_combine)
+    assert cli.main([*_TINIES, "--root", str(tmp_path)]) == 0
+    assert (ranking / "aggregate.csv").exists()
+
+
+def test_a_combined_preset_whose_ranking_folder_is_in_use_is_refused_before_any_job_runs(
+        tmp_path, monkeypatch, capsys):
+    from studies import __main__ as cli
+
+    names = _tiny_combined_preset(monkeypatch)
+    with stops.locked([tmp_path / "tinies"]):
+        with pytest.raises(SystemExit) as refused:
+            cli.main([*_TINIES, "--root", str(tmp_path)])
+    assert refused.value.code == 2 and "tinies is in use by another run" in _one_line(capsys)
+    assert not any((tmp_path / name / "config.json").exists() for name in names)

@@ -13,7 +13,8 @@ from baselines import make_policy
 from baselines.reference_stats import env_params, tuned_reference_file
 from leak_env.evaluation import TEST_BANK_START, evaluate
 from studies.config import StudyConfig
-from studies.harness import read_csv, run_study
+from studies.harness import run_study
+from studies.run_files import read_csv
 
 
 def _write(folder, policy, config, rows=3, cols=3, scenario="corr_corr", latents="episode", **setting):
