@@ -103,7 +103,9 @@ def _logaddexp(a: float, b: float) -> float:
     return m + math.log1p(math.exp(-abs(a - b)))
 
 
-@nb.njit(cache=True, inline="always")
+# Called, not inlined (the steps read `llr_table` in all but rare cases): each inlined copy
+# was typed and compiled again in every caller (cold compile time, docs/performance.md).
+@nb.njit(cache=True)
 def sensor_llr(k_true: float, k_false: float, sp: np.ndarray) -> float:
     """``log P(readings | Gas=T) - log P(readings | Gas=F)`` for one sensor of one cell.
 
@@ -498,6 +500,8 @@ HIST_BINS = 6
 """Bins of a reading-B histogram: a step's true readings of one sensor, 0..5 (Ion 5, Cond 3, MEMS 1)."""
 
 
+# Inlined: a call passing the state's and tables' arrays measured about 0.1 us a learning step
+# (docs/performance.md, cold compile).
 @nb.njit(cache=True, inline="always")
 def step_env(b: int, a: int, state: NamedTuple, tables: NamedTuple, lam: np.ndarray) -> float:
     """Action ``a`` in env ``b`` of the batch (see `step_queued`) but the belief; returns its reward.
@@ -661,7 +665,9 @@ QUEUE_MIN = 2
 `GROUP` lanes, the unused lanes multiplying factors of 1."""
 
 
-@nb.njit(cache=True, inline="always")
+# Called, not inlined (once per queue of up to `GROUP` envs): its copy of `_belief_one` is then
+# compiled once, not again in every step loop (cold compile time, docs/performance.md).
+@no_refcount
 def flush_beliefs(
     queue: BeliefQueue, q: np.ndarray, log_q: np.ndarray, log_1mq: np.ndarray, index: np.ndarray,
     belief: np.ndarray,

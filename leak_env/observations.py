@@ -22,6 +22,7 @@ import numba as nb
 import numpy as np
 
 from leak_env import libm
+from leak_env.kernels import no_refcount
 
 
 class ObservationTables(NamedTuple):
@@ -83,7 +84,9 @@ VECTOR_ENTROPY_CELLS = 16
 (`leak_env.libm.log2_regular`); smaller grids were no faster with it (docs/)."""
 
 
-@nb.njit(cache=True, inline="always")
+# Called, not inlined (once per row): its `libm.log2` paths are compiled once, not again in
+# every caller (cold compile time, docs/performance.md).
+@no_refcount
 def entropies(belief: np.ndarray, g: np.ndarray) -> None:
     """``g[c] = entropy(belief[c])`` for every cell, bit for bit."""
     cells = belief.shape[0]
@@ -97,6 +100,16 @@ def entropies(belief: np.ndarray, g: np.ndarray) -> None:
             return
     for c in range(cells):
         g[c] = entropy(belief[c])
+
+
+@nb.njit(cache=True)
+def time_feature(t: int, horizon: int) -> float:
+    """``log2(1 + t) / log2(1 + horizon)``, `WithTime`'s feature.
+
+    Called, not inlined: it runs once per row, and every inlined `leak_env.libm.log2` is typed
+    and compiled again in each caller (compile time, docs/performance.md).
+    """
+    return libm.log2(1.0 + t) / libm.log2(1.0 + horizon)
 
 
 @nb.njit(cache=True, inline="always")
@@ -126,7 +139,7 @@ def features_row(
             acc += feats.sub_weight[k] * g[feats.sub_cell[k]]
         out[n_onehot + n_gather + s] = np.float32(acc)
     if feats.time_horizon > 0:
-        out[feats.size - 1] = np.float32(libm.log2(1.0 + t) / libm.log2(1.0 + feats.time_horizon))
+        out[feats.size - 1] = np.float32(time_feature(t, feats.time_horizon))
 
 
 @nb.njit(cache=True, inline="always")
