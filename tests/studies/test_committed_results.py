@@ -393,58 +393,71 @@ def test_a_committed_tuned_reference_job_regenerates(tmp_path):
     assert ours[1:] == mine and len(mine) == 1
 
 
+SCALE_PARTS = [pytest.param("compare_step_3x3", id="compare_step_3x3"),
+               pytest.param("compare_step_5x5", id="compare_step_5x5")]
+"""Committed parts whose ``ppo_scale`` (PPO on 1,024 envs) is re-run for its first test block:
+reading B on 3x3 (committed from an AMD EPYC with AVX-512) and on 5x5 (with AVX2)."""
+
+
 @pytest.fixture(scope="module")
 def ppo_scale_block_1(tmp_path_factory):
-    """compare_step_3x3's ppo_scale, run seed 0, corr_corr, its first test block (1,048,576 env
-    steps, about a minute: PPO's constant schedules make it the first block of the whole run), re-run
+    """part -> its ppo_scale, run seed 0, first scenario, first test block (1,048,576 env steps,
+    a minute or two: PPO's constant schedules make it the first block of the whole run), re-run
     once in a fresh worker (the study pins torch's arithmetic, which must happen before torch
     loads): its curve lines as the committed curves.csv writes them."""
     from studies.summary import curves_table, load_all_tests
 
-    committed = StudyConfig.from_json((RESULTS / "compare_step_3x3" / "config.json").read_text())
-    config = committed.replace(agents=("ppo_scale",), seeds=(0,), scenarios=("corr_corr",),
-                               timesteps=committed.block_steps, final_test_episodes=0)
-    folder = run_study(config, tmp_path_factory.mktemp("step"), backend="local", workers=1, quiet=True)
-    return curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g").splitlines()
+    done: dict[str, list[str]] = {}
+
+    def run(part: str) -> list[str]:
+        if part not in done:
+            committed = StudyConfig.from_json((RESULTS / part / "config.json").read_text())
+            config = committed.replace(agents=("ppo_scale",), seeds=(0,), scenarios=committed.scenarios[:1],
+                                       timesteps=committed.block_steps, final_test_episodes=0)
+            folder = run_study(config, tmp_path_factory.mktemp(part), backend="local", workers=1, quiet=True)
+            done[part] = curves_table(load_all_tests(folder)).to_csv(index=False, float_format="%.6g").splitlines()
+        return done[part]
+    return run
 
 
-def _committed_step_lines(block: str) -> tuple[list[str], list[str]]:
-    """compare_step_3x3's curves.csv header, and its ppo_scale lines of run seed 0, corr_corr, ``block``."""
-    lines = (RESULTS / "compare_step_3x3" / "curves.csv").read_text().splitlines()
-    header = lines[0].split(",")
+def _committed_step_lines(part: str, block: str) -> tuple[list[str], list[str]]:
+    """``part``'s curves.csv header, and its ppo_scale lines of run seed 0, first scenario, ``block``."""
+    lines = (RESULTS / part / "curves.csv").read_text().splitlines()
+    header, scenario = lines[0].split(","), _first_scenario(part)
     col = {name: header.index(name) for name in ("agent", "scenario", "run_seed", "block", "bank")}
     mine = [line for line in lines[1:] if (lambda f: f[col["agent"]] in ("ppo_scale", "ppo_scale_sampled")
-            and f[col["scenario"]] == "corr_corr" and f[col["run_seed"]] == "0" and f[col["block"]] == block
+            and f[col["scenario"]] == scenario and f[col["run_seed"]] == "0" and f[col["block"]] == block
             and f[col["bank"]] == "block")(line.split(","))]
     return header, mine
 
 
-def test_a_committed_ppo_scale_job_regenerates_on_the_recorded_cpu(ppo_scale_block_1):
-    """On a CPU of the model and flags compare_step_3x3's meta.json records: block 1's curve points
-    of the greedy and the sampled policy, byte for byte."""
-    _skip_unless_recorded_cpu("compare_step_3x3")
-    header, mine = _committed_step_lines("1")
-    bank, block = header.index("bank"), ppo_scale_block_1[0].split(",").index("block")  # the re-run has no bank
-    ours = [line for line in ppo_scale_block_1[1:] if line.split(",")[block] == "1"]
-    assert ppo_scale_block_1[0].split(",") == [name for name in header if name != "bank"]
+@pytest.mark.parametrize("part", SCALE_PARTS)
+def test_a_committed_ppo_scale_job_regenerates_on_the_recorded_cpu(ppo_scale_block_1, part):
+    """On a CPU of the model and flags the part's meta.json records: block 1's curve points of
+    the greedy and the sampled policy, byte for byte."""
+    _skip_unless_recorded_cpu(part)
+    ours = ppo_scale_block_1(part)
+    header, mine = _committed_step_lines(part, "1")
+    bank, block = header.index("bank"), ours[0].split(",").index("block")  # the re-run has no bank
+    assert ours[0].split(",") == [name for name in header if name != "bank"]
     assert len(mine) == 2 and [",".join(f for i, f in enumerate(line.split(",")) if i != bank)
-                               for line in mine] == ours
+                               for line in mine] == [line for line in ours[1:] if line.split(",")[block] == "1"]
 
 
-def test_a_committed_ppo_scale_job_lands_in_the_committed_spread_on_any_cpu(ppo_scale_block_1):
+@pytest.mark.parametrize("part", SCALE_PARTS)
+def test_a_committed_ppo_scale_job_lands_in_the_committed_spread_on_any_cpu(ppo_scale_block_1, part):
     """Elsewhere torch (or NumPy's last bit) may train another policy: its sampled policy's expected
     return after block 1 lies in the 99% prediction interval of the 5 committed runs', which
-    excludes report-at-once's -8000/9 (a learner that learned nothing fails)."""
+    excludes report-at-once's -1000 (1 - 1 / cells) (a learner that learned nothing fails)."""
     import numpy as np
 
-    header = ppo_scale_block_1[0].split(",")
-    rows = [dict(zip(header, line.split(","), strict=True)) for line in ppo_scale_block_1[1:]]
+    header = ppo_scale_block_1(part)[0].split(",")
+    rows = [dict(zip(header, line.split(","), strict=True)) for line in ppo_scale_block_1(part)[1:]]
     (ours,) = [r for r in rows if r["agent"] == "ppo_scale_sampled" and r["block"] == "1"]
-    committed = [r for r in read_csv(RESULTS / "compare_step_3x3" / "curves.csv")
-                 if r["agent"] == "ppo_scale_sampled" and r["scenario"] == "corr_corr" and r["block"] == "1"
-                 and r["bank"] == "block"]
-    runs = np.array([float(r["mean_expected_return"]) for r in committed])
+    runs = np.array([float(r["mean_expected_return"])
+                     for r in _committed_block(part, "ppo_scale_sampled", "1").values()])
     assert runs.size == 5
     half = _prediction_half_width(runs)
-    assert abs(-8000 / 9 - runs.mean()) > half, (runs.mean(), half)
+    (rows_, cols), = StudyConfig.from_json((RESULTS / part / "config.json").read_text()).grids
+    assert abs(-1000 * (1 - 1 / (rows_ * cols)) - runs.mean()) > half, (runs.mean(), half)
     assert abs(float(ours["mean_expected_return"]) - runs.mean()) <= half, (ours["mean_expected_return"], half)
