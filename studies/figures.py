@@ -278,9 +278,10 @@ def reference_levels(summary: pd.DataFrame, max_steps: int, latents: str = "epis
     Columns ``SETTING + [label, kind, mean_return, normalised_score]``, and ``mean_expected_return``
     where the summary has it. Report at once is its measured mean where the study ran it (the
     bank's, as the tables give it), else its expectation ``-1000 (1 - 1/N)``; the ceiling and the
-    abort are bounds of the model.
+    abort are bounds of the model. The ceiling is drawn where the tables print it (`ceiling_bound`:
+    exact up to 3x3, else 200,000 Monte Carlo worlds); scores stay normalised by `ceiling_return`.
     """
-    from studies.summary import EXPECTED, ceiling_return, report_at_once_return
+    from studies.summary import EXPECTED, ceiling_bound, ceiling_return, report_at_once_return
 
     metrics = ["mean_return"] + ([EXPECTED] if f"{EXPECTED}_mean" in summary else [])
     out = []
@@ -294,7 +295,7 @@ def reference_levels(summary: pd.DataFrame, max_steps: int, latents: str = "epis
         at_once = found[found["agent"] == "report_at_once"]
         entries += [("report at once", "report_at_once",
                      {m: (at_once.iloc[0][f"{m}_mean"] if len(at_once) else low) for m in metrics}),
-                    ("ceiling", "ceiling", dict.fromkeys(metrics, high)),
+                    ("ceiling", "ceiling", dict.fromkeys(metrics, ceiling_bound(rows, cols, latents)[0])),
                     ("abort", "abort", dict.fromkeys(metrics, -1.0 * max_steps - 2000.0))]  # max_steps -1s, -2000
         for name, kind, values in entries:
             out.append({**dict(zip(SETTING, key, strict=True)), "label": name, "kind": kind, **values,

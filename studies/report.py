@@ -24,7 +24,7 @@ from studies import report_compare as compare
 from studies import report_thesis as thesis
 from studies import stats
 from studies.report_format import READING, REFERENCE_AGENTS, interval, learner_runs, pair, parts, signed
-from studies.summary import EXPECTED, ceiling_interval
+from studies.summary import EXPECTED, ceiling_bound
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
 _MARKER = re.compile(r"<!-- (/?)report:([a-z0-9_]+) -->")
@@ -44,13 +44,6 @@ def references_tuned(results: Path) -> str:
                 f"{interval(r, EXPECTED)} | {interval(r, 'mean_return')} | {r['correct_rate_mean']:.1%} | "
                 f"{r['mean_length_mean']:.1f} | {ceiling_text(r['rows'], r['cols'], latents)} |")
     return "\n".join(lines) + "\n"
-
-
-def ceiling_bound(rows: int, cols: int, latents: str) -> tuple[float, float, float]:
-    """The ceiling's return bound ``-1000 * (1 - accuracy)`` and its 95% interval (`ceiling_interval`)."""
-    from baselines import ceiling_return
-
-    return tuple(ceiling_return(a) for a in ceiling_interval(rows, cols, latents))
 
 
 def ceiling_text(rows: int, cols: int, latents: str) -> str:

@@ -76,6 +76,14 @@ def ceiling_interval(rows: int, cols: int, latents: str = "episode") -> tuple[fl
     return ceiling_estimate(rows, cols, CEILING_TABLE_SAMPLES, CEILING_SEED, latents=latents)
 
 
+def ceiling_bound(rows: int, cols: int, latents: str = "episode") -> tuple[float, float, float]:
+    """The ceiling's return bound ``-1000 * (1 - accuracy)`` with its 95% interval, as printed and drawn.
+
+    From `ceiling_interval`: what the tables print and the figures draw.
+    """
+    return tuple(-1000.0 * (1.0 - a) for a in ceiling_interval(rows, cols, latents))
+
+
 def study_latents(folder: Path) -> str:
     """The reading of Mother Nature a study folder ran under (its ``config.json``; A if absent)."""
     path = Path(folder) / "config.json"

@@ -98,6 +98,20 @@ def test_report_at_once_is_drawn_at_its_measured_mean_where_the_study_ran_it():
         "kind == 'report_at_once'")["mean_return"].iloc[0] == pytest.approx(-8000 / 9)  # not run: its expectation
 
 
+def test_the_ceiling_is_drawn_where_the_tables_print_it():
+    """The drawn ceiling was a 20,000-world estimate (3x3 under reading B: -204.2) while the tables
+    print the exact sum (-206.7); on 3x3 it is the exact ceiling of both readings."""
+    from baselines.ceiling import exact_information_ceiling
+
+    row = dict(agent="seek", representation="belief_state", gamma="na", rows=3, cols=3, scenario="corr_corr",
+               mean_return_mean=-599.0)
+    for latents in ("episode", "step"):
+        levels = figures.reference_levels(pd.DataFrame([row]), 1000, latents)
+        drawn = levels.query("kind == 'ceiling'")["mean_return"].iloc[0]
+        assert drawn == pytest.approx(-1000 * (1 - exact_information_ceiling(3, 3, latents=latents)), abs=1e-9)
+    assert drawn == pytest.approx(-206.7, abs=0.05)
+
+
 def test_fewer_than_five_runs_draw_runs_not_a_band():
     curves = _curves(runs=2, agents=("ppo",))
     assert figures.aligned_curves(curves)["ci_low"].isna().all()
