@@ -98,11 +98,13 @@ CATALOGUE: dict[str, Entry] = {
                                    "thesis's protocol at both discounts, with the evidence feature, with the 30-step "
                                    "deadline) at compare's budget beside the tuned references, 3x3 to 10x10, "
                                    "corr_corr and wrong_corr", "5 seeds, 256,000 env steps", "not yet measured"),
-    **{f"compare_scale_{n}x{n}": Entry(f"compare_scale's {n}x{n} part", "5 seeds, 10,485,760 env steps",
-                                       "not yet measured") for n in (3, 5, 10)},
+    **{f"compare_scale_{n}x{n}": Entry(f"compare_scale's {n}x{n} part", "5 seeds, 10,485,760 env steps", wall)
+       for n, wall in ((3, "about 27 min (2,985 job-seconds measured)"), (5, "not yet measured"),
+                       (10, "not yet measured"))},
     "compare_scale": Entry("under reading A: PPO on 1,024 envs (ppo_scale) at 40 times compare's budget beside "
                            "compare's reference policies and the tuned seek, 3x3 to 10x10 corr_corr",
-                           "5 seeds, 10,485,760 env steps", "not yet measured"),
+                           "5 seeds, 10,485,760 env steps",
+                           "3x3 about 27 min (2,985 job-seconds); 5x5 and 10x10 not yet measured"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

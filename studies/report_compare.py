@@ -8,7 +8,7 @@ runs) and ``aggregate.csv``'s ranking.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -142,12 +142,14 @@ def clone_blocks(results: Path, study: str, learners: Sequence[str]) -> str:
                   "last - 0 [95% CI over runs]", "last 3 blocks [95% CI over runs]"], body)
 
 
-def versus_part(results: Path, study: str, base: str = "compare") -> str:
+def versus_part(results: Path, study: str, base: str = "compare", same: Mapping[str, str] | None = None) -> str:
     """Each learner of ``study`` against the same agent of ``base`` on the same setting and bank.
 
     `stats.difference_of_means` of the runs' final-bank means (the runs of the two parts are
-    independent: a bootstrap over the runs of each).
+    independent: a bootstrap over the runs of each). ``same`` maps a learner of ``study`` to its
+    counterpart's name in ``base`` where they differ (``ppo_scale`` -> ``ppo``).
     """
+    same = same or {}
     body = []
     for folder, scenario, rows in _settings(results, study):
         theirs = results / f"{base}_{folder.name.rsplit('_', 1)[1]}"
@@ -155,11 +157,13 @@ def versus_part(results: Path, study: str, base: str = "compare") -> str:
         base_summary = pd.read_csv(theirs / "summary.csv").query("scenario == @scenario")
         curves = pd.read_csv(folder / "curves.csv")
         for _, learner in rows[~rows["agent"].map(is_reference)].iterrows():
-            if learner["agent"] not in set(base_summary["agent"]):
+            counterpart = same.get(learner["agent"], learner["agent"])
+            if counterpart not in set(base_summary["agent"]):
                 continue
-            other = _agent(base_summary, learner["agent"])
+            other = _agent(base_summary, counterpart)
             difference = stats.difference_of_means(final_runs(curves, learner), final_runs(base_curves, other))
-            body.append([f"{grid(learner)} {scenario}", learner["agent"],
+            body.append([f"{grid(learner)} {scenario}", learner["agent"] if counterpart == learner["agent"]
+                         else f"{learner['agent']} / {counterpart}",
                          f"{learner['representation']} {learner['mean_return_mean']:.0f}",
                          f"{other['representation']} {other['mean_return_mean']:.0f}", signed(*difference)])
     return table(["setting", "learner", f"`{study}`", f"`{base}`", "difference [95% CI over the runs of both]"],

@@ -153,6 +153,7 @@ WALL_NOTES = {
     "compare_rppo_models_10x10": "the 3x3 and 5x5 parts' runs were kept; partly beside the imitation runs",
     "compare_rppo_10x10": "uncommitted changes to tests only; partly beside the imitation runs",
     "compare_soft_3x3": "uncommitted changes to no code a job runs",
+    "compare_scale_3x3": "two workers, beside figure redraws for its first 20 minutes",
     "compare_step_5x5": "two workers beside compile-time benchmarks and tests (load 4 to 6)",
     "compare_step_3x3": "its first PPO jobs in an earlier invocation beside the reference tuning; `mixed`",
     "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",

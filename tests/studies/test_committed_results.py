@@ -394,9 +394,11 @@ def test_a_committed_tuned_reference_job_regenerates(tmp_path):
 
 
 SCALE_PARTS = [pytest.param("compare_step_3x3", id="compare_step_3x3"),
-               pytest.param("compare_step_5x5", id="compare_step_5x5")]
+               pytest.param("compare_step_5x5", id="compare_step_5x5"),
+               pytest.param("compare_scale_3x3", id="compare_scale_3x3")]
 """Committed parts whose ``ppo_scale`` (PPO on 1,024 envs) is re-run for its first test block:
-reading B on 3x3 (committed from an AMD EPYC with AVX-512) and on 5x5 (with AVX2)."""
+reading B on 3x3 (committed from an AMD EPYC with AVX-512) and on 5x5, reading A on 3x3 (both
+with AVX2)."""
 
 
 @pytest.fixture(scope="module")

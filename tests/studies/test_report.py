@@ -212,6 +212,19 @@ def test_a_learner_against_the_same_learner_of_another_part(study):
     assert mean == 34.0 and 24.0 <= low < 34.0 < high <= 44.0
 
 
+def test_a_learner_against_its_counterpart_of_another_name_in_another_part(study):
+    """compare_scale's ppo_scale set beside compare's ppo: ``same`` names the counterpart."""
+    (study / "compare_x_10x10" / "summary.csv").unlink()
+    for name in ("summary.csv", "curves.csv"):  # compare's dqn, renamed: another part's name for it
+        frame = pd.read_csv(study / "compare_3x3" / name)
+        _write(study / "compare_y_3x3", name, frame.assign(agent="dqn_small").to_dict("records"))
+    assert compare.versus_part(study, "compare_x", base="compare_y").splitlines()[2:] == []  # no same name
+    (row,) = compare.versus_part(study, "compare_x", base="compare_y", same={"dqn": "dqn_small"}).splitlines()[2:]
+    cells = row.strip("| ").split(" | ")
+    assert cells[:4] == ["3x3 corr_corr", "dqn / dqn_small", "ego_0 -650", "ego_0 -684"]
+    assert cells[4].startswith("+34.0 [")
+
+
 def test_the_ranking_of_a_combined_folder(study):
     assert compare.ranking(study, "compare_x").splitlines()[2:] == [
         "| 1 | seek | 0.800 [0.800, 0.800] | 0.810 [0.810, 0.810] | 0.90 [0.80, 1.00] |",
