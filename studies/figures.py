@@ -172,10 +172,14 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
     """
     ax = ax or plt.gca()
     aligned = aligned_curves(curves, x, y)
+    floor = _abort_level(levels, y)
+    aborting = []  # (key, name, colour) of curves at the abort level at every test: every episode aborted
     for _, curve in aligned.groupby(CURVE, sort=True):
         first = curve.iloc[0]
         kw = style(first["agent"], first["representation"], first["gamma"])
         name = label(first["agent"], first["representation"], first["gamma"])
+        if floor is not None and np.isclose(curve["mean"], floor).all():
+            aborting.append((tuple(first[CURVE]), name, kw["color"]))
         few = first["runs"] < stats.MIN_RUNS
         ax.plot(curve[x], curve["mean"], color=kw["color"], ls=kw["linestyle"], marker=kw["marker"],
                 markersize=3.5, markevery=max(1, len(curve) // 8), lw=1.6,
@@ -188,7 +192,18 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
         else:
             ax.fill_between(curve[x], curve["ci_low"], curve["ci_high"], color=kw["color"], alpha=0.2, lw=0)
     if levels is not None:
-        _draw_levels(levels, y, ax, _focus(aligned, levels, y, ax))
+        # A curve that never leaves the abort level would stretch the axis to it and squash every
+        # other curve into the top of the panel: it is written at the bottom edge instead.
+        keys = [key for key, _, _ in aborting]
+        shown = aligned[~aligned[CURVE].apply(tuple, axis=1).isin(keys)] if aborting else aligned
+        limits = _focus(shown if len(shown) else aligned, levels, y, ax)
+        _draw_levels(levels, y, ax, limits)
+        value = "" if floor is None else f"{floor:,.0f}" if y != "normalised_score" else f"{floor:.2f}"
+        for i, (_, name, colour) in enumerate(aborting if aborting and floor < limits[0] else []):
+            ax.annotate(f"{name}: {value} at every test (aborts) ↓", (0.01, 0.0), xycoords="axes fraction",
+                        xytext=(0, 2 + 9 * i), textcoords="offset points", fontsize="x-small", color=colour,
+                        ha="left", va="bottom", zorder=5,
+                        bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.75})
     ax.xaxis.set_major_locator(MaxNLocator(5))
     ax.xaxis.set_major_formatter(FuncFormatter(_steps_text))
     ax.set_xlabel("learning env steps" if x == "learning_steps" else "learning episodes")
@@ -209,6 +224,13 @@ _LEVEL_TEXT = {"report_at_once": "report at once", "ceiling": "information ceili
 _REFERENCE_DASHES = ((0, (1, 1.5)), (0, (5, 2)), (0, (5, 1.5, 1, 1.5)), (0, (2, 1)), (0, (8, 2, 2, 2)),
                      (0, (3, 1, 1, 1, 1, 1)))
 """Dash patterns of the reference policies' lines, one per policy (in name order), besides its colour."""
+
+
+def _abort_level(levels: pd.DataFrame | None, y: str) -> float | None:
+    """The abort's level in ``y`` (the lowest return there is), or None without levels."""
+    if levels is None or not (levels["kind"] == "abort").any():
+        return None
+    return float(levels.loc[levels["kind"] == "abort", y].iloc[0])
 
 
 def _focus(aligned: pd.DataFrame, levels: pd.DataFrame, y: str, ax: plt.Axes) -> tuple[float, float]:

@@ -73,6 +73,27 @@ def test_the_y_axis_spans_the_curves_and_references_and_marks_a_far_abort_at_its
     plt.close(fig)
 
 
+def test_a_learner_that_aborts_every_test_is_written_at_the_edge_not_drawn_down_to_the_abort():
+    """compare's linear Q aborts every test episode: its curve at -3,000 stretched every panel to
+    -3,000, so the other learners and the references shared its top tenth."""
+    curves = _curves(agents=("dqn", "linear_q"))
+    curves.loc[curves["agent"] == "linear_q", "mean_return"] = -3000.0
+    fig, ax = plt.subplots()
+    figures.learning_curves(curves, LEVELS, ax=ax)
+    low, high = ax.get_ylim()
+    assert -1200 < low < -850 and -620 < high < -450  # as without linear Q
+    texts = [t.get_text() for t in ax.texts]
+    assert "linear_q ego_0, γ=1: -3,000 at every test (aborts) ↓" in texts
+    assert "abort (never reports) -3,000 ↓ (below)" in texts
+    assert any(name.startswith("linear_q") for name in ax.get_legend_handles_labels()[1])  # still in the legend
+    plt.close(fig)
+    curves.loc[(curves["agent"] == "linear_q") & (curves["block"] == 2), "mean_return"] = -2500.0  # it reported once
+    fig, ax = plt.subplots()
+    figures.learning_curves(curves, LEVELS, ax=ax)
+    assert ax.get_ylim()[0] < -3000 and not any("at every test" in t.get_text() for t in ax.texts)
+    plt.close(fig)
+
+
 def test_every_reference_policy_has_its_own_colour_and_dash():
     levels = pd.concat([LEVELS, pd.DataFrame([
         dict(rows=3, cols=3, scenario="corr_corr", label=name, kind="reference", mean_return=value)
