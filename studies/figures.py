@@ -193,7 +193,8 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
             ax.fill_between(curve[x], curve["ci_low"], curve["ci_high"], color=kw["color"], alpha=0.2, lw=0)
     if levels is not None:
         # A curve that never leaves the abort level would stretch the axis to it and squash every
-        # other curve into the top of the panel: it is written at the bottom edge instead.
+        # other curve into the top of the panel: it is written at the bottom edge instead, above
+        # the abort level's own note there.
         keys = [key for key, _, _ in aborting]
         shown = aligned[~aligned[CURVE].apply(tuple, axis=1).isin(keys)] if aborting else aligned
         limits = _focus(shown if len(shown) else aligned, levels, y, ax)
@@ -201,7 +202,7 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
         value = "" if floor is None else f"{floor:,.0f}" if y != "normalised_score" else f"{floor:.2f}"
         for i, (_, name, colour) in enumerate(aborting if aborting and floor < limits[0] else []):
             ax.annotate(f"{name}: {value} at every test (aborts) ↓", (0.01, 0.0), xycoords="axes fraction",
-                        xytext=(0, 2 + 9 * i), textcoords="offset points", fontsize="x-small", color=colour,
+                        xytext=(0, 11 + 9 * i), textcoords="offset points", fontsize="x-small", color=colour,
                         ha="left", va="bottom", zorder=5,
                         bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.75})
     ax.xaxis.set_major_locator(MaxNLocator(5))
