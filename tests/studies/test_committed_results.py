@@ -460,6 +460,6 @@ def test_a_committed_ppo_scale_job_lands_in_the_committed_spread_on_any_cpu(ppo_
                      for r in _committed_block(part, "ppo_scale_sampled", "1").values()])
     assert runs.size == 5
     half = _prediction_half_width(runs)
-    (rows_, cols), = StudyConfig.from_json((RESULTS / part / "config.json").read_text()).grids
-    assert abs(-1000 * (1 - 1 / (rows_ * cols)) - runs.mean()) > half, (runs.mean(), half)
+    ((rows, cols),) = StudyConfig.from_json((RESULTS / part / "config.json").read_text()).grids
+    assert abs(-1000 * (1 - 1 / (rows * cols)) - runs.mean()) > half, (runs.mean(), half)
     assert abs(float(ours["mean_expected_return"]) - runs.mean()) <= half, (ours["mean_expected_return"], half)
