@@ -56,7 +56,7 @@ from baselines.reference_stats import (
 )
 from leak_env.cli_help import HelpFormatter
 from leak_env.evaluation import TEST_BANK_START, TUNING_BANK_START, evaluate_many
-from leak_env.files import atomic_write
+from leak_env.files import atomic_write, write_marked
 from leak_env.model import LATENT_READINGS, SCENARIOS
 
 TUNING_GRIDS: dict[str, dict[str, tuple[Any, ...]]] = {
@@ -255,8 +255,8 @@ def _cmd_tune(args: argparse.Namespace) -> None:
                 print(f"    {shape:>5} " + _fmt_row(entry[shape]))
 
 
-TABLE_MARKERS = ("<!-- tuned-references-table -->", "<!-- /tuned-references-table -->")
-"""The lines between which ``tuned-table`` writes its table into the configs' README."""
+TABLE_NAME = "tuned_references"
+"""The name of the marker lines (`leak_env.files.MARKER`) of the configs' README that ``tuned-table`` writes between."""
 
 
 def tuned_rows(path: Path, episodes: int = 1000) -> dict[str, Any]:
@@ -296,21 +296,9 @@ def tuned_table(folder: Path = TUNED_REFERENCES, episodes: int = 1000) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_between_markers(path: Path, text: str, markers: tuple[str, str] = TABLE_MARKERS) -> None:
-    """Replace what lies between the two marker lines of ``path`` by ``text`` (a ValueError if they are missing)."""
-    path = Path(path)
-    content = path.read_text()
-    start, end = markers
-    if start not in content or end not in content:
-        raise ValueError(f"{path} lacks the marker lines {start} and {end}")
-    head, rest = content.split(start, 1)
-    _, tail = rest.split(end, 1)
-    atomic_write(path, f"{head}{start}\n{text}{end}{tail}")
-
-
 def _cmd_tuned_table(args: argparse.Namespace) -> None:
     text = tuned_table(args.folder, args.bank)
-    write_between_markers(args.folder / "README.md", text)
+    write_marked(args.folder / "README.md", {TABLE_NAME: lambda: text})
     print(text, end="")
 
 

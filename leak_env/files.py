@@ -1,4 +1,8 @@
-"""Writing files whole: the one atomic write every layer uses (studies, tuners, imitation data).
+"""Writing files whole: the one atomic write every layer uses, and the one writer of generated tables.
+
+Every layer writes through `atomic_write` (studies, tuners, imitation data); every generated table
+of a document is written between its marker lines by `write_marked` (`studies report`, the tuned
+references' table).
 
 It lives in the bottom layer so `baselines` and `thesis_agents` can write files without importing
 `studies` (STYLE.md principle 0); `studies.harness` re-exports it for its workers.
@@ -7,8 +11,9 @@ It lives in the bottom layer so `baselines` and `thesis_agents` can write files 
 from __future__ import annotations
 
 import os
+import re
 import secrets
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -58,3 +63,51 @@ def remove_partial_writes() -> None:
     """Remove the temporary files of this process's writes in progress (a stopped worker calls it)."""
     for tmp in list(_WRITING):
         Path(tmp).unlink(missing_ok=True)
+
+
+MARKER = re.compile(r"<!-- (/?)report:([a-z0-9_]+) -->")
+"""A generated table's marker lines: ``<!-- report:NAME -->`` before it, ``<!-- /report:NAME -->`` after it."""
+
+
+def render_marked(text: str, tables: Mapping[str, Callable[[], str]]) -> tuple[str, list[str]]:
+    """``text`` with the table between every pair of `MARKER` lines rewritten, and the names of those that changed.
+
+    ``tables``: name -> the function that writes that table. A marker without a table, a table
+    without its markers, or an unclosed marker is a ValueError naming it.
+    """
+    out, changed, position = [], [], 0
+    marks = list(MARKER.finditer(text))
+    if len(marks) % 2:
+        raise ValueError("the file has an unpaired report marker")
+    for start, end in zip(marks[::2], marks[1::2], strict=True):
+        name = start.group(2)
+        if start.group(1) or end.group(1) != "/" or end.group(2) != name:
+            raise ValueError(f"report marker {start.group(0)} is not closed by <!-- /report:{name} -->")
+        if name not in tables:
+            raise ValueError(f"the file marks a table {name!r} that no code writes; "
+                             f"its tables are {', '.join(tables)}")
+        table = "\n" + tables[name]()
+        if text[start.end():end.start()] != table:
+            changed.append(name)
+        out += [text[position:start.end()], table]
+        position = end.start()
+    out.append(text[position:])
+    missing = sorted(set(tables) - {m.group(2) for m in marks})
+    if missing:
+        raise ValueError(f"the file lacks the markers of {', '.join(missing)}")
+    return "".join(out), changed
+
+
+def write_marked(path: Path, tables: Mapping[str, Callable[[], str]], check: bool = False) -> list[str]:
+    """Write (or with ``check``, only compare) the generated ``tables`` of ``path`` (`render_marked`).
+
+    Returns the names of the tables that differ; an error of the markers is a ValueError naming ``path``.
+    """
+    path = Path(path)
+    try:
+        text, changed = render_marked(path.read_text(), tables)
+    except ValueError as err:
+        raise ValueError(f"{path}: {err}") from None
+    if changed and not check:
+        atomic_write(path, text)
+    return changed

@@ -13,13 +13,13 @@ it, with the realised return beside it. The older sections' tables are not gener
 
 from __future__ import annotations
 
-import re
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
 import pandas as pd
 
+from leak_env.files import render_marked, write_marked
 from studies import report_compare as compare
 from studies import report_thesis as thesis
 from studies import stats
@@ -27,7 +27,6 @@ from studies.report_format import READING, REFERENCE_AGENTS, interval, learner_r
 from studies.summary import EXPECTED, ceiling_bound
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
-_MARKER = re.compile(r"<!-- (/?)report:([a-z0-9_]+) -->")
 
 
 def references_tuned(results: Path) -> str:
@@ -181,29 +180,8 @@ DOCUMENTS = {RESULTS / "README.md": TABLES, RESULTS.parent / "README.md": README
 
 def render(text: str, results: Path = RESULTS, tables: dict[str, Callable[[Path], str]] = TABLES
            ) -> tuple[str, list[str]]:
-    """``text`` with every marked table of ``tables`` rewritten, and the names of those that changed."""
-    out, changed, position = [], [], 0
-    marks = list(_MARKER.finditer(text))
-    if len(marks) % 2:
-        raise ValueError("the file has an unpaired report marker")
-    for start, end in zip(marks[::2], marks[1::2], strict=True):
-        name = start.group(2)
-        if start.group(1) or end.group(1) != "/" or end.group(2) != name:
-            raise ValueError(f"report marker {start.group(0)} is not closed by <!-- /report:{name} -->")
-        if name not in tables:
-            raise ValueError(f"the file marks a table {name!r} that no code writes; "
-                             f"its tables are {', '.join(tables)}")
-        table = "\n" + tables[name](results)
-        old = text[start.end():end.start()]
-        if old != table:
-            changed.append(name)
-        out += [text[position:start.end()], table]
-        position = end.start()
-    out.append(text[position:])
-    missing = sorted(set(tables) - {m.group(2) for m in marks})
-    if missing:
-        raise ValueError(f"the file lacks the markers of {', '.join(missing)}")
-    return "".join(out), changed
+    """``text`` with every marked table of ``tables`` rewritten from ``results``; the names of those that changed."""
+    return render_marked(text, {name: partial(write, results) for name, write in tables.items()})
 
 
 def report(readme: Path = RESULTS / "README.md", check: bool = False,
@@ -212,16 +190,9 @@ def report(readme: Path = RESULTS / "README.md", check: bool = False,
 
     ``results``: the folder the tables read (default: ``readme``'s own folder).
     """
-    from leak_env.files import atomic_write
-
     readme = Path(readme)
-    try:
-        text, changed = render(readme.read_text(), readme.parent if results is None else results, tables)
-    except ValueError as err:
-        raise ValueError(f"{readme}: {err}") from None
-    if changed and not check:
-        atomic_write(readme, text)
-    return changed
+    results = readme.parent if results is None else results
+    return write_marked(readme, {name: partial(write, results) for name, write in tables.items()}, check)
 
 
 def report_all(check: bool = False) -> dict[Path, list[str]]:

@@ -121,3 +121,22 @@ def test_the_committed_table_row_is_what_tuned_table_writes(tmp_path):
     readme = (reference_stats.TUNED_REFERENCES / "README.md").read_text()
     assert row in readme.splitlines()
     assert row.startswith("| seek | 3x3 | corr_corr | B | patience=24 threshold=0.97 |")  # SPEC.md section 7's rule
+
+
+def test_tuned_table_writes_between_the_configs_readmes_markers_and_leaves_the_prose(tmp_path):
+    import shutil
+
+    name = "seek_3x3_corr_corr_step.json"
+    shutil.copy(reference_stats.TUNED_REFERENCES / name, tmp_path / name)
+    readme = tmp_path / "README.md"
+    readme.write_text("prose before\n<!-- report:tuned_references -->\nan old table\n"
+                      "<!-- /report:tuned_references -->\nprose after\n")
+    reference_eval.main(["tuned-table", "--folder", str(tmp_path), "--bank", "20"])
+    lines = readme.read_text().splitlines()
+    assert lines[:2] == ["prose before", "<!-- report:tuned_references -->"]
+    assert lines[-2:] == ["<!-- /report:tuned_references -->", "prose after"]
+    assert "an old table" not in lines and any(line.startswith("| seek | 3x3 | corr_corr | B |") for line in lines)
+    # The committed README carries the same pair of markers, so the command can rewrite it.
+    committed = (reference_stats.TUNED_REFERENCES / "README.md").read_text()
+    start, end = "<!-- report:tuned_references -->", "<!-- /report:tuned_references -->"
+    assert committed.count(start) == committed.count(end) == 1
