@@ -15,7 +15,7 @@ import errno
 import fcntl
 import os
 from collections.abc import Iterable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 from studies.backends import WorkerDied
@@ -58,10 +58,17 @@ def refusals() -> Iterator[None]:
 
 @contextmanager
 def locked(folders: Iterable[Path]) -> Iterator[None]:
-    """Hold an exclusive lock on each study folder (created if need be); a held one is `StudyRefused`."""
+    """Hold an exclusive lock on each study folder (created if need be); a held one is `StudyRefused`.
+
+    A folder this call created that is still empty when the block ends (a refused run, a stop
+    before anything was written) is removed, so a refusal leaves no trace.
+    """
     fds: list[int] = []
+    created: list[Path] = []
     try:
         for folder in folders:
+            if not folder.exists():
+                created.append(folder)
             folder.mkdir(parents=True, exist_ok=True)
             fd = os.open(folder, os.O_RDONLY)
             fds.append(fd)
@@ -72,6 +79,9 @@ def locked(folders: Iterable[Path]) -> Iterator[None]:
                                    "lock); wait for that run to end, or use another --name or --root") from None
         yield
     finally:
+        for folder in created:
+            with suppress(OSError):  # not empty, or already gone: it stays as it is
+                folder.rmdir()
         for fd in fds:
             os.close(fd)  # closing releases the lock
 

@@ -587,7 +587,8 @@ def test_a_ray_address_where_something_else_answers_is_refused_before_anything_i
                       "--quiet"])
     finally:
         server.close()
-    assert refused.value.code == 2 and time.monotonic() - start < 10
+    # Refused at once, not after minutes of retries (30 s: importing Ray alone took 15 s on a loaded 2-core machine).
+    assert refused.value.code == 2 and time.monotonic() - start < 30
     line = _one_line(capsys)
     assert address in line and "not a Ray cluster" in line and "HTTP/1.1" in line
     assert not (tmp_path / "tiny").exists()
@@ -728,3 +729,18 @@ def test_a_combined_preset_whose_ranking_folder_is_in_use_is_refused_before_any_
             cli.main([*_TINIES, "--root", str(tmp_path)])
     assert refused.value.code == 2 and "tinies is in use by another run" in _one_line(capsys)
     assert not any((tmp_path / name / "config.json").exists() for name in names)
+
+
+def test_a_refused_combined_preset_leaves_no_empty_folder_behind(tmp_path, monkeypatch, capsys):
+    """A refusal after the locks were taken left the ranking's folder created and empty."""
+    from studies import __main__ as cli
+
+    names = _tiny_combined_preset(monkeypatch)
+    held = tmp_path / names[1] / "config.json"
+    held.parent.mkdir()
+    held.write_text(StudyConfig(**{**TINY, "name": names[1], "seeds": (7,)}).to_json())
+    with pytest.raises(SystemExit) as refused:
+        cli.main([*_TINIES, "--root", str(tmp_path)])
+    assert refused.value.code == 2 and "holds a different config" in _one_line(capsys)
+    assert not (tmp_path / "tinies").exists()
+    assert held.exists()  # a folder that held something stays as it was
