@@ -169,7 +169,7 @@ TABLES: dict[str, Callable[[Path], str]] = {
     "plateaus_compare_scale": partial(compare.plateaus, study="compare_scale"),
     "parts_compare_scale": partial(compare.versus_part, study="compare_scale",
                                    same={"ppo_scale": "ppo", "ppo_scale_sampled": "ppo_sampled"}),
-    "imitation": thesis.imitation, "wall_times": thesis.wall_times,
+    "imitation": thesis.imitation, "wall_times": thesis.wall_times, "pending_parts": thesis.pending_parts,
 }
 """results/README.md's tables: name (its markers' name) -> the function that writes it from a results folder."""
 README_TABLES: dict[str, Callable[[Path], str]] = {"presets": presets}

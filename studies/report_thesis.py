@@ -191,3 +191,70 @@ def wall_times(results: Path) -> str:
         body.append([started[:16].replace("T", " "), ", ".join(sorted(set().union(*(_commits(m) for _, m in members)))),
                      f"{wall:,.0f}", job_seconds, notes])
     return table(["started (UTC)", "commit", "wall s", "job-seconds per part", "note"], body)
+
+
+PENDING_PRESETS = ("compare_step", "compare_step_learners", "compare_scale")
+"""The combined presets of the comparison at scale whose uncommitted parts `pending_parts` estimates."""
+
+
+def _job_key(spec) -> tuple:
+    """What a job's wall depends on most: the agent, the grid, its budget and how many run seeds it holds."""
+    return (spec.agent, spec.rows, spec.cols, spec.budget, spec.timesteps or spec.learning_episodes, len(spec.seeds))
+
+
+def committed_job_walls(results: Path) -> dict[tuple, list[tuple[float, str]]]:
+    """`_job_key` -> (wall seconds, ``folder (reading)``) of every committed job (``wall_s_per_run``)."""
+    from studies.config import StudyConfig
+
+    walls: dict[tuple, list[tuple[float, str]]] = {}
+    for path in sorted(results.glob("*/meta.json")):
+        per_run = json.loads(path.read_text()).get("wall_s_per_run") or {}
+        if not per_run:
+            continue
+        config = StudyConfig.from_json((path.parent / "config.json").read_text())
+        for spec in config.runs():
+            if spec.run_id in per_run:
+                walls.setdefault(_job_key(spec), []).append(
+                    (per_run[spec.run_id], f"{path.parent.name} ({READING[spec.latents]})"))
+    return walls
+
+
+def _folders(names: list[str], shown: int = 2) -> str:
+    return ", ".join(names[:shown]) + (f" and {len(names) - shown} more" if len(names) > shown else "")
+
+
+def pending_parts(results: Path, presets: tuple[str, ...] = PENDING_PRESETS, workers: int = 2) -> str:
+    """Each part of ``presets`` with no committed ``meta.json``: its jobs' estimated job-seconds and wall.
+
+    A job is estimated by the median wall of the committed jobs of the same agent, grid, budget and
+    number of run seeds (`_job_key`), whatever their reading or options: an estimate, not a
+    measurement; a job without such a counterpart is counted as unknown. The wall on ``workers``
+    is the job-seconds shared evenly, or the longest job where that is longer.
+    """
+    from studies.presets import preset
+
+    walls = committed_job_walls(results)
+    body = []
+    for name in presets:
+        for part in preset(name):
+            if (results / part.name / "meta.json").exists():
+                continue
+            seconds, unknown, by_agent, basis = [], [], {}, {}
+            for spec in part.runs():
+                found = walls.get(_job_key(spec))
+                if not found:
+                    unknown.append(spec.agent)
+                    continue
+                wall = float(np.median([w for w, _ in found]))
+                seconds.append(wall)
+                by_agent[spec.agent] = by_agent.get(spec.agent, 0.0) + wall
+                basis.setdefault(spec.agent, sorted({folder for _, folder in found}))
+            total, more = sum(seconds), "at least " if unknown else ""
+            top = max(by_agent, key=by_agent.get) if by_agent else None
+            largest = "" if top is None else f"{top} {by_agent[top]:,.0f} (from {_folders(basis[top])})"
+            body.append([f"`{part.name}`", f"{len(part.runs())}", f"{more}{total:,.0f}",
+                         f"{more}{max(total / workers, max(seconds, default=0.0)) / 3600:.1f} h",
+                         ", ".join(f"{agent} x{unknown.count(agent)}" for agent in sorted(set(unknown))) or "none",
+                         largest])
+    return table(["part not yet run", "jobs", "estimated job-seconds", f"estimated wall, {workers} workers",
+                  "jobs without a committed counterpart", "largest agent's job-seconds (its counterparts)"], body)

@@ -291,3 +291,26 @@ def test_wall_times_group_the_parts_of_one_invocation(tmp_path):
             "wall_s_per_run": runs, "studies_run_together": ["p_3x3", "p_5x5"]}))
     assert compare_rows(thesis.wall_times(tmp_path)) == [
         ["2026-12-17 19:08", "019d00d", "5,250", "`p_3x3` 30, `p_5x5` 1,234", ""]]
+
+
+def test_a_part_not_yet_run_is_estimated_from_the_committed_jobs_like_its_own(tmp_path):
+    import shutil
+
+    committed = tmp_path / "compare_3x3"
+    committed.mkdir()
+    for name in ("config.json", "meta.json"):
+        shutil.copy(report.RESULTS / "compare_3x3" / name, committed / name)
+    text = thesis.pending_parts(tmp_path, presets=("compare_step_learners",))
+    rows = {line.split(" | ")[0].strip("| `"): line.split(" | ") for line in text.splitlines()[2:]}
+    # compare_3x3's two linear Q jobs (five run seeds each, 256,000 env steps) took 24.6 and 46.7 s:
+    # their median, 35.6 s, for each of compare_step_linear_3x3's 8 jobs and the deadline part's 2.
+    assert rows["compare_step_linear_3x3"][1:4] == ["8", "285", "0.0 h"]
+    assert rows["compare_step_deadline_3x3"][1:3] == ["2", "71"]
+    # DQN and PPO have counterparts there; QR-DQN, RecurrentPPO, ppo_bc and the tuned policies do not.
+    sb3 = rows["compare_step_sb3_3x3"]
+    assert sb3[2].startswith("at least ")
+    assert sb3[4] == "centre_tuned x2, ppo_bc x10, qrdqn x10, recurrent_ppo x10, seek_tuned x2, wait_tuned x2"
+    assert "compare_step_linear_5x5" in rows and "compare_step_sb3_10x10" in rows  # no 5x5 or 10x10 job committed
+    (tmp_path / "compare_step_linear_3x3").mkdir()
+    (tmp_path / "compare_step_linear_3x3" / "meta.json").write_text("{}")
+    assert "compare_step_linear_3x3" not in thesis.pending_parts(tmp_path, presets=("compare_step_learners",))
