@@ -170,23 +170,30 @@ def versus_part(results: Path, study: str, base: str = "compare", same: Mapping[
                  body)
 
 
-def ranking(results: Path, folder: str) -> str:
-    """``aggregate.csv``'s ranking: IQM and mean normalised score, P(improvement) over the next agent."""
+def ranking(results: Path, folder: str, expected: bool = False) -> str:
+    """``aggregate.csv``'s ranking: IQM and mean normalised score, P(improvement) over the next agent.
+
+    ``expected``: of the normalised expected return given the readings (``expected_*`` metrics),
+    as the studies since it exists rank.
+    """
     aggregate = pd.read_csv(results / folder / "aggregate.csv")
-    own = aggregate[aggregate["metric"].isin(["iqm", "mean"])].pivot(index="agent", columns="metric")
-    order = own["estimate"].sort_values("iqm", ascending=False).index.tolist()
-    improvement = aggregate[aggregate["metric"] == "p_improvement"].set_index(["agent", "other"])
+    prefix = "expected_" if expected else ""
+    iqm, mean = f"{prefix}iqm", f"{prefix}mean"
+    own = aggregate[aggregate["metric"].isin([iqm, mean])].pivot(index="agent", columns="metric")
+    order = own["estimate"].sort_values(iqm, ascending=False).index.tolist()
+    improvement = aggregate[aggregate["metric"] == f"{prefix}p_improvement"].set_index(["agent", "other"])
     body = []
     for rank, agent in enumerate(order, start=1):
         scores = [f"{own.loc[agent, ('estimate', m)]:.3f} [{own.loc[agent, ('ci_low', m)]:.3f}, "
-                  f"{own.loc[agent, ('ci_high', m)]:.3f}]" for m in ("iqm", "mean")]
+                  f"{own.loc[agent, ('ci_high', m)]:.3f}]" for m in (iqm, mean)]
         following = ""
         if rank < len(order):
             p = improvement.loc[(agent, order[rank])]
             following = f"{p['estimate']:.2f} [{p['ci_low']:.2f}, {p['ci_high']:.2f}]"
         name, _, gamma = agent.split("/")
         body.append([str(rank), name if gamma == "na" else f"{name} (gamma {gamma})", *scores, following])
-    return table(["rank", "agent", "IQM normalised score [95% CI]", "mean [95% CI]",
+    score = "normalised expected score" if expected else "normalised score"
+    return table(["rank", "agent", f"IQM {score} [95% CI]", "mean [95% CI]",
                   "P(improvement) over the next [95% CI]"], body)
 
 

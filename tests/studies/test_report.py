@@ -231,6 +231,21 @@ def test_the_ranking_of_a_combined_folder(study):
         "| 2 | dqn (gamma 1) | 0.500 [0.400, 0.600] | 0.450 [0.300, 0.550] |  |"]
 
 
+def test_the_ranking_on_the_expected_return_reads_its_own_metrics(study):
+    """Under reading B the studies rank on the expected return: its metrics order the table, not the return's."""
+    aggregate = pd.read_csv(study / "compare_x" / "aggregate.csv")
+    expected = aggregate.assign(metric="expected_" + aggregate["metric"])
+    expected.loc[expected["agent"] == "dqn/ego_0/1", ["estimate", "ci_low", "ci_high"]] = [0.95, 0.9, 0.99]
+    expected.loc[expected["metric"] == "expected_p_improvement", ["agent", "other"]] = ["dqn/ego_0/1",
+                                                                                        "seek/belief_state/na"]
+    pd.concat([aggregate, expected]).to_csv(study / "compare_x" / "aggregate.csv", index=False)
+    text = compare.ranking(study, "compare_x", expected=True).splitlines()
+    assert "IQM normalised expected score [95% CI]" in text[0]
+    assert text[2:] == ["| 1 | dqn (gamma 1) | 0.950 [0.900, 0.990] | 0.950 [0.900, 0.990] | 0.90 [0.80, 1.00] |",
+                        "| 2 | seek | 0.800 [0.800, 0.800] | 0.810 [0.810, 0.810] |  |"]
+    assert compare.ranking(study, "compare_x").splitlines()[2].startswith("| 1 | seek |")  # the return's as before
+
+
 def test_full_parts_gives_every_agent_s_mean_per_setting(tmp_path):
     _write(tmp_path / "compare_full_parts", "summary.csv", [
         _summary_row("seek", (-600.0, -630.0, -570.0), (-600.4, -630.0, -570.0)),
