@@ -159,7 +159,7 @@ def aligned_curves(curves: pd.DataFrame, x: str = "learning_steps", y: str = "me
 
 
 def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x: str = "learning_steps",
-                    y: str = "mean_return", ax: plt.Axes | None = None) -> plt.Axes:
+                    y: str = "mean_return", ax: plt.Axes | None = None, start: float | None = None) -> plt.Axes:
     """One setting's learning curves (thesis Figs. 21-30) with its reference levels.
 
     Args:
@@ -169,9 +169,14 @@ def learning_curves(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x:
         x: ``learning_steps`` or ``learning_episodes``.
         y: ``mean_return`` or ``normalised_score``.
         ax: where to draw.
+        start: draw only the test points at ``x`` from ``start`` on (the y axis then spans what
+            the curves reach there), e.g. the second half of learning; None: every point.
     """
     ax = ax or plt.gca()
     aligned = aligned_curves(curves, x, y)
+    if start is not None:
+        aligned = aligned[aligned[x] >= start]
+        curves = curves[curves[x] >= start]
     floor = _abort_level(levels, y)
     aborting = []  # (key, name, colour) of curves at the abort level at every test: every episode aborted
     for _, curve in aligned.groupby(CURVE, sort=True):
@@ -327,11 +332,12 @@ def reference_levels(summary: pd.DataFrame, max_steps: int, latents: str = "epis
 
 
 def curve_grid(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x: str = "learning_steps",
-               y: str = "mean_return", axes: np.ndarray | None = None) -> np.ndarray:
+               y: str = "mean_return", axes: np.ndarray | None = None, late: bool = False) -> np.ndarray:
     """`learning_curves` in a facet grid: a row per grid, a column per scenario.
 
     One grid with more than three scenarios wraps them, three to a row. ``axes`` (2-D) is made
-    when not given; returns it.
+    when not given; returns it. ``late``: each panel from half its last test point's ``x`` on
+    (`learning_curves`' ``start``), where the plateau is read.
     """
     grids = sorted({(int(r), int(c)) for r, c in zip(curves["rows"], curves["cols"], strict=True)})
     scenarios = sorted(curves["scenario"].unique())
@@ -349,8 +355,8 @@ def curve_grid(curves: pd.DataFrame, levels: pd.DataFrame | None = None, x: str 
         if part.empty:
             ax.set_axis_off()
             continue
-        learning_curves(part, lv, x, y, ax)
-        ax.set_title(f"{rows}x{cols}, {scenario}", fontsize="medium")
+        learning_curves(part, lv, x, y, ax, start=part[x].max() / 2 if late else None)
+        ax.set_title(f"{rows}x{cols}, {scenario}" + (", second half of learning" if late else ""), fontsize="medium")
         if j:
             ax.set_ylabel("")
     for ax in axes.ravel()[len(panels):]:
@@ -686,6 +692,12 @@ def _study_numbers(folder: Path) -> tuple[dict, pd.DataFrame]:
     return config, pd.read_csv(folder / "summary.csv")
 
 
+LATE_FIGURES = ("curves_steps", "curves_expected")
+"""The curve figures drawn again over the second half of learning (``<name>_late.png``) where that zooms in."""
+LATE_ZOOM = 2.0
+"""How many times a panel's full y range must exceed its second half's for ``<name>_late.png`` to be drawn."""
+
+
 def draw_study(folder: Path) -> list[Path]:
     """Draw every figure of a finished study into ``folder/figures`` (its old PNGs removed); return the paths."""
     from studies.summary import block_rows, per_run_of_folder
@@ -715,7 +727,19 @@ def draw_study(folder: Path) -> list[Path]:
             title = {"mean_return": "test return", "mean_expected_return": "expected test return given the readings",
                      "normalised_score": "normalised test score"}[y]
             axes[0, 0].figure.suptitle(f"{folder.name}: {title} over learning", x=0.02, ha="left")
+            spans = [np.ptp(ax.get_ylim()) for ax in axes.ravel() if ax.axison]
             paths.append(_save(axes[0, 0].figure, out_dir / f"{name}.png"))
+            if name in LATE_FIGURES:
+                # Where early test blocks stretch a panel's axis (greedy PPO's first blocks under
+                # reading B lie 700 points below its plateau), the second half of learning is
+                # drawn again on its own axis, so the plateau and the references can be told apart.
+                late = curve_grid(frame, levels, x, y, late=True)
+                if any(full > LATE_ZOOM * np.ptp(ax.get_ylim())
+                       for full, ax in zip(spans, [ax for ax in late.ravel() if ax.axison], strict=True)):
+                    late[0, 0].figure.suptitle(f"{folder.name}: {title}, second half of learning", x=0.02, ha="left")
+                    paths.append(_save(late[0, 0].figure, out_dir / f"{name}_late.png"))
+                else:
+                    plt.close(late[0, 0].figure)
     paths += _draw_aggregates(out_dir, pd.read_csv(folder / "aggregate.csv", keep_default_na=False,
                                                    na_values=[""]), runs, folder.name)
     max_steps, bank = int(config["max_steps"]), int(config.get("test_bank_start", 1_000_000))

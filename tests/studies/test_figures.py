@@ -346,3 +346,27 @@ def test_an_interrupted_figure_write_leaves_no_partial_png(tmp_path, monkeypatch
         figures._save(fig, tmp_path / "profiles.png")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["curves.png"]  # the old, whole one
     assert (tmp_path / "curves.png").read_bytes() == whole
+
+
+def test_the_second_half_of_learning_is_drawn_on_its_own_axis():
+    """compare_step's greedy PPO starts 700 points below its plateau: the full axis squashed the
+    plateau and the tuned references into a band a tenth of the panel high."""
+    curves = _curves(agents=("ppo",))  # -900 + 0.03 x: -900 at 0, -600 at 10,000
+    curves.loc[curves["block"] == 0, "mean_return"] = -1600.0  # the first test, at 0 steps
+    start = curves.loc[curves["block"] == 1, "learning_steps"].max()  # every run tested again by then
+    assert start < 9_000
+    fig, ax = plt.subplots()
+    figures.learning_curves(curves, LEVELS, ax=ax, start=start)
+    low, high = ax.get_ylim()
+    assert ax.get_xlim()[0] >= start - 1_000  # no test point before it is drawn
+    assert -950 < low and high < -500  # the later points (above -900 - 60), seek -620 and the ceiling -571
+    assert "report at once -889 ↓ (below)" in [t.get_text() for t in ax.texts]
+    plt.close(fig)
+    fig, ax = plt.subplots()
+    figures.learning_curves(curves, LEVELS, ax=ax)
+    assert ax.get_ylim()[0] < -1600  # the full axis reaches the first blocks
+    plt.close(fig)
+    axes = figures.curve_grid(curves, LEVELS, late=True)
+    assert axes[0, 0].get_title() == "3x3, corr_corr, second half of learning"
+    assert axes[0, 0].get_xlim()[0] >= 4_000  # half of the last test point, 10,000
+    plt.close(axes[0, 0].figure)
