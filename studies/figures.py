@@ -12,7 +12,9 @@ Figures of a study folder:
   bootstrap band (runs drawn one by one below 5 runs), with the reference policies,
   report-at-once, the information ceiling and the abort level as labelled horizontal lines;
   ``curves_episodes.png`` the same against learning episodes where the thesis learners learn a
-  number of episodes (the thesis's protocol);
+  number of episodes (the thesis's protocol); in a study with an env-step budget,
+  ``curves_steps_late.png`` (and ``curves_expected_late.png``) draw the second half of learning
+  again on its own axis where early tests stretch a panel's axis more than `LATE_ZOOM` times;
 - ``aggregate.png``: rliable's interval estimates (median, IQM, mean, optimality gap) of
   normalised scores across the study's settings; ``profiles.png``: performance profiles;
   ``improvement.png``: probability of improvement of the best learner over every other agent;
@@ -693,7 +695,7 @@ def _study_numbers(folder: Path) -> tuple[dict, pd.DataFrame]:
 
 
 LATE_FIGURES = ("curves_steps", "curves_expected")
-"""The curve figures drawn again over the second half of learning (``<name>_late.png``) where that zooms in."""
+"""The curve figures of an env-step budget drawn again over the second half of learning (``<name>_late.png``)."""
 LATE_ZOOM = 2.0
 """How many times a panel's full y range must exceed its second half's for ``<name>_late.png`` to be drawn."""
 
@@ -729,12 +731,16 @@ def draw_study(folder: Path) -> list[Path]:
             axes[0, 0].figure.suptitle(f"{folder.name}: {title} over learning", x=0.02, ha="left")
             spans = [np.ptp(ax.get_ylim()) for ax in axes.ravel() if ax.axison]
             paths.append(_save(axes[0, 0].figure, out_dir / f"{name}.png"))
-            if name in LATE_FIGURES:
+            if name in LATE_FIGURES and config.get("budget", "episodes") == "steps":
                 # Where early test blocks stretch a panel's axis (greedy PPO's first blocks under
                 # reading B lie 700 points below its plateau), the second half of learning is
                 # drawn again on its own axis, so the plateau and the references can be told apart.
+                # Only under an env-step budget, where every learner of a panel is tested up to the
+                # same env step; under an episode budget a learner that reports early would end
+                # before half of one that aborts, and drop out. A panel left with no spread (a
+                # learner at the abort level alone) zooms nothing.
                 late = curve_grid(frame, levels, x, y, late=True)
-                if any(full > LATE_ZOOM * np.ptp(ax.get_ylim())
+                if any(full > LATE_ZOOM * np.ptp(ax.get_ylim()) and np.ptp(ax.get_ylim()) > 1e-6
                        for full, ax in zip(spans, [ax for ax in late.ravel() if ax.axison], strict=True)):
                     late[0, 0].figure.suptitle(f"{folder.name}: {title}, second half of learning", x=0.02, ha="left")
                     paths.append(_save(late[0, 0].figure, out_dir / f"{name}_late.png"))

@@ -174,7 +174,7 @@ def ranking(results: Path, folder: str, expected: bool = False) -> str:
     """``aggregate.csv``'s ranking: IQM and mean normalised score, P(improvement) over the next agent.
 
     ``expected``: of the normalised expected return given the readings (``expected_*`` metrics),
-    as the studies since it exists rank.
+    on which the studies since the expected return exists rank (`studies.summary.EXPECTED`).
     """
     aggregate = pd.read_csv(results / folder / "aggregate.csv")
     prefix = "expected_" if expected else ""

@@ -198,8 +198,12 @@ PENDING_PRESETS = ("compare_step", "compare_step_learners", "compare_scale")
 
 
 def _job_key(spec) -> tuple:
-    """What a job's wall depends on most: the agent, the grid, its budget and how many run seeds it holds."""
-    return (spec.agent, spec.rows, spec.cols, spec.budget, spec.timesteps or spec.learning_episodes, len(spec.seeds))
+    """What a job's wall depends on most: the agent, the grid, its budget and how many run seeds it holds.
+
+    Its test schedule (``block_steps``, ``test_episodes``, ``final_test_episodes``), options and
+    reading are left out, so that a part has counterparts at all; the estimate is the coarser for it.
+    """
+    return (spec.agent, spec.rows, spec.cols, spec.budget, spec.timesteps, spec.learning_episodes, len(spec.seeds))
 
 
 def committed_job_walls(results: Path) -> dict[tuple, list[tuple[float, str]]]:
@@ -228,16 +232,20 @@ def pending_parts(results: Path, presets: tuple[str, ...] = PENDING_PRESETS, wor
 
     A job is estimated by the median wall of the committed jobs of the same agent, grid, budget and
     number of run seeds (`_job_key`), whatever their reading or options: an estimate, not a
-    measurement; a job without such a counterpart is counted as unknown. The wall on ``workers``
-    is the job-seconds shared evenly, or the longest job where that is longer.
+    measurement; a job without such a counterpart is left out, and its part's figures are lower
+    bounds ("at least"). The wall on ``workers`` is the job-seconds shared evenly, or the longest
+    job where that is longer. The last two rows: every part not yet run, and the job-seconds the
+    committed parts of ``presets`` measured.
     """
     from studies.presets import preset
 
     walls = committed_job_walls(results)
-    body = []
+    body, committed, pending, short = [], 0.0, 0.0, False
     for name in presets:
         for part in preset(name):
-            if (results / part.name / "meta.json").exists():
+            meta = results / part.name / "meta.json"
+            if meta.exists():
+                committed += sum((json.loads(meta.read_text()).get("wall_s_per_run") or {}).values())
                 continue
             seconds, unknown, by_agent, basis = [], [], {}, {}
             for spec in part.runs():
@@ -250,11 +258,15 @@ def pending_parts(results: Path, presets: tuple[str, ...] = PENDING_PRESETS, wor
                 by_agent[spec.agent] = by_agent.get(spec.agent, 0.0) + wall
                 basis.setdefault(spec.agent, sorted({folder for _, folder in found}))
             total, more = sum(seconds), "at least " if unknown else ""
+            pending, short = pending + total, short or bool(unknown)
             top = max(by_agent, key=by_agent.get) if by_agent else None
             largest = "" if top is None else f"{top} {by_agent[top]:,.0f} (from {_folders(basis[top])})"
             body.append([f"`{part.name}`", f"{len(part.runs())}", f"{more}{total:,.0f}",
                          f"{more}{max(total / workers, max(seconds, default=0.0)) / 3600:.1f} h",
                          ", ".join(f"{agent} x{unknown.count(agent)}" for agent in sorted(set(unknown))) or "none",
                          largest])
+    more = "at least " if short else ""
+    body += [["all of them", "", f"{more}{pending:,.0f}", f"{more}{pending / workers / 3600:.1f} h", "", ""],
+             ["the parts committed (measured)", "", f"{committed:,.0f}", f"{committed / workers / 3600:.1f} h", "", ""]]
     return table(["part not yet run", "jobs", "estimated job-seconds", f"estimated wall, {workers} workers",
                   "jobs without a committed counterpart", "largest agent's job-seconds (its counterparts)"], body)

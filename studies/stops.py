@@ -60,16 +60,20 @@ def refusals() -> Iterator[None]:
 def locked(folders: Iterable[Path]) -> Iterator[None]:
     """Hold an exclusive lock on each study folder (created if need be); a held one is `StudyRefused`.
 
-    A folder this call created that is still empty when the block ends (a refused run, a stop
-    before anything was written) is removed, so a refusal leaves no trace.
+    A study folder this call created and locked that is still empty when the block ends (a
+    refused run, a stop before anything was written) is removed; a folder another run made or
+    holds is never removed, nor the parents made for it (a new ``--root``).
     """
     fds: list[int] = []
     created: list[Path] = []
     try:
         for folder in folders:
-            if not folder.exists():
-                created.append(folder)
-            folder.mkdir(parents=True, exist_ok=True)
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                folder.mkdir()
+                made = True
+            except FileExistsError:
+                made = False
             fd = os.open(folder, os.O_RDONLY)
             fds.append(fd)
             try:
@@ -77,6 +81,8 @@ def locked(folders: Iterable[Path]) -> Iterator[None]:
             except BlockingIOError:
                 raise StudyRefused(f"study folder {folder} is in use by another run (it holds the folder's "
                                    "lock); wait for that run to end, or use another --name or --root") from None
+            if made:  # only once it is ours: another run may have locked it between the mkdir and here
+                created.append(folder)
         yield
     finally:
         for folder in created:

@@ -744,3 +744,31 @@ def test_a_refused_combined_preset_leaves_no_empty_folder_behind(tmp_path, monke
     assert refused.value.code == 2 and "holds a different config" in _one_line(capsys)
     assert not (tmp_path / "tinies").exists()
     assert held.exists()  # a folder that held something stays as it was
+
+
+def test_a_refused_run_never_removes_the_folder_another_run_made_and_holds(tmp_path, monkeypatch):
+    """Between this run's mkdir and its lock, another run may lock the new folder: the refused
+    run must leave it to its holder (removing the empty folder would break the holder's writes)."""
+    import fcntl
+
+    folder, real_open, held = tmp_path / "tiny", os.open, []
+
+    def open_after_another_run_locks(path, flags, *args):
+        if Path(path) == folder and not held:  # the other run gets there first
+            held.append(real_open(path, flags, *args))
+            fcntl.flock(held[0], fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return real_open(path, flags, *args)
+
+    monkeypatch.setattr(stops.os, "open", open_after_another_run_locks)
+    try:
+        with pytest.raises(StudyRefused, match="in use by another run"):
+            with stops.locked([folder]):
+                pass
+        assert folder.is_dir()  # still there for the run that holds it
+    finally:
+        for fd in held:
+            os.close(fd)
+    monkeypatch.setattr(stops.os, "open", real_open)
+    with stops.locked([tmp_path / "other"]):
+        assert (tmp_path / "other").is_dir()
+    assert not (tmp_path / "other").exists()  # made, locked and left empty by this call: removed
