@@ -88,10 +88,11 @@ CATALOGUE: dict[str, Entry] = {
                               "1 seeds, 1,000 test episodes", "a few minutes"),
     **{f"compare_step_{n}x{n}": Entry(f"compare_step's {n}x{n} part", "5 seeds, 10,485,760 env steps", wall)
        for n, wall in ((3, "about 55 min beside other work (5,369 job-seconds measured)"),
-                       (5, "about 67 min beside other work (8,021 job-seconds measured)"), (10, "not yet measured"))},
+                       (5, "about 67 min beside other work (8,021 job-seconds measured)"),
+                       (10, "about 54 min beside other work (6,435 job-seconds measured)"))},
     "compare_step": Entry("under reading B: PPO on 1,024 envs (ppo_scale) beside the tuned reference policies, "
                           "3x3 to 10x10, corr_corr and wrong_corr", "5 seeds, 10,485,760 env steps",
-                          "3x3 about 55 min (5,369 job-seconds), 5x5 about 67 min (8,021); 10x10 not yet measured"),
+                          "3x3 about 55 min (5,369 job-seconds), 5x5 about 67 min (8,021), 10x10 about 54 min (6,435)"),
     **{f"compare_step_learners_{n}x{n}": Entry(f"compare_step_learners' {n}x{n} parts", "5 seeds, 256,000 env steps",
                                                "not yet measured") for n in (3, 5, 10)},
     "compare_step_learners": Entry("under reading B: DQN, QR-DQN, PPO, RecurrentPPO, ppo_bc and linear Q (the "
@@ -99,12 +100,14 @@ CATALOGUE: dict[str, Entry] = {
                                    "deadline) at compare's budget beside the tuned references, 3x3 to 10x10, "
                                    "corr_corr and wrong_corr", "5 seeds, 256,000 env steps", "not yet measured"),
     **{f"compare_scale_{n}x{n}": Entry(f"compare_scale's {n}x{n} part", "5 seeds, 10,485,760 env steps", wall)
-       for n, wall in ((3, "about 27 min (2,985 job-seconds measured)"), (5, "not yet measured"),
+       for n, wall in ((3, "about 27 min (2,985 job-seconds measured)"),
+                       (5, "about 32 min on one worker beside other work (1,942 job-seconds measured)"),
                        (10, "not yet measured"))},
     "compare_scale": Entry("under reading A: PPO on 1,024 envs (ppo_scale) at 40 times compare's budget beside "
                            "compare's reference policies and the tuned seek, 3x3 to 10x10 corr_corr",
                            "5 seeds, 10,485,760 env steps",
-                           "3x3 about 27 min (2,985 job-seconds); 5x5 and 10x10 not yet measured"),
+                           "3x3 about 27 min (2,985 job-seconds), 5x5 about 32 min on one worker (1,942); "
+                           "10x10 not yet measured"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

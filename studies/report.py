@@ -139,6 +139,7 @@ _COMPARE_LEARNERS = (("compare", "dqn"), ("compare", "ppo_sampled"))
 """`compare`'s learners that the later parts set beside their own."""
 TABLES: dict[str, Callable[[Path], str]] = {
     "references_tuned": references_tuned, "compare_step": compare_step, "headroom": headroom,
+    "ranking_compare_step": partial(compare.ranking, folder="compare_step", expected=True),
     "ceiling": thesis.ceiling, "references_both": thesis.references_both, "ablation": thesis.ablation,
     **{f"set_{name}": partial(thesis.thesis_set, name=name)
        for name in ("a1_2x2", "a1_3x3", "a2_2x2", "a2_3x3", "b_reps", "b_models", "c")},

@@ -154,7 +154,10 @@ WALL_NOTES = {
     "compare_rppo_10x10": "uncommitted changes to tests only; partly beside the imitation runs",
     "compare_soft_3x3": "uncommitted changes to no code a job runs",
     "compare_scale_3x3": "two workers, beside figure redraws for its first 20 minutes",
+    "compare_scale_5x5": "one worker, beside the two of `compare_step_10x10` for its first 25 minutes, and tests",
     "compare_step_5x5": "two workers beside compile-time benchmarks and tests (load 4 to 6)",
+    "compare_step_10x10": "two workers beside figure redraws and tests, and for its last 25 minutes beside "
+                          "`compare_scale_5x5` on a third process (load about 3)",
     "compare_step_3x3": "its first PPO jobs in an earlier invocation beside the reference tuning; `mixed`",
     "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",
     "references_tuned_episode": "one worker, beside `compare_step_3x3` and the reference tuning",
