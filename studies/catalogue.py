@@ -102,12 +102,12 @@ CATALOGUE: dict[str, Entry] = {
     **{f"compare_scale_{n}x{n}": Entry(f"compare_scale's {n}x{n} part", "5 seeds, 10,485,760 env steps", wall)
        for n, wall in ((3, "about 27 min (2,985 job-seconds measured)"),
                        (5, "about 32 min on one worker beside other work (1,942 job-seconds measured)"),
-                       (10, "not yet measured"))},
+                       (10, "about 21 min (2,175 job-seconds measured)"))},
     "compare_scale": Entry("under reading A: PPO on 1,024 envs (ppo_scale) at 40 times compare's budget beside "
                            "compare's reference policies and the tuned seek, 3x3 to 10x10 corr_corr",
                            "5 seeds, 10,485,760 env steps",
-                           "3x3 about 27 min (2,985 job-seconds), 5x5 about 32 min on one worker (1,942); "
-                           "10x10 not yet measured"),
+                           "3x3 about 27 min (2,985 job-seconds), 5x5 about 32 min on one worker (1,942), "
+                           "10x10 about 21 min (2,175)"),
 }
 """Preset -> its entry; wall times from the committed runs' ``meta.json`` and results/README.md."""
 

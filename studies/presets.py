@@ -302,7 +302,7 @@ PRESETS: Mapping[str, list[StudyConfig]] = _Presets(_presets())
 
 COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compare_soft", "compare_rppo",
             "compare_wrong_qrdqn", "compare_rppo_models", "compare_belief",
-            "compare_argmax", "compare_bc", "compare_step")
+            "compare_argmax", "compare_bc", "compare_step", "compare_scale")
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 ASSEMBLED = {"compare_full_parts": ("compare", "compare_qrdqn", "compare_soft", "compare_wrong_qrdqn", "compare_rppo",

@@ -162,14 +162,15 @@ TABLES: dict[str, Callable[[Path], str]] = {
         ("ppo_bc_sampled", "ppo_sampled"), ("ppo_bc", "ppo"))),
     "clone_compare_bc": partial(compare.clone_blocks, study="compare_bc", learners=("ppo_bc", "ppo_bc_sampled")),
     "ranking_compare_bc": partial(compare.ranking, folder="compare_bc"),
-    # compare_scale: PPO at 40x compare's budget; its parts rank beside compare's learners (the
-    # combined folder's ranking waits for all three parts).
+    # compare_scale: PPO at 40x compare's budget; its parts rank beside compare's learners, and
+    # its combined folder ranks its three parts together.
     "final_compare_scale": partial(compare.final_bank, study="compare_scale", others=(
         ("compare", "ppo_sampled"), ("compare", "ppo"), ("compare", "dqn"))),
     "versus_compare_scale": partial(compare.versus_best, study="compare_scale"),
     "plateaus_compare_scale": partial(compare.plateaus, study="compare_scale"),
     "parts_compare_scale": partial(compare.versus_part, study="compare_scale",
                                    same={"ppo_scale": "ppo", "ppo_scale_sampled": "ppo_sampled"}),
+    "ranking_compare_scale": partial(compare.ranking, folder="compare_scale"),
     "imitation": thesis.imitation, "wall_times": thesis.wall_times, "pending_parts": thesis.pending_parts,
 }
 """results/README.md's tables: name (its markers' name) -> the function that writes it from a results folder."""

@@ -155,6 +155,8 @@ WALL_NOTES = {
     "compare_soft_3x3": "uncommitted changes to no code a job runs",
     "compare_scale_3x3": "two workers, beside figure redraws for its first 20 minutes",
     "compare_scale_5x5": "one worker, beside the two of `compare_step_10x10` for its first 25 minutes, and tests",
+    "compare_scale_10x10": "a first invocation on one worker was stopped after 5.5 minutes, no job finished; "
+                           "this one on two workers",
     "compare_step_5x5": "two workers beside compile-time benchmarks and tests (load 4 to 6)",
     "compare_step_10x10": "two workers beside figure redraws and tests, and for its last 25 minutes beside "
                           "`compare_scale_5x5` on a third process (load about 3)",

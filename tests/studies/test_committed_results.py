@@ -375,22 +375,24 @@ def test_the_committed_compare_full_ranking_is_what_its_committed_parts_give(tmp
     assert set(scores.groupby("agent").size()) == {9 * 5}
 
 
-def test_the_committed_compare_step_ranking_is_what_its_committed_parts_give(tmp_path):
-    """``results/compare_step`` (a combined preset, `studies.presets.COMBINED`) is `combine` of its
-    three committed parts, from their committed curves.csv: the same numbers to 6 digits, and
-    every agent on all six settings (3 grids x 2 sensor models) of five runs."""
+@pytest.mark.parametrize(("study", "settings"), [("compare_step", 6), ("compare_scale", 3)])
+def test_a_committed_combined_ranking_at_scale_is_what_its_committed_parts_give(tmp_path, study, settings):
+    """``results/compare_step`` and ``results/compare_scale`` (combined presets,
+    `studies.presets.COMBINED`) are `combine` of their three committed parts, from their committed
+    curves.csv: the same numbers to 6 digits, and every agent on every setting (3 grids, x 2
+    sensor models under reading B) of five runs."""
     import pandas as pd
 
     from studies.presets import preset
     from studies.summary import combine
 
-    combine([RESULTS / part.name for part in preset("compare_step")], tmp_path / "compare_step", committed=True)
+    combine([RESULTS / part.name for part in preset(study)], tmp_path / study, committed=True)
     for name in ("summary.csv", "aggregate.csv", "scores.csv"):
-        ours, theirs = (pd.read_csv(folder / "compare_step" / name, keep_default_na=False, na_values=[""])
+        ours, theirs = (pd.read_csv(folder / study / name, keep_default_na=False, na_values=[""])
                         for folder in (tmp_path, RESULTS))
         pd.testing.assert_frame_equal(ours, theirs, rtol=1e-5, obj=name)
-    scores = pd.read_csv(RESULTS / "compare_step" / "scores.csv")
-    assert set(scores.groupby("agent").size()) == {6 * 5}
+    scores = pd.read_csv(RESULTS / study / "scores.csv")
+    assert set(scores.groupby("agent").size()) == {settings * 5}
 
 
 @same_machine_type
@@ -415,10 +417,11 @@ SCALE_PARTS = [pytest.param("compare_step_3x3", id="compare_step_3x3"),
                pytest.param("compare_step_5x5", id="compare_step_5x5"),
                pytest.param("compare_step_10x10", id="compare_step_10x10"),
                pytest.param("compare_scale_3x3", id="compare_scale_3x3"),
-               pytest.param("compare_scale_5x5", id="compare_scale_5x5")]
+               pytest.param("compare_scale_5x5", id="compare_scale_5x5"),
+               pytest.param("compare_scale_10x10", id="compare_scale_10x10")]
 """Committed parts whose ``ppo_scale`` (PPO on 1,024 envs) is re-run for its first test block:
 reading B on 3x3 (committed from an AMD EPYC with AVX-512), on 5x5 and on 10x10, reading A on
-3x3 and 5x5 (all four with AVX2)."""
+3x3, 5x5 and 10x10 (all five with AVX2)."""
 
 
 @pytest.fixture(scope="module")
