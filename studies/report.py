@@ -1,4 +1,6 @@
-"""``python -m studies report [--check]``: the generated tables of results/README.md and README.md.
+"""``python -m studies report [--check]``: the generated tables of every document of `DOCUMENTS`.
+
+The documents: results/README.md, README.md and baselines/configs/README.md.
 
 Each table is a pure function of committed CSVs (`TABLES`; README.md's preset table, of the
 presets and their catalogue: `README_TABLES`), written between the marker lines
@@ -13,10 +15,12 @@ it, with the realised return beside it. The older sections' tables are not gener
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from leak_env.files import render_marked, write_marked
@@ -123,6 +127,33 @@ def presets(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def scale_tuning(results: Path, configs: Path | None = None) -> str:
+    """baselines/configs/README.md's table of the large-batch PPO studies (``ppo_scale_*.json``, `baselines.tune`).
+
+    Per file: its setting, trials and env steps per trial, the validation score of trial 0 (the
+    base config, untuned) and of the best trial, and the fields the best trial changed. The best
+    of many trials on one validation bank is optimistic; a study measures it afresh.
+    """
+    configs = results.parent / "baselines" / "configs" if configs is None else configs
+    lines = ["| file | grid, observation, reading | trials x env steps | score | trial 0 (the base) | best trial | "
+             "best - trial 0 | what the best trial changed | wall of all trials |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for path in sorted(configs.glob("ppo_scale_*.json")):
+        record = json.loads(path.read_text())
+        env, trials = record["env_kwargs"], record["all_trials"]
+        values = [t["value"] for t in trials]
+        best = int(np.argmax(values))
+        changed = {k: v for k, v in trials[best]["params"].items() if trials[0]["params"].get(k) != v}
+        changed_text = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
+                                 for k, v in sorted(changed.items())) or "nothing"
+        lines.append(f"| `{path.name}` | {env['rows']}x{env['cols']} `{env['representation']}` "
+                     f"{READING[env['latents']]} | {len(trials)} x {record['timesteps']:,} | "
+                     f"{record['score']}, {record['objective']} | {values[0]:.1f} | "
+                     f"{values[best]:.1f} (trial {best}) | {values[best] - values[0]:+.1f} | {changed_text} | "
+                     f"{sum(t['wall_s'] for t in trials) / 60:.0f} min |")
+    return "\n".join(lines) + "\n"
+
+
 def _study(study: str, others: tuple[tuple[str, str], ...] = ()) -> dict[str, Callable[[Path], str]]:
     """A comparison study's four tables, named ``<table>_<study>``.
 
@@ -176,7 +207,8 @@ TABLES: dict[str, Callable[[Path], str]] = {
 """results/README.md's tables: name (its markers' name) -> the function that writes it from a results folder."""
 README_TABLES: dict[str, Callable[[Path], str]] = {"presets": presets}
 """README.md's tables, the same way."""
-DOCUMENTS = {RESULTS / "README.md": TABLES, RESULTS.parent / "README.md": README_TABLES}
+DOCUMENTS = {RESULTS / "README.md": TABLES, RESULTS.parent / "README.md": README_TABLES,
+             RESULTS.parent / "baselines" / "configs" / "README.md": {"scale_tuning": scale_tuning}}
 """Every file with generated tables -> its tables."""
 
 

@@ -329,3 +329,18 @@ def test_a_part_not_yet_run_is_estimated_from_the_committed_jobs_like_its_own(tm
     (tmp_path / "compare_step_linear_3x3").mkdir()
     (tmp_path / "compare_step_linear_3x3" / "meta.json").write_text("{}")
     assert "compare_step_linear_3x3" not in thesis.pending_parts(tmp_path, presets=("compare_step_learners",))
+
+
+def test_the_scale_tuning_table_reads_each_large_batch_ppo_study(tmp_path):
+    record = {"env_kwargs": {"rows": 3, "cols": 3, "representation": "ego_0", "latents": "step"},
+              "timesteps": 2_097_152, "score": "expected_return", "objective": "best",
+              "all_trials": [
+                  {"value": -256.8, "params": {"learning_rate": 3e-4, "net_arch": "64x64"}, "wall_s": 60.0},
+                  {"value": -250.3, "params": {"learning_rate": 6.5e-4, "net_arch": "64x64"}, "wall_s": 90.0},
+                  {"value": -274.0, "params": {"learning_rate": 9e-4, "net_arch": "64"}, "wall_s": 30.0}]}
+    (tmp_path / "ppo_scale_3x3_ego_0.json").write_text(json.dumps(record))
+    (tmp_path / "ppo_3x3_ego_0.json").write_text("{}")  # another learner's file: not in this table
+    lines = report.scale_tuning(tmp_path, configs=tmp_path).splitlines()
+    # Trial 1 is the best: 6.5 points above trial 0, having changed the learning rate only; 3 minutes in all.
+    assert lines[2:] == ["| `ppo_scale_3x3_ego_0.json` | 3x3 `ego_0` B | 3 x 2,097,152 | expected_return, best | "
+                         "-256.8 | -250.3 (trial 1) | +6.5 | learning_rate=0.00065 | 3 min |"]
