@@ -27,7 +27,7 @@ from leak_env.files import render_marked, write_marked
 from studies import report_compare as compare
 from studies import report_thesis as thesis
 from studies import stats
-from studies.report_format import READING, REFERENCE_AGENTS, interval, learner_runs, pair, parts, signed
+from studies.report_format import READING, REFERENCE_AGENTS, interval, learner_runs, pair, parts, signed, table
 from studies.summary import EXPECTED, ceiling_bound
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
@@ -135,9 +135,7 @@ def scale_tuning(results: Path, configs: Path | None = None) -> str:
     of many trials on one validation bank is optimistic; a study measures it afresh.
     """
     configs = results.parent / "baselines" / "configs" if configs is None else configs
-    lines = ["| file | grid, observation, reading | trials x env steps | score | trial 0 (the base) | best trial | "
-             "best - trial 0 | what the best trial changed | wall of all trials |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    body = []
     for path in sorted(configs.glob("ppo_scale_*.json")):
         record = json.loads(path.read_text())
         env, trials = record["env_kwargs"], record["all_trials"]
@@ -146,12 +144,13 @@ def scale_tuning(results: Path, configs: Path | None = None) -> str:
         changed = {k: v for k, v in trials[best]["params"].items() if trials[0]["params"].get(k) != v}
         changed_text = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
                                  for k, v in sorted(changed.items())) or "nothing"
-        lines.append(f"| `{path.name}` | {env['rows']}x{env['cols']} `{env['representation']}` "
-                     f"{READING[env['latents']]} | {len(trials)} x {record['timesteps']:,} | "
-                     f"{record['score']}, {record['objective']} | {values[0]:.1f} | "
-                     f"{values[best]:.1f} (trial {best}) | {values[best] - values[0]:+.1f} | {changed_text} | "
-                     f"{sum(t['wall_s'] for t in trials) / 60:.0f} min |")
-    return "\n".join(lines) + "\n"
+        body.append([f"`{path.name}`", f"{env['rows']}x{env['cols']} `{env['representation']}` "
+                     f"{READING[env['latents']]}", f"{len(trials)} x {record['timesteps']:,}",
+                     f"{record['score']}, {record['objective']}", f"{values[0]:.1f}",
+                     f"{values[best]:.1f} (trial {best})", f"{values[best] - values[0]:+.1f}", changed_text,
+                     f"{sum(t['wall_s'] for t in trials) / 60:.0f} min"])
+    return table(["file", "grid, observation, reading", "trials x env steps", "score", "trial 0 (the base)",
+                  "best trial", "best - trial 0", "what the best trial changed", "wall of all trials"], body)
 
 
 def _study(study: str, others: tuple[tuple[str, str], ...] = ()) -> dict[str, Callable[[Path], str]]:
@@ -212,10 +211,15 @@ DOCUMENTS = {RESULTS / "README.md": TABLES, RESULTS.parent / "README.md": README
 """Every file with generated tables -> its tables."""
 
 
+def _reading(tables: dict[str, Callable[[Path], str]], results: Path) -> dict[str, Callable[[], str]]:
+    """``tables`` bound to the results folder they read (the writers `leak_env.files.render_marked` calls)."""
+    return {name: partial(write, results) for name, write in tables.items()}
+
+
 def render(text: str, results: Path = RESULTS, tables: dict[str, Callable[[Path], str]] = TABLES
            ) -> tuple[str, list[str]]:
     """``text`` with every marked table of ``tables`` rewritten from ``results``; the names of those that changed."""
-    return render_marked(text, {name: partial(write, results) for name, write in tables.items()})
+    return render_marked(text, _reading(tables, results))
 
 
 def report(readme: Path = RESULTS / "README.md", check: bool = False,
@@ -226,7 +230,7 @@ def report(readme: Path = RESULTS / "README.md", check: bool = False,
     """
     readme = Path(readme)
     results = readme.parent if results is None else results
-    return write_marked(readme, {name: partial(write, results) for name, write in tables.items()}, check)
+    return write_marked(readme, _reading(tables, results), check)
 
 
 def report_all(check: bool = False) -> dict[Path, list[str]]:

@@ -178,6 +178,11 @@ def _commits(meta: dict) -> set[str]:
     return {run["git_commit"][:7] for run in (meta.get("provenance_per_run") or {}).values() if run.get("git_commit")}
 
 
+def _job_seconds(meta: dict) -> float:
+    """A part's job-seconds: the sum of its runs' own walls (``meta.json``'s ``wall_s_per_run``)."""
+    return sum((meta.get("wall_s_per_run") or {}).values())
+
+
 def wall_times(results: Path) -> str:
     """Every invocation that last wrote a part (``meta.json``): start, commit, wall seconds, each part's job-seconds.
 
@@ -190,8 +195,7 @@ def wall_times(results: Path) -> str:
         invocations.setdefault((meta["started"], meta["wall_s_this_invocation"]), []).append((path.parent.name, meta))
     body = []
     for (started, wall), members in sorted(invocations.items()):
-        job_seconds = ", ".join(f"`{name}` {sum((meta.get('wall_s_per_run') or {}).values()):,.0f}"
-                                for name, meta in members)
+        job_seconds = ", ".join(f"`{name}` {_job_seconds(meta):,.0f}" for name, meta in members)
         notes = "; ".join(f"`{name}`: {WALL_NOTES[name]}" for name, _ in members if name in WALL_NOTES)
         body.append([started[:16].replace("T", " "), ", ".join(sorted(set().union(*(_commits(m) for _, m in members)))),
                      f"{wall:,.0f}", job_seconds, notes])
@@ -250,7 +254,7 @@ def pending_parts(results: Path, presets: tuple[str, ...] = PENDING_PRESETS, wor
         for part in preset(name):
             meta = results / part.name / "meta.json"
             if meta.exists():
-                committed += sum((json.loads(meta.read_text()).get("wall_s_per_run") or {}).values())
+                committed += _job_seconds(json.loads(meta.read_text()))
                 continue
             seconds, unknown, by_agent, basis = [], [], {}, {}
             for spec in part.runs():
