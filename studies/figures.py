@@ -515,23 +515,32 @@ class EpisodeTrace(NamedTuple):
 
 
 def replay(env_kwargs: dict, seed: int, actions: Sequence[int]) -> EpisodeTrace:
-    """The episode of ``seed`` played by ``actions`` (the seed and actions are the whole episode)."""
-    from leak_env import LeakDetectionEnv
+    """The episode of ``seed`` played by ``actions`` (the seed and actions are the whole episode).
+
+    `LeakDetectionEnv`'s episode, stepped through `leak_env.core` on its batch of one: the same
+    serial kernels as the env's `reset` and `step` (`core.reset`'s and `core.step`'s small-batch
+    path), which the study's runs have compiled, where the env's own single-step kernels would
+    be compiled afresh in a cold cache (7 s of a newcomer's first figures, docs/performance.md).
+    """
+    from leak_env import LeakDetectionEnv, core
+    from leak_env.env import check_action, end_info
 
     env = LeakDetectionEnv(**env_kwargs)
-    _, info = env.reset(seed=seed)
-    beliefs, positions, taken, total = [info["leak_belief"].copy()], [info["position"]], [], 0.0
+    tables, state = env.tables, env.state
+    state.root_key[0], state.episode[0] = core.root_key(seed), 0  # as `LeakDetectionEnv.reset(seed=seed)`
+    core.reset(tables, state, np.ones(1, np.bool_))
+    shape = (env.rows, env.cols)
+    beliefs, positions, taken, total = [state.belief[0].reshape(shape).copy()], [tuple(state.pos[0])], [], 0.0
     for action in actions:
-        _, reward, terminated, _, info = env.step(int(action))
-        beliefs.append(info["leak_belief"].copy())
-        positions.append(info["position"])
+        total += float(core.step(tables, state, np.array([check_action(int(action))], np.int64))[0])
+        beliefs.append(state.belief[0].reshape(shape).copy())
+        positions.append(tuple(state.pos[0]))
         taken.append(int(action))
-        total += reward
-        if terminated:
+        if state.outcome[0] != 0:
             break
+    end = end_info(tables, state, 0) if state.outcome[0] != 0 else {}
     return EpisodeTrace(np.array(beliefs), np.array(positions), np.array(taken, int),
-                        tuple(info.get("leak", (-1, -1))), info.get("declared"), info.get("outcome", "running"),
-                        total)
+                        tuple(end.get("leak", (-1, -1))), end.get("declared"), end.get("outcome", "running"), total)
 
 
 def episode_picture(trace: EpisodeTrace, caption: str = "", step: int | None = None, ax: plt.Axes | None = None,

@@ -236,6 +236,39 @@ def _trace():
     return figures.replay({"rows": 3, "cols": 3, "scenario": "corr_corr"}, 1_000_000, [2, 4, 4, 5])
 
 
+@pytest.mark.parametrize("kwargs, actions, outcomes", [
+    ({"rows": 3, "cols": 3, "scenario": "corr_corr"}, [2, 4, 4, 1, 4, 5], {"correct", "wrong"}),
+    # reading B; the report at the seventh action ends it, the eighth is never taken
+    ({"rows": 2, "cols": 3, "scenario": "wrong_corr", "latents": "step"}, [4, 2, 4, 4, 3, 4, 5, 0],
+     {"correct", "wrong"}),
+    ({"rows": 2, "cols": 2, "scenario": "corr_soft", "max_steps": 4}, [4, 4, 2, 4, 4, 4], {"abort"}),
+    ({"rows": 3, "cols": 3, "scenario": "corr_corr"}, [4, 2], {"running"}),
+])
+def test_replay_is_the_envs_episode(kwargs, actions, outcomes):
+    # The replay steps `leak_env.core` directly; the single env, stepped by hand, is the reference.
+    from leak_env import LeakDetectionEnv
+
+    for seed in (1_000_000, 7):
+        trace = figures.replay(kwargs, seed, actions)
+        env = LeakDetectionEnv(**kwargs)
+        _, info = env.reset(seed=seed)
+        beliefs, positions, total, n = [info["leak_belief"]], [info["position"]], 0.0, 0
+        for action in actions:
+            _, reward, terminated, _, info = env.step(action)
+            beliefs.append(info["leak_belief"])
+            positions.append(info["position"])
+            total, n = total + reward, n + 1
+            if terminated:
+                break
+        assert trace.actions.tolist() == actions[:n]
+        np.testing.assert_array_equal(trace.beliefs, np.array(beliefs))
+        np.testing.assert_array_equal(trace.positions, np.array(positions))
+        assert trace.total == total
+        assert (trace.outcome, trace.declared, trace.leak) == (
+            info.get("outcome", "running"), info.get("declared"), tuple(info.get("leak", (-1, -1))))
+        assert trace.outcome in outcomes
+
+
 def test_episode_picture_shows_absolute_belief_path_senses_leak_and_declared():
     trace = _trace()
     assert len(trace.actions) == 4 and trace.beliefs.shape == (5, 3, 3) and trace.outcome in ("correct", "wrong")
