@@ -13,6 +13,7 @@ of reference policies needs no torch.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -53,8 +54,13 @@ TUNED_CONFIGS = Path(__file__).resolve().parent.parent / "baselines" / "configs"
 
 
 def tuned_file(agent: str, rows: int, cols: int, representation: str) -> Path:
-    """The tuned config of an SB3 learner on a grid and representation: ``<algo>_<R>x<C>_<rep>.json``."""
-    return TUNED_CONFIGS / f"{agent}_{rows}x{cols}_{representation}.json"
+    """The tuned config of an SB3 learner on a grid and representation: ``<name>_<R>x<C>_<rep>.json``.
+
+    ``<name>`` is a large-batch agent's own (`LARGE_BATCH`: ``ppo_scale_3x3_ego_0.json``, tuned
+    at its scale), any other agent's algorithm (a warm-started agent reads its algorithm's file).
+    """
+    name = agent if agent in LARGE_BATCH else SB3_ALGOS.get(agent, agent)
+    return TUNED_CONFIGS / f"{name}_{rows}x{cols}_{representation}.json"
 
 
 def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict[str, Any]:
@@ -63,15 +69,14 @@ def tuned_options(agent: str, rows: int, cols: int, representation: str) -> dict
     Every field of the tuned config but ``algo`` and ``gamma`` (the study sets the discount); a
     missing file is a ValueError naming it and the command that writes it.
     """
-    algo = SB3_ALGOS[agent]  # a warm-started agent reads its algorithm's file
-    path = tuned_file(algo, rows, cols, representation)
+    algo = SB3_ALGOS[agent]
+    path = tuned_file(agent, rows, cols, representation)
     if not path.is_file():
+        base = f" --base '{json.dumps(LARGE_BATCH[agent][1])}'" if agent in LARGE_BATCH else ""
         raise ValueError(
             f"tuned_configs: {path} does not exist; write it with python -m baselines.tune --algo {algo} "
-            f"--rows {rows} --cols {cols} --representation {representation} --out {path}, "
+            f"--rows {rows} --cols {cols} --representation {representation}{base} --out {path}, "
             f"or set tuned_configs to false")
-    import json
-
     from baselines.sb3_configs import config_from_dict  # dataclasses only: no torch
 
     record = json.loads(path.read_text())  # the tuner's record (`baselines.sb3_configs.load_config`'s format)

@@ -93,6 +93,11 @@ CATALOGUE: dict[str, Entry] = {
     "compare_step": Entry("under reading B: PPO on 1,024 envs (ppo_scale) beside the tuned reference policies, "
                           "3x3 to 10x10, corr_corr and wrong_corr", "5 seeds, 10,485,760 env steps",
                           "3x3 about 55 min (5,369 job-seconds), 5x5 about 67 min (8,021), 10x10 about 54 min (6,435)"),
+    **{f"compare_step_tuned_{n}x{n}": Entry(f"compare_step_tuned's {n}x{n} part", "5 seeds, 10,485,760 env steps",
+                                            "not yet measured") for n in (3, 5)},
+    "compare_step_tuned": Entry("under reading B: compare_step with its PPO on 1,024 envs tuned (baselines/configs/"
+                                "ppo_scale_*.json), 3x3 and 5x5, corr_corr and wrong_corr",
+                                "5 seeds, 10,485,760 env steps", "not yet measured"),
     **{f"compare_step_learners_{n}x{n}": Entry(f"compare_step_learners' {n}x{n} parts", "5 seeds, 256,000 env steps",
                                                "not yet measured") for n in (3, 5, 10)},
     "compare_step_learners": Entry("under reading B: DQN, QR-DQN, PPO, RecurrentPPO, ppo_bc and linear Q (the "

@@ -18,7 +18,7 @@ from typing import Any
 from leak_env import SCENARIOS, make_representation
 from leak_env.core import MAX_COUNT
 from leak_env.model import LATENT_READINGS, READINGS_PER_STEP
-from studies.agents import AGENTS, SB3_ALGOS, TUNED_REFERENCES, tuned_options, tuned_reference
+from studies.agents import AGENTS, SB3_ALGOS, TUNED_REFERENCES, WARM_STARTED, tuned_options, tuned_reference
 
 BUDGETS = ("episodes", "steps")
 """What a study's learning budget counts (`StudyConfig.budget`)."""
@@ -239,9 +239,15 @@ class StudyConfig:
                     for rep in reps:
                         for gamma in gammas:
                             groups = [self.seeds] if spec.batches_seeds else [(s,) for s in self.seeds]
-                            options = {**dict(spec.defaults), **self.agent_options.get(agent, {})}
+                            options = dict(spec.defaults)
                             if self.tuned_configs and agent in SB3_ALGOS:
-                                options = {**tuned_options(agent, rows, cols, rep), **options}
+                                # The tuned file over the agent's defaults (a large-batch agent's
+                                # were its tuning's base), but a warm-started agent keeps its
+                                # teacher and demonstrations; agent_options over both.
+                                tuned = tuned_options(agent, rows, cols, rep)
+                                options.update({k: v for k, v in tuned.items()
+                                                if not (agent in WARM_STARTED and k in options)})
+                            options.update(self.agent_options.get(agent, {}))
                             if agent in TUNED_REFERENCES:
                                 options = {**tuned_reference(agent, rows, cols, scenario, self.latents), **options}
                             for seeds in groups:

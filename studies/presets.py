@@ -15,7 +15,8 @@ TEN_SEEDS = tuple(range(10))
 THESIS_GAMMAS = (0.99, 1.0)  # the thesis's discount, and the undiscounted objective it tests (SPEC 9)
 REFERENCE = ("report_at_once", "seek", "centre", "infotaxis")
 TUNED_GRIDS = ((3, 3), (5, 5))
-"""Grids with tuned DQN and PPO configs in baselines/configs/ (`compare_tuned`)."""
+"""Grids with tuned DQN and PPO configs in baselines/configs/ (`compare_tuned`), and tuned large-batch PPO
+ones under reading B (`compare_step_tuned`)."""
 SET_AB = dict(learning_episodes=50_000, block_episodes=5_000, test_episodes=100, max_steps=1000)
 SET_C = dict(learning_episodes=100_000, block_episodes=10_000, test_episodes=100, max_steps=2500)
 
@@ -201,6 +202,18 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     for g, rep in best_rep.items():
         p[f"compare_step_{g[0]}x{g[1]}"] = lambda g=g, rep=rep: [step_part(g, rep)]
     p["compare_step"] = lambda: [step_part(g, rep) for g, rep in best_rep.items()]
+    # compare_step with PPO on 1,024 envs tuned under reading B (baselines/configs/ppo_scale_*.json:
+    # 30 Optuna trials of 2,097,152 env steps on 3x3 ego_0 and 5x5 ego_2, corr_corr, scored by the
+    # expected return on the tuning bank), the tuned file's own learning deadline (50 and 150
+    # steps) included; the same banks, references and budget as compare_step_<grid>, so its rows
+    # pair with them. No 10x10 file was tuned (issue 32 asked for 3x3 and 5x5).
+    def step_tuned(g: tuple[int, int], rep: str) -> StudyConfig:
+        return step_part(g, rep).replace(name=f"compare_step_tuned_{g[0]}x{g[1]}", tuned_configs=True,
+                                         agent_options={})
+
+    for g in TUNED_GRIDS:
+        p[f"compare_step_tuned_{g[0]}x{g[1]}"] = lambda g=g: [step_tuned(g, best_rep[g])]
+    p["compare_step_tuned"] = lambda: [step_tuned(g, best_rep[g]) for g in TUNED_GRIDS]
 
     # compare_step's other learners, at compare's budget (256,000 env steps, 16 envs) under
     # reading B, on the same banks as compare_step_<grid> (their rows pair across the folders):

@@ -202,7 +202,7 @@ def wall_times(results: Path) -> str:
     return table(["started (UTC)", "commit", "wall s", "job-seconds per part", "note"], body)
 
 
-PENDING_PRESETS = ("compare_step", "compare_step_learners", "compare_scale")
+PENDING_PRESETS = ("compare_step", "compare_step_tuned", "compare_step_learners", "compare_scale")
 """The combined presets of the comparison at scale whose uncommitted parts `pending_parts` estimates."""
 
 

@@ -128,3 +128,39 @@ def test_a_tuned_file_without_the_later_fields_leaves_them_out_of_the_runs(tuned
     (tuned / "ppo_3x3_ego_0.json").write_text(json.dumps({"config": record}))
     options = dict(StudyConfig(**BASE, tuned_configs=True).runs()[0].options)
     assert options["n_steps"] == 64 and not any(k.startswith("warm_start") for k in options)
+
+
+def test_ppo_scale_reads_its_own_tuned_file_not_ppos(tuned):
+    """PPO on 1,024 envs was tuned at its scale (``ppo_scale_*.json``); the 16-env PPO file
+    (the fixture's ``ppo_3x3_ego_0.json``) is not its."""
+    _write(tuned, "ppo_scale_3x3_ego_0.json", PPOConfig(n_envs=1024, n_steps=32, batch_size=2048, learning_rate=2e-3))
+    options = dict(StudyConfig(**{**BASE, "agents": ("ppo_scale",)}, tuned_configs=True).runs()[0].options)
+    assert options["learning_rate"] == 2e-3 and options["n_steps"] == 32 and options["n_envs"] == 1024
+    (tuned / "ppo_scale_3x3_ego_0.json").unlink()
+    with pytest.raises(ValueError, match=r"ppo_scale_3x3_ego_0\.json does not exist; write it with python -m "
+                                         r"baselines\.tune --algo ppo .* --base '\{\"n_envs\": 1024"):
+        StudyConfig(**{**BASE, "agents": ("ppo_scale",)}, tuned_configs=True)
+
+
+def test_the_committed_large_batch_configs_load_as_ppo_scales_options():
+    """baselines/configs/ppo_scale_3x3_ego_0.json and _5x5_ego_2.json: 1,024 envs, tuned under reading B."""
+    for grid, rep in (((3, 3), "ego_0"), ((5, 5), "ego_2")):
+        record = json.loads(studies.agents.tuned_file("ppo_scale", *grid, rep).read_text())
+        assert record["env_kwargs"]["latents"] == "step" and record["trials"] >= 30
+        options = studies.agents.tuned_options("ppo_scale", *grid, rep)
+        assert options["n_envs"] == 1024 and options["learning_rate"] == record["config"]["learning_rate"]
+
+
+def test_compare_step_tuned_is_compare_step_with_the_tuned_large_batch_ppo():
+    """Same banks, budget, references and pinned arithmetic as compare_step's part of its grid (its
+    rows pair with them); PPO reads the tuned file, its learning deadline included."""
+    from studies.presets import PRESETS
+
+    step = {part.grids[0]: part for part in PRESETS["compare_step"]}
+    for part in PRESETS["compare_step_tuned"]:
+        base = step[part.grids[0]]
+        assert part.replace(name=base.name, tuned_configs=False, agent_options=base.agent_options) == base
+        ppo = next(r for r in part.runs() if r.agent == "ppo_scale")
+        record = json.loads(studies.agents.tuned_file("ppo_scale", *part.grids[0], part.representations[0]).read_text())
+        assert dict(ppo.options)["train_max_steps"] == record["config"]["train_max_steps"]
+        assert dict(ppo.options)["learning_rate"] == record["config"]["learning_rate"]
