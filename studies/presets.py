@@ -226,7 +226,9 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     # - compare_step_deadline_<grid>: linear Q with the 30-step learning deadline, the ablation's
     #   other good variant, gamma 1.
     # A part is one product of factors, so the linear Q variants that differ in options or
-    # discount are parts of their own rather than agents of the SB3 part.
+    # discount are parts of their own rather than agents of the SB3 part. Every part runs the
+    # tuned references too (deterministic, seconds), so each learner pairs with them, episode by
+    # episode, in its own folder's paired.csv.
     def step_learners(g: tuple[int, int], rep: str) -> list[StudyConfig]:
         deadline = {"train_max_steps": step_deadline(*g)}
         common = dict(grids=(g,), scenarios=("corr_corr", "wrong_corr"), seeds=tuple(range(5)), budget="steps",
@@ -239,10 +241,11 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
                         agent_options={**{a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline} for a in sb3},
                                        "ppo_bc": {"warm_start_teacher": "seek_tuned", **deadline}},
                         **common),
-            StudyConfig(name=f"compare_step_linear_{g[0]}x{g[1]}", agents=("linear_q",),
+            StudyConfig(name=f"compare_step_linear_{g[0]}x{g[1]}", agents=("linear_q", *tuned_refs),
                         representations=(rep, f"{rep}+t"), gammas=THESIS_GAMMAS, **common),
-            StudyConfig(name=f"compare_step_deadline_{g[0]}x{g[1]}", agents=("linear_q",), representations=(rep,),
-                        gammas=(1.0,), agent_options={"linear_q": {"learning_max_steps": 30}}, **common),
+            StudyConfig(name=f"compare_step_deadline_{g[0]}x{g[1]}", agents=("linear_q", *tuned_refs),
+                        representations=(rep,), gammas=(1.0,), agent_options={"linear_q": {"learning_max_steps": 30}},
+                        **common),
         ]
 
     for g, rep in best_rep.items():
