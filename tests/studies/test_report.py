@@ -318,9 +318,14 @@ def test_a_part_not_yet_run_is_estimated_from_the_committed_jobs_like_its_own(tm
     text = thesis.pending_parts(tmp_path, presets=("compare_step_learners",))
     rows = {line.split(" | ")[0].strip("| `"): line.split(" | ") for line in text.splitlines()[2:]}
     # compare_3x3's two linear Q jobs (five run seeds each, 256,000 env steps) took 24.6 and 46.7 s:
-    # their median, 35.6 s, for each of compare_step_linear_3x3's 8 jobs and the deadline part's 2.
-    assert rows["compare_step_linear_3x3"][1:4] == ["8", "285", "0.0 h"]
-    assert rows["compare_step_deadline_3x3"][1:3] == ["2", "71"]
+    # their median, 35.6 s, for each of compare_step_linear_3x3's 8 linear Q jobs and the deadline
+    # part's 2; their tuned references have no counterpart there (a lower bound), seek and
+    # report_at_once do (a few seconds).
+    linear, deadline = rows["compare_step_linear_3x3"], rows["compare_step_deadline_3x3"]
+    assert linear[1] == "18" and linear[2].startswith("at least 28") and linear[3] == "at least 0.0 h"
+    assert 285 <= float(linear[2].removeprefix("at least ").replace(",", "")) < 300
+    assert deadline[1] == "12" and 71 <= float(deadline[2].removeprefix("at least ").replace(",", "")) < 85
+    assert linear[4] == deadline[4] == "centre_tuned x2, seek_tuned x2, wait_tuned x2"
     # DQN and PPO have counterparts there; QR-DQN, RecurrentPPO, ppo_bc and the tuned policies do not.
     sb3 = rows["compare_step_sb3_3x3"]
     assert sb3[2].startswith("at least ")
