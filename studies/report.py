@@ -27,7 +27,18 @@ from leak_env.files import render_marked, write_marked
 from studies import report_compare as compare
 from studies import report_thesis as thesis
 from studies import stats
-from studies.report_format import READING, REFERENCE_AGENTS, interval, learner_runs, pair, parts, signed, table
+from studies.report_format import (
+    READING,
+    REFERENCE_AGENTS,
+    interval,
+    label,
+    learner_runs,
+    pair,
+    parts,
+    rate,
+    signed,
+    table,
+)
 from studies.summary import EXPECTED, ceiling_bound
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
@@ -104,6 +115,119 @@ def headroom(results: Path) -> str:
                      f"| {best['agent']} {best[f'{EXPECTED}_mean']:.1f} | "
                      f"{learner} | {ceiling - best[f'{EXPECTED}_mean']:.1f} | {left} |")
     return "\n".join(lines) + "\n"
+
+
+STEP_LEARNER_PARTS = ("compare_step_sb3", "compare_step_linear", "compare_step_deadline")
+"""compare_step_learners' parts of a grid (``<part>_<R>x<C>``), each with the tuned references beside its learners."""
+STEP_OTHERS = ("compare_step", "compare_step_tuned")
+"""Studies whose learners on the same banks `step_learners` lists beside compare_step_learners' own."""
+
+
+def _final_bank(curves: pd.DataFrame, row: pd.Series) -> pd.DataFrame:
+    """One agent's final-bank rows of ``curves.csv`` (agent, representation, gamma and scenario matched)."""
+    mine = curves[(curves["bank"] == "final") & (curves["scenario"] == row["scenario"])]
+    return mine[mine.apply(label, axis=1) == label(row)]
+
+
+def _acting(final: pd.DataFrame) -> float:
+    """What moving and sensing cost an agent on the final bank (every move and sense costs 1; a report 0)."""
+    return -float((final["mean_sense"] + final["mean_move"]).mean())
+
+
+def loss_source(acting: float, report: float, abort_rate: float) -> str:
+    """Where a learner's expected return differs from a reference's, by its two parts.
+
+    ``acting``: the learner's cost of moving and sensing less the reference's (positive: it
+    spends fewer steps); ``report``: the rest of the difference in expected return, the report
+    term -1000 * (1 - P(L = declared | readings)) and the abort penalty (positive: surer reports).
+    A learner that aborts in at least 0.5% of the episodes is said to, first.
+    """
+    aborts = f"aborts in {rate(abort_rate)} of episodes; " if abort_rate >= 0.005 else ""
+    if report < 0 <= acting:
+        what = "stops sooner and reports less surely"
+    elif report < 0 and acting < 0:
+        what = "takes more steps and reports less surely"
+    elif acting < 0:
+        what = "reports more surely, but its extra steps cost more"
+    else:
+        what = "ahead on both: fewer steps and surer reports"
+    return aborts + what
+
+
+def _step_display(row: pd.Series, part: str) -> str:
+    """An agent's name in the learner tables: linear Q with its representation, discount and part."""
+    if row["agent"] != "linear_q":
+        return str(row["agent"])
+    deadline = ", 30-step learning deadline" if part.startswith("compare_step_deadline") else ""
+    return f"linear_q `{row['representation']}` gamma {float(row['gamma']):g}{deadline}"
+
+
+def step_learners(results: Path) -> str:
+    """compare_step_learners' parts per grid and scenario: the final bank, each learner against the best reference.
+
+    The first table: expected and realised return, correct and abort rates, senses and moves per
+    episode on the final bank, the learners of `STEP_OTHERS` beside (``part``). The second: each
+    learner against the best tuned reference of its setting, paired on the final bank in its own
+    folder (`pair`: Holm-adjusted over the folder's pairs of that setting), its plateau verdict
+    (`_plateau`), and the difference split into the cost of moving and sensing and the rest
+    (the report's expected term and aborts, `loss_source`).
+    """
+    lines, versus = [], []
+    for sb3 in parts(results, STEP_LEARNER_PARTS[0]):
+        size = sb3.name.rsplit("_", 1)[1]
+        folders = [results / f"{name}_{size}" for name in STEP_LEARNER_PARTS]
+        folders = [f for f in folders if (f / "summary.csv").exists()]
+        summaries = {f.name: pd.read_csv(f / "summary.csv") for f in folders}
+        curves = {f.name: pd.read_csv(f / "curves.csv") for f in folders}
+        paired = {f.name: pd.read_csv(f / "paired.csv") for f in folders}
+        for scenario in sorted(summaries[sb3.name]["scenario"].unique()):
+            rows = []
+            for name, summary in summaries.items():
+                mine = summary[summary["scenario"] == scenario]
+                if name != sb3.name:  # the references once, from the SB3 part (the same bank, the same rows)
+                    mine = mine[~mine["agent"].isin(REFERENCE_AGENTS)]
+                rows += [(name, r) for _, r in mine.iterrows()]
+            for other in STEP_OTHERS:
+                folder = results / f"{other}_{size}"
+                if (folder / "summary.csv").exists():
+                    theirs = pd.read_csv(folder / "summary.csv")
+                    theirs = theirs[(theirs["scenario"] == scenario) & ~theirs["agent"].isin(REFERENCE_AGENTS)]
+                    rows += [(other, r) for _, r in theirs.iterrows()]
+                    curves.setdefault(other, pd.read_csv(folder / "curves.csv"))
+            rows.sort(key=lambda nr: -nr[1][f"{EXPECTED}_mean"])
+            for name, r in rows:
+                final = _final_bank(curves[name], r)
+                lines.append([f"{r['rows']}x{r['cols']}", scenario, _step_display(r, name), f"`{name}`",
+                              interval(r, EXPECTED), interval(r, "mean_return"), f"{r['correct_rate_mean']:.1%}",
+                              rate(r["abort_rate_mean"]), f"{final['mean_sense'].mean():.1f}",
+                              f"{final['mean_move'].mean():.1f}"])
+            tuned = [r for name, r in rows if name == sb3.name and r["agent"].endswith("_tuned")]
+            best = tuned[0]
+            best_final = _final_bank(curves[sb3.name], best)
+            for name, learner in rows:
+                if name in STEP_OTHERS or learner["agent"] in REFERENCE_AGENTS:
+                    continue
+                difference = pair(paired[name], scenario, learner, best, prefix="expected_")
+                verdict = ("above" if difference["low"] > 0 else "below" if difference["high"] < 0 else "within")
+                verdict += " (significant)" if difference["p_holm"] < 0.05 else " (not significant)"
+                mine = curves[name][curves[name].apply(label, axis=1) == label(learner)]
+                final = _final_bank(curves[name], learner)
+                acting = _acting(final) - _acting(best_final)
+                report_part = (final[EXPECTED].mean() - best_final[EXPECTED].mean()) - acting
+                versus.append([
+                    f"{learner['rows']}x{learner['cols']}", scenario, _step_display(learner, name), best["agent"],
+                    signed(*(difference[k] for k in ("mean", "low", "high"))), f"{difference['p_holm']:.2g}",
+                    verdict, _plateau(mine, learner),
+                    f"{final['mean_sense'].mean() - best_final['mean_sense'].mean():+.1f}",
+                    f"{final['mean_move'].mean() - best_final['mean_move'].mean():+.1f}",
+                    f"{acting:+.1f}", f"{report_part:+.1f}",
+                    loss_source(acting, report_part, learner["abort_rate_mean"])])
+    return (table(["grid", "scenario", "agent", "part", "expected return [95% CI]", "return [95% CI]", "correct",
+                   "abort", "senses", "moves"], lines) + "\n"
+            + table(["grid", "scenario", "learner", "best tuned reference", "expected return difference [95% CI]",
+                     "Holm p", "verdict", "plateau (last block - block at half the budget)", "senses (difference)",
+                     "moves (difference)", "moving and sensing (difference)", "report and aborts (difference)",
+                     "where it loses"], versus))
 
 
 def _plateau(curves: pd.DataFrame, learner: pd.Series) -> str:

@@ -349,3 +349,71 @@ def test_the_scale_tuning_table_reads_each_large_batch_ppo_study(tmp_path):
     # Trial 1 is the best: 6.5 points above trial 0, having changed the learning rate only; 3 minutes in all.
     assert lines[2:] == ["| `ppo_scale_3x3_ego_0.json` | 3x3 `ego_0` B | 3 x 2,097,152 | expected_return, best | "
                          "-256.8 | -250.3 (trial 1) | +6.5 | learning_rate=0.00065 | 3 min |"]
+
+
+def _final(row: dict, seeds: int, sense: float, move: float, expected: float) -> list[dict]:
+    return [{**row, "run_seed": s, "block": 10, "bank": "final", "mean_sense": sense, "mean_move": move,
+             "mean_expected_return": expected} for s in range(seeds)]
+
+
+def test_the_step_learners_tables_split_each_gap_into_steps_and_reports(tmp_path):
+    setting = {"rows": 3, "cols": 3, "scenario": "corr_corr"}
+    seek = {**setting, "agent": "seek_tuned", "representation": "belief_state", "gamma": "na"}
+    ppo = {**setting, "agent": "ppo_sampled", "representation": "ego_0", "gamma": 1.0}
+    sb3 = tmp_path / "compare_step_sb3_3x3"
+    _write(sb3, "summary.csv", [
+        _summary_row("seek_tuned", (-250.0, -262.0, -238.0), (-240.0, -265.0, -215.0)),
+        _summary_row("ppo_sampled", (-260.0, -262.0, -258.0), (-255.0, -258.0, -252.0), representation="ego_0",
+                     gamma=1.0, correct=0.78)])
+    _write(sb3, "paired.csv", [{**setting, "agent_a": "ppo_sampled/ego_0/1", "agent_b": "seek_tuned/belief_state/na",
+                                "expected_diff_mean": -10.0, "expected_diff_ci_low": -13.0,
+                                "expected_diff_ci_high": -7.0, "expected_p_holm": 0.0004}])
+    # PPO senses 20 and moves 5 times an episode (costing 25), the tuned seek 24 and 6 (30): PPO
+    # gains 5 on steps, so its -10 in expected return is -15 on the report's term.
+    blocks = [{**ppo, "run_seed": s, "block": b, "bank": "block", "mean_expected_return": -300.0 + 4 * b}
+              for s in range(5) for b in range(11)]
+    _write(sb3, "curves.csv", blocks + _final(ppo, 5, 20.0, 5.0, -260.0) + _final(seek, 5, 24.0, 6.0, -250.0))
+    # Linear Q at two discounts on one representation: two learners, told apart by gamma.
+    linear = tmp_path / "compare_step_linear_3x3"
+    lin = {**setting, "agent": "linear_q", "representation": "ego_0+t"}
+    _write(linear, "summary.csv", [
+        _summary_row("seek_tuned", (-250.0, -262.0, -238.0), (-240.0, -265.0, -215.0)),
+        _summary_row("linear_q", (-700.0, -800.0, -600.0), (-700.0, -800.0, -600.0), representation="ego_0+t",
+                     gamma=0.99, correct=0.5),
+        _summary_row("linear_q", (-400.0, -420.0, -380.0), (-400.0, -420.0, -380.0), representation="ego_0+t",
+                     gamma=1.0, correct=0.7)])
+    _write(linear, "paired.csv", [
+        {**setting, "agent_a": f"linear_q/ego_0+t/{g}", "agent_b": "seek_tuned/belief_state/na",
+         "expected_diff_mean": d, "expected_diff_ci_low": d - 20, "expected_diff_ci_high": d + 20,
+         "expected_p_holm": 1e-6} for g, d in (("0.99", -450.0), ("1", -150.0))])
+    lin_blocks = [{**lin, "gamma": g, "run_seed": s, "block": b, "bank": "block",
+                   "mean_expected_return": base + 0 * b} for g, base in ((0.99, -700.0), (1.0, -400.0))
+                  for s in range(5) for b in range(11)]
+    _write(linear, "curves.csv", lin_blocks + _final({**lin, "gamma": 0.99}, 5, 10.0, 30.0, -700.0)
+           + _final({**lin, "gamma": 1.0}, 5, 40.0, 10.0, -400.0) + _final(seek, 5, 24.0, 6.0, -250.0))
+    first, second = report.step_learners(tmp_path).split("\n\n")
+    rows = compare_rows(first)
+    assert [r[2] for r in rows] == ["seek_tuned", "ppo_sampled", "linear_q `ego_0+t` gamma 1",
+                                    "linear_q `ego_0+t` gamma 0.99"]  # by expected return, the reference once
+    assert rows[1][3:] == ["`compare_step_sb3_3x3`", "-260.0 [-262.0, -258.0]", "-255.0 [-258.0, -252.0]", "78.0%",
+                           "0%", "20.0", "5.0"]
+    assert rows[3][8:] == ["10.0", "30.0"]  # its own gamma's senses and moves, not the other's
+    versus = {r[2]: r for r in compare_rows(second)}
+    assert versus["ppo_sampled"][3:] == [
+        "seek_tuned", "-10.0 [-13.0, -7.0]", "0.0004", "below (significant)",
+        "still improving: +20.0 [+20.0, +20.0] (block 10 - 5)", "-4.0", "-1.0", "+5.0", "-15.0",
+        "stops sooner and reports less surely"]
+    # gamma 1: 50 steps (20 more than the seek) and -150 in all, so -130 on the report's term.
+    assert versus["linear_q `ego_0+t` gamma 1"][6:] == [
+        "below (significant)", "plateau: +0.0 [+0.0, +0.0] (block 10 - 5)", "+16.0", "+4.0", "-20.0", "-130.0",
+        "takes more steps and reports less surely"]
+
+
+def test_where_a_learner_loses_names_the_part_that_costs_it():
+    assert report.loss_source(+5.0, -15.0, 0.0) == "stops sooner and reports less surely"
+    assert report.loss_source(-5.0, -15.0, 0.0) == "takes more steps and reports less surely"
+    assert report.loss_source(-8.0, +3.0, 0.0) == "reports more surely, but its extra steps cost more"
+    assert report.loss_source(+1.0, +2.0, 0.0) == "ahead on both: fewer steps and surer reports"
+    assert (report.loss_source(-8.0, -300.0, 0.113)
+            == "aborts in 11% of episodes; takes more steps and reports less surely")
+    assert report.loss_source(+1.0, -3.0, 0.004).startswith("stops sooner")  # below 0.5%: not named
