@@ -739,8 +739,16 @@ def _step_chunk(
     chunk: int, chunks: int, queue: BeliefQueue, actions: np.ndarray, rewards: np.ndarray,
     state: NamedTuple, tables: NamedTuple,
 ) -> None:
-    """`step_queued` for envs ``chunk, chunk + chunks, ...``, their beliefs through ``queue``."""
+    """`step_queued` for envs ``chunk, chunk + chunks, ...``, their beliefs through ``queue``.
+
+    An env whose episode has ended (``outcome != 0``) is left as it ended, reward 0: callers
+    that step a batch whose envs end at different steps (test banks, learning lanes) read its
+    outcome and state later, and no caller learns from the step of an ended env.
+    """
     for b in range(chunk, actions.shape[0], chunks):
+        if state.outcome[b] != 0:
+            rewards[b] = 0.0
+            continue
         rewards[b] = step_env(b, actions[b], state, tables, next_lam(queue))
         if actions[b] != REPORT:
             queue_belief(b, queue, tables.q, tables.log_q, tables.log_1mq, tables.index, state.belief)

@@ -525,7 +525,8 @@ def linear_test_loop(
     _linear_test_steps(
         tables, state, weights, n_seeds, feats, uniforms, used, ret, length, sense, move,
         np.zeros(cells + 1), np.empty(weights.shape[2]), np.empty(N_ACTIONS),
-        kernels.queue_at(kernels.belief_queues(1, cells, tables.q.shape[0]), 0), np.ones(batch, np.bool_),
+        kernels.belief_queues(1, cells, tables.q.shape[0]), np.ones(batch, np.bool_),
+        np.zeros(batch, np.int64), np.empty(batch),
     )
 
 
@@ -534,29 +535,36 @@ def _linear_test_steps(
     tables: tuple, state: tuple, weights: np.ndarray, n_seeds: int, feats: tuple,
     uniforms: np.ndarray, used: np.ndarray, ret: np.ndarray, length: np.ndarray,
     sense: np.ndarray, move: np.ndarray, g: np.ndarray, x: np.ndarray, q: np.ndarray,
-    queue: tuple, running: np.ndarray,
+    queues: tuple, running: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
 ) -> None:
-    """`linear_test_loop`'s steps, uncounted, with the scratch it allocates (``running`` all True)."""
+    """`linear_test_loop`'s steps, uncounted, with the scratch it allocates (``running`` all True).
+
+    Per time step: every running episode's greedy action in bank order, then one step of the
+    batch through `leak_env.kernels.step_queued_serial` (one queue: the envs in bank order; its
+    ended envs left as they are), the kernel the learning steps call with the same types, so it
+    is compiled once: a copy of the env's step of its own here took a fifth of a cold study's
+    compile time (docs/performance.md).
+    """
     s = state
     batch = s.belief.shape[0]
     n_running = batch
     while n_running:
         for b in range(batch):
-            if not running[b]:
-                continue
-            lane = b // n_seeds
-            _features_row(s.belief[b], s.pos[b], s.t[b], feats, g, x)
-            _q_row(weights[lane], x, q)
-            action = _greedy(q, uniforms[lane, used[lane], 2])
-            used[lane] += 1
-            ret[b] += kernels.step_env(b, action, s, tables, kernels.next_lam(queue))
-            if action != REPORT:
-                kernels.queue_belief(b, queue, tables.q, tables.log_q, tables.log_1mq, tables.index, s.belief)
-            length[b] += 1
-            sense[b] += action == SENSE
-            move[b] += action < SENSE  # the four moves come first
-            if s.outcome[b] != 0:
-                running[b] = False
-                n_running -= 1
-        # Every belief of this time step before the next one's features read them.
-        kernels.flush_beliefs(queue, tables.q, tables.log_q, tables.log_1mq, tables.index, s.belief)
+            if running[b]:
+                lane = b // n_seeds
+                _features_row(s.belief[b], s.pos[b], s.t[b], feats, g, x)
+                _q_row(weights[lane], x, q)
+                actions[b] = _greedy(q, uniforms[lane, used[lane], 2])
+                used[lane] += 1
+        # Every belief of this time step is flushed before the next one's features read them.
+        kernels.step_queued_serial(actions, rewards, s, tables, queues)
+        for b in range(batch):
+            if running[b]:
+                action = actions[b]
+                ret[b] += rewards[b]
+                length[b] += 1
+                sense[b] += action == SENSE
+                move[b] += action < SENSE  # the four moves come first
+                if s.outcome[b] != 0:
+                    running[b] = False
+                    n_running -= 1

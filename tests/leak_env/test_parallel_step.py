@@ -45,3 +45,31 @@ def test_parallel_step_equals_serial_step_and_repeats(side, scenario, latents):
         core.reset(tables, state, done)  # the parallel reset
         for name in vars(state):
             assert np.array_equal(getattr(state, name), getattr(expected, name)), name
+
+
+@pytest.mark.parametrize("batch", [3, 2 * kernels.PARALLEL_MIN_BATCH])
+def test_a_step_leaves_an_ended_env_as_it_ended(batch):
+    """Test banks and learning lanes step batches whose envs end at different steps: an ended env
+    (a report, an abort) keeps its outcome, declared cell, belief and readings, reward 0, while
+    each other env steps as it does in a batch of its own."""
+    tables = make_tables(ModelParams(dpn=SCENARIOS["corr_corr"], max_steps=4), 3, 3)
+    state = core.BatchState.empty(batch, 3, 3)
+    state.root_key[:] = np.arange(batch, dtype=np.uint64) + 7
+    core.reset(tables, state, np.ones(batch, np.bool_))
+    first = np.full(batch, 4)
+    first[0] = 5  # env 0 reports at once; the others sense into the abort at their fourth step
+    core.step(tables, state, first)
+    ended = copy.deepcopy(state)
+    assert ended.outcome[0] != 0 and (ended.outcome[1:] == 0).all()
+    alone = [state.take(np.array([b])) for b in range(batch)]
+    for step in range(4):
+        rewards = core.step(tables, state, np.full(batch, 4))
+        assert rewards[0] == 0.0
+        for b in (1, batch - 1):
+            assert rewards[b] == core.step(tables, alone[b], np.array([4]))[0] == (-2001.0 if step == 2 else
+                                                                                  0.0 if step == 3 else -1.0)
+            for name in vars(state):
+                assert np.array_equal(getattr(state, name)[b], getattr(alone[b], name)[0]), name
+        for name in vars(state):
+            assert np.array_equal(getattr(state, name)[0], getattr(ended, name)[0]), name
+    assert (state.outcome != 0).all()
