@@ -95,22 +95,34 @@ def compare_step(results: Path) -> str:
     return "\n".join(lines) + "\n\n" + "\n".join(versus) + "\n"
 
 
+HEADROOM_STUDIES = ("compare_step", "compare_step_tuned", "compare_step_sb3", "compare_step_linear",
+                    "compare_step_deadline")
+"""The studies under reading B whose learners `headroom` takes the best of, per grid (``<study>_<R>x<C>``)."""
+
+
 def headroom(results: Path) -> str:
-    """Under reading B, per grid and scenario: the ceiling, the best tuned reference, the best learner, what is left."""
+    """Under reading B, per grid and scenario: the ceiling, the best tuned reference, the best learner, what is left.
+
+    The best learner is the one of the highest mean expected return on the final bank among every
+    learner of `HEADROOM_STUDIES` committed for that grid (the same banks), its study named.
+    """
     refs = pd.read_csv(results / "references_tuned_step" / "summary.csv")
     lines = ["| grid | scenario | information ceiling | best tuned reference (expected return) | best learner "
-             "(`compare_step`) | ceiling - best reference | ceiling - best learner |", "|---|---|---|---|---|---|---|"]
+             "(its study) | ceiling - best reference | ceiling - best learner |", "|---|---|---|---|---|---|---|"]
     for (rows, cols, scenario), part in refs.groupby(["rows", "cols", "scenario"], sort=True):
         ceiling = ceiling_bound(rows, cols, "step")[0]
         best = part[part["agent"].str.endswith("_tuned")].sort_values(f"{EXPECTED}_mean").iloc[-1]
+        learners = []
+        for study in HEADROOM_STUDIES:
+            folder = results / f"{study}_{rows}x{cols}"
+            if (folder / "summary.csv").exists():
+                summary = pd.read_csv(folder / "summary.csv")
+                mine = summary[(summary["scenario"] == scenario) & ~summary["agent"].isin(REFERENCE_AGENTS)]
+                learners += [(r[f"{EXPECTED}_mean"], r["agent"], study) for _, r in mine.iterrows()]
         learner, left = "not run", ""
-        folder = results / f"compare_step_{rows}x{cols}"
-        if (folder / "summary.csv").exists():
-            summary = pd.read_csv(folder / "summary.csv")
-            mine = summary[(summary["scenario"] == scenario) & ~summary["agent"].isin(REFERENCE_AGENTS)]
-            top = mine.sort_values(f"{EXPECTED}_mean").iloc[-1]
-            learner = f"{top['agent']} {top[f'{EXPECTED}_mean']:.1f}"
-            left = f"{ceiling - top[f'{EXPECTED}_mean']:.1f}"
+        if learners:
+            value, agent, study = max(learners)
+            learner, left = f"{agent} (`{study}`) {value:.1f}", f"{ceiling - value:.1f}"
         lines.append(f"| {rows}x{cols} | {scenario} | {ceiling_text(rows, cols, 'step')} "
                      f"| {best['agent']} {best[f'{EXPECTED}_mean']:.1f} | "
                      f"{learner} | {ceiling - best[f'{EXPECTED}_mean']:.1f} | {left} |")

@@ -99,8 +99,8 @@ def test_the_tables_come_from_the_csvs_between_their_markers(results):
     assert ("| 3x3 | corr_corr | ppo_scale | seek_tuned | -10.0 [-14.0, -6.0] | 0.003 | below (significant) | "
             "still improving: +25.0 [+25.0, +25.0] (block 10 - 5) |") in text
     # Headroom: the ceiling less the best tuned reference (-243.7) and the best learner (-250.0).
-    assert (f"| 3x3 | corr_corr | -206.7 (exact) | seek_tuned -243.7 | ppo_scale -250.0 | {ceiling_b + 243.7:.1f} | "
-            f"{ceiling_b + 250.0:.1f} |") in text
+    assert (f"| 3x3 | corr_corr | -206.7 (exact) | seek_tuned -243.7 | ppo_scale (`compare_step`) -250.0 | "
+            f"{ceiling_b + 243.7:.1f} | {ceiling_b + 250.0:.1f} |") in text
     assert report.report(readme, check=True, tables=B_TABLES) == []  # written once, it is what the code gives
 
 
@@ -417,3 +417,13 @@ def test_where_a_learner_loses_names_the_part_that_costs_it():
     assert (report.loss_source(-8.0, -300.0, 0.113)
             == "aborts in 11% of episodes; takes more steps and reports less surely")
     assert report.loss_source(+1.0, -3.0, 0.004).startswith("stops sooner")  # below 0.5%: not named
+
+
+def test_the_headroom_takes_the_best_learner_of_every_reading_b_study_of_the_grid(results):
+    # A DQN of compare_step_sb3 above compare_step's PPO (-250.0); a reference policy there is no learner.
+    _write(results / "compare_step_sb3_3x3", "summary.csv", [
+        _summary_row("dqn", (-245.0, -250.0, -240.0), (-245.0, -250.0, -240.0), representation="ego_0", gamma=1.0),
+        _summary_row("seek_tuned", (-200.0, -205.0, -195.0), (-200.0, -205.0, -195.0))])
+    ceiling = -1000 * (1 - exact_information_ceiling(3, 3, latents="step"))
+    assert compare_rows(report.headroom(results))[0][4:] == [
+        "dqn (`compare_step_sb3`) -245.0", f"{ceiling + 243.7:.1f}", f"{ceiling + 245.0:.1f}"]
