@@ -789,8 +789,33 @@ AGGREGATE_WORDS = {"normalised_score": ("normalised scores", ""),
 """Per score `studies.summary.AGGREGATE_PREFIX` aggregates: its words in titles, its files' suffix."""
 
 
+TOP_SPAN = 0.1
+"""`top_agents`: how far below the best IQM (in normalised score) an agent may lie and be drawn among the leaders."""
+TOP_ZOOM = 5.0
+"""`top_agents`: how many times the leaders' span the whole figure's must exceed for them to be drawn again."""
+
+
+def top_agents(aggregate: pd.DataFrame, prefix: str = "") -> list[str]:
+    """The agents whose IQM lies within `TOP_SPAN` of the best, where they are worth a figure of their own.
+
+    That is where at least two agents lie there, at least one lies below, and the IQM estimates
+    of all span more than `TOP_ZOOM` times the leaders' (their intervals included); else none.
+    """
+    iqm = aggregate[(aggregate["metric"] == prefix + "iqm") & (aggregate["other"].fillna("") == "")]
+    leaders = iqm[iqm["estimate"] >= iqm["estimate"].max() - TOP_SPAN]
+    if len(leaders) < 2 or len(leaders) == len(iqm):
+        return []
+    values = leaders[["estimate", "ci_low", "ci_high"]].to_numpy(dtype=float)
+    span = np.nanmax(values) - np.nanmin(values)
+    whole = iqm["estimate"].max() - iqm["estimate"].min()
+    return leaders["agent"].tolist() if whole > TOP_ZOOM * max(span, 1e-9) else []
+
+
 def _draw_aggregates(out_dir: Path, aggregate: pd.DataFrame, runs: pd.DataFrame, name: str) -> list[Path]:
-    """aggregate, profiles and improvement PNGs of each normalised score ``aggregate`` holds."""
+    """aggregate, profiles and improvement PNGs of each normalised score ``aggregate`` holds.
+
+    With ``aggregate<suffix>_top.png`` where the leaders are squeezed (`top_agents`).
+    """
     from studies.summary import AGGREGATE_PREFIX
 
     aggregate = aggregate.assign(other=aggregate["other"].fillna(""))
@@ -804,6 +829,14 @@ def _draw_aggregates(out_dir: Path, aggregate: pd.DataFrame, runs: pd.DataFrame,
         axes[0].figure.suptitle(f"{name}: {words} over {tasks} setting(s), 95% stratified-bootstrap intervals",
                                 x=0.02, ha="left")
         paths.append(_save(axes[0].figure, out_dir / f"aggregate{suffix}.png"))
+        top = top_agents(aggregate, prefix)
+        if top:
+            # The leaders share the top of an axis that also spans reporting at once: drawn
+            # again on their own axis, so their intervals can be told apart.
+            axes = interval_estimates(aggregate[aggregate["agent"].isin(top)], prefix=prefix)
+            axes[0].figure.suptitle(f"{name}: {words} of the agents within {TOP_SPAN} of the best IQM "
+                                    f"over {tasks} setting(s)", x=0.02, ha="left")
+            paths.append(_save(axes[0].figure, out_dir / f"aggregate{suffix}_top.png"))
         fig, ax = plt.subplots(figsize=(9, 4.5))
         performance_profiles(runs, ax, score=score)
         ax.set_title(f"{name}: performance profiles of {words} over {tasks} setting(s)", fontsize="medium")

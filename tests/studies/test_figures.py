@@ -403,3 +403,22 @@ def test_the_second_half_of_learning_is_drawn_on_its_own_axis():
     assert axes[0, 0].get_title() == "3x3, corr_corr, second half of learning"
     assert axes[0, 0].get_xlim()[0] >= 4_000  # half of the last test point, 10,000
     plt.close(axes[0, 0].figure)
+
+
+def _iqms(values: dict[str, tuple[float, float, float]]) -> pd.DataFrame:
+    return pd.DataFrame([dict(agent=a, metric="iqm", other="", tasks=6, runs=5, ci_over="runs", estimate=e,
+                              ci_low=lo, ci_high=hi) for a, (e, lo, hi) in values.items()])
+
+
+def test_the_leaders_get_an_axis_of_their_own_where_the_rest_squeezes_them():
+    # compare_step's shape: four agents between 0.89 and 0.93, seek at 0.73, reporting at once at 0.
+    leaders = {"seek_tuned": (0.927, 0.927, 0.927), "centre_tuned": (0.915, 0.915, 0.915),
+               "ppo_sampled": (0.905, 0.903, 0.907), "ppo": (0.897, 0.889, 0.901)}
+    aggregate = _iqms({**leaders, "seek": (0.728, 0.728, 0.728), "report_at_once": (0.0, 0.0, 0.0)})
+    assert figures.top_agents(aggregate) == list(leaders)  # within 0.1 of 0.927; spans 0.038 of 0.927
+    assert figures.top_agents(aggregate, "expected_") == []  # no such metric
+    # Leaders that span more than a fifth of the whole need no zoom; one leader alone neither.
+    wide = _iqms({"a": (0.9, 0.80, 0.99), "b": (0.85, 0.7, 0.95), "c": (0.5, 0.4, 0.6)})
+    assert figures.top_agents(wide) == []
+    assert figures.top_agents(_iqms({"a": (0.9, 0.9, 0.9), "b": (0.1, 0.1, 0.1)})) == []
+    assert figures.top_agents(_iqms(leaders)) == []  # nobody below the leaders: the figure is already theirs
