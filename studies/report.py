@@ -305,6 +305,7 @@ _COMPARE_LEARNERS = (("compare", "dqn"), ("compare", "ppo_sampled"))
 """`compare`'s learners that the later parts set beside their own."""
 TABLES: dict[str, Callable[[Path], str]] = {
     "references_tuned": references_tuned, "compare_step": compare_step, "headroom": headroom,
+    "compare_step_learners": step_learners,
     "ranking_compare_step": partial(compare.ranking, folder="compare_step", expected=True),
     "ceiling": thesis.ceiling, "references_both": thesis.references_both, "ablation": thesis.ablation,
     **{f"set_{name}": partial(thesis.thesis_set, name=name)

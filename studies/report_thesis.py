@@ -161,6 +161,11 @@ WALL_NOTES = {
     "compare_step_10x10": "two workers beside figure redraws and tests, and for its last 25 minutes beside "
                           "`compare_scale_5x5` on a third process (load about 3)",
     "compare_step_3x3": "its first PPO jobs in an earlier invocation beside the reference tuning; `mixed`",
+    "compare_step_sb3_3x3": "two workers beside compile-time measurements and tests (load about 3); its linear "
+                            "Q parts ran in this invocation before the tuned references were added to them",
+    "compare_step_linear_3x3": "one worker beside `compare_step_sb3_3x3`, re-run with the tuned references "
+                               "beside its learners (a study file of the preset's two linear Q parts)",
+    "compare_step_deadline_3x3": "with `compare_step_linear_3x3`, its tuned references copied from there",
     "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",
     "references_tuned_episode": "one worker, beside `compare_step_3x3` and the reference tuning",
     "thesis_a2_2x2": "re-run for `paired.csv`'s Holm and effect-size columns; the other CSVs byte-identical",

@@ -171,12 +171,14 @@ PPO_JOBS = [
     pytest.param("compare_bc_3x3", "ppo_bc", id="compare_bc_3x3-ppo_bc"),
     pytest.param("compare_rppo_models_3x3", "recurrent_ppo", id="compare_rppo_models_3x3-recurrent_ppo",
                  marks=pytest.mark.slow),
+    pytest.param("compare_step_sb3_3x3", "ppo", id="compare_step_sb3_3x3-ppo"),
 ]
 """Committed (part, PPO learner) jobs that are re-run: on 3x3, PPO tuned (baselines/configs/
 ppo_3x3_ego_0.json) under corr_corr on an Intel Xeon, PPO's defaults under corr_soft and on
 belief_state and on ego_0+argmax, PPO warm-started from seek's play (its warm start re-run too),
 and RecurrentPPO's under corr_corr, corr_soft and wrong_corr on an AMD EPYC with AVX2;
-RecurrentPPO's on 5x5 too (its blocks take one to two minutes)."""
+RecurrentPPO's on 5x5 too (its blocks take one to two minutes); PPO under reading B with its
+100-step learning deadline and torch's arithmetic pinned (`compare_step_sb3_3x3`, AVX2)."""
 
 
 @pytest.fixture(scope="module")
