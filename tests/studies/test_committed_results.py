@@ -198,7 +198,10 @@ def ppo_block_1(tmp_path_factory):
             config = committed.replace(agents=(agent,), seeds=(0,), timesteps=committed.block_steps,
                                        final_test_episodes=0, agent_options=options,
                                        scenarios=committed.scenarios[:1])
-            folder = run_study(config, tmp_path_factory.mktemp(part), backend="serial", quiet=True)
+            # A part that pins torch's arithmetic runs in a fresh worker: this process's torch
+            # may be loaded already, under another mode (`baselines.arithmetic`).
+            pinned = dict(backend="local", workers=1) if config.torch_arithmetic != "default" else {}
+            folder = run_study(config, tmp_path_factory.mktemp(part), **{"backend": "serial", **pinned}, quiet=True)
             done[part, agent] = folder, curves_table(load_all_tests(folder)).to_csv(
                 index=False, float_format="%.6g").splitlines()
         return done[part, agent]
