@@ -155,12 +155,15 @@ def loss_source(acting: float, report: float, abort_rate: float) -> str:
     A learner that aborts in at least 0.5% of the episodes is said to, first.
     """
     aborts = f"aborts in {rate(abort_rate)} of episodes; " if abort_rate >= 0.005 else ""
+    ahead = acting + report >= 0
     if report < 0 <= acting:
-        what = "stops sooner and reports less surely"
+        what = "ahead: its fewer steps outweigh its less sure reports" if ahead else \
+            "stops sooner and reports less surely"
     elif report < 0 and acting < 0:
         what = "takes more steps and reports less surely"
     elif acting < 0:
-        what = "reports more surely, but its extra steps cost more"
+        what = "ahead: its surer reports outweigh its extra steps" if ahead else \
+            "reports more surely, but its extra steps cost more"
     else:
         what = "ahead on both: fewer steps and surer reports"
     return aborts + what

@@ -417,6 +417,9 @@ def test_where_a_learner_loses_names_the_part_that_costs_it():
     assert (report.loss_source(-8.0, -300.0, 0.113)
             == "aborts in 11% of episodes; takes more steps and reports less surely")
     assert report.loss_source(+1.0, -3.0, 0.004).startswith("stops sooner")  # below 0.5%: not named
+    # Ahead overall, one part against it: not a loss.
+    assert report.loss_source(-3.0, +8.0, 0.0) == "ahead: its surer reports outweigh its extra steps"
+    assert report.loss_source(+8.0, -3.0, 0.0) == "ahead: its fewer steps outweigh its less sure reports"
 
 
 def test_the_headroom_takes_the_best_learner_of_every_reading_b_study_of_the_grid(results):
