@@ -87,16 +87,17 @@ def compare_step(results: Path) -> str:
             for _, learner in part[~part["agent"].isin(REFERENCE_AGENTS)].iterrows():
                 difference = pair(paired, scenario, learner, best, prefix="expected_")
                 plateau = _plateau(curves, learner)
-                verdict = ("above" if difference["low"] > 0 else "below" if difference["high"] < 0 else "within")
-                verdict += " (significant)" if difference["p_holm"] < 0.05 else " (not significant)"
                 versus.append(f"| {learner['rows']}x{learner['cols']} | {scenario} | {learner['agent']} | "
                               f"{best['agent']} | {signed(*(difference[k] for k in ('mean', 'low', 'high')))} | "
-                              f"{difference['p_holm']:.2g} | {verdict} | {plateau} |")
+                              f"{difference['p_holm']:.2g} | {_verdict(difference)} | {plateau} |")
     return "\n".join(lines) + "\n\n" + "\n".join(versus) + "\n"
 
 
-HEADROOM_STUDIES = ("compare_step", "compare_step_tuned", "compare_step_sb3", "compare_step_linear",
-                    "compare_step_deadline")
+STEP_LEARNER_PARTS = ("compare_step_sb3", "compare_step_linear", "compare_step_deadline")
+"""compare_step_learners' parts of a grid (``<part>_<R>x<C>``), each with the tuned references beside its learners."""
+STEP_OTHERS = ("compare_step", "compare_step_tuned")
+"""Studies whose learners on the same banks `step_learners` lists beside compare_step_learners' own."""
+HEADROOM_STUDIES = (*STEP_OTHERS, *STEP_LEARNER_PARTS)
 """The studies under reading B whose learners `headroom` takes the best of, per grid (``<study>_<R>x<C>``)."""
 
 
@@ -129,16 +130,22 @@ def headroom(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-STEP_LEARNER_PARTS = ("compare_step_sb3", "compare_step_linear", "compare_step_deadline")
-"""compare_step_learners' parts of a grid (``<part>_<R>x<C>``), each with the tuned references beside its learners."""
-STEP_OTHERS = ("compare_step", "compare_step_tuned")
-"""Studies whose learners on the same banks `step_learners` lists beside compare_step_learners' own."""
+def _labelled_curves(folder: Path) -> pd.DataFrame:
+    """A folder's ``curves.csv`` with each row's agent `label` (agent, representation, gamma) in ``label``."""
+    curves = pd.read_csv(folder / "curves.csv")
+    return curves.assign(label=curves.apply(label, axis=1))
 
 
 def _final_bank(curves: pd.DataFrame, row: pd.Series) -> pd.DataFrame:
-    """One agent's final-bank rows of ``curves.csv`` (agent, representation, gamma and scenario matched)."""
-    mine = curves[(curves["bank"] == "final") & (curves["scenario"] == row["scenario"])]
-    return mine[mine.apply(label, axis=1) == label(row)]
+    """One agent's final-bank rows of `_labelled_curves` (agent, representation, gamma and scenario matched)."""
+    return curves[(curves["bank"] == "final") & (curves["scenario"] == row["scenario"])
+                  & (curves["label"] == label(row))]
+
+
+def _verdict(difference: dict[str, float]) -> str:
+    """``above`` / ``below`` / ``within`` the reference by a `pair`'s interval, and whether Holm's p is below 0.05."""
+    verdict = "above" if difference["low"] > 0 else "below" if difference["high"] < 0 else "within"
+    return verdict + (" (significant)" if difference["p_holm"] < 0.05 else " (not significant)")
 
 
 def _acting(final: pd.DataFrame) -> float:
@@ -193,7 +200,7 @@ def step_learners(results: Path) -> str:
         folders = [results / f"{name}_{size}" for name in STEP_LEARNER_PARTS]
         folders = [f for f in folders if (f / "summary.csv").exists()]
         summaries = {f.name: pd.read_csv(f / "summary.csv") for f in folders}
-        curves = {f.name: pd.read_csv(f / "curves.csv") for f in folders}
+        curves = {f.name: _labelled_curves(f) for f in folders}
         paired = {f.name: pd.read_csv(f / "paired.csv") for f in folders}
         for scenario in sorted(summaries[sb3.name]["scenario"].unique()):
             rows = []
@@ -208,7 +215,7 @@ def step_learners(results: Path) -> str:
                     theirs = pd.read_csv(folder / "summary.csv")
                     theirs = theirs[(theirs["scenario"] == scenario) & ~theirs["agent"].isin(REFERENCE_AGENTS)]
                     rows += [(other, r) for _, r in theirs.iterrows()]
-                    curves.setdefault(other, pd.read_csv(folder / "curves.csv"))
+                    curves.setdefault(other, _labelled_curves(folder))
             rows.sort(key=lambda nr: -nr[1][f"{EXPECTED}_mean"])
             for name, r in rows:
                 final = _final_bank(curves[name], r)
@@ -223,16 +230,14 @@ def step_learners(results: Path) -> str:
                 if name in STEP_OTHERS or learner["agent"] in REFERENCE_AGENTS:
                     continue
                 difference = pair(paired[name], scenario, learner, best, prefix="expected_")
-                verdict = ("above" if difference["low"] > 0 else "below" if difference["high"] < 0 else "within")
-                verdict += " (significant)" if difference["p_holm"] < 0.05 else " (not significant)"
-                mine = curves[name][curves[name].apply(label, axis=1) == label(learner)]
+                mine = curves[name][curves[name]["label"] == label(learner)]
                 final = _final_bank(curves[name], learner)
                 acting = _acting(final) - _acting(best_final)
                 report_part = (final[EXPECTED].mean() - best_final[EXPECTED].mean()) - acting
                 versus.append([
                     f"{learner['rows']}x{learner['cols']}", scenario, _step_display(learner, name), best["agent"],
                     signed(*(difference[k] for k in ("mean", "low", "high"))), f"{difference['p_holm']:.2g}",
-                    verdict, _plateau(mine, learner),
+                    _verdict(difference), _plateau(mine, learner),
                     f"{final['mean_sense'].mean() - best_final['mean_sense'].mean():+.1f}",
                     f"{final['mean_move'].mean() - best_final['mean_move'].mean():+.1f}",
                     f"{acting:+.1f}", f"{report_part:+.1f}",
