@@ -811,6 +811,15 @@ def top_agents(aggregate: pd.DataFrame, prefix: str = "") -> list[str]:
     return leaders["agent"].tolist() if whole > TOP_ZOOM * max(span, 1e-9) else []
 
 
+def _aggregate_title(fig: plt.Figure, text: str) -> None:
+    """An interval-estimate figure's title, above its panels' titles however few agents make it short.
+
+    The panels' tops lie at 0.88 of the figure's height; their titles and the title itself take about
+    0.45 inch above them.
+    """
+    fig.suptitle(text, x=0.02, ha="left", y=max(0.98, 0.88 + 0.45 / fig.get_figheight()))
+
+
 def _draw_aggregates(out_dir: Path, aggregate: pd.DataFrame, runs: pd.DataFrame, name: str) -> list[Path]:
     """aggregate, profiles and improvement PNGs of each normalised score ``aggregate`` holds.
 
@@ -826,16 +835,15 @@ def _draw_aggregates(out_dir: Path, aggregate: pd.DataFrame, runs: pd.DataFrame,
         if not (aggregate["metric"] == prefix + "iqm").any() or score not in runs:
             continue
         axes = interval_estimates(aggregate, prefix=prefix)
-        axes[0].figure.suptitle(f"{name}: {words} over {tasks} setting(s), 95% stratified-bootstrap intervals",
-                                x=0.02, ha="left")
+        _aggregate_title(axes[0].figure, f"{name}: {words} over {tasks} setting(s), 95% stratified-bootstrap intervals")
         paths.append(_save(axes[0].figure, out_dir / f"aggregate{suffix}.png"))
         top = top_agents(aggregate, prefix)
         if top:
             # The leaders share the top of an axis that also spans reporting at once: drawn
             # again on their own axis, so their intervals can be told apart.
             axes = interval_estimates(aggregate[aggregate["agent"].isin(top)], prefix=prefix)
-            axes[0].figure.suptitle(f"{name}: {words} of the agents within {TOP_SPAN} of the best IQM "
-                                    f"over {tasks} setting(s)", x=0.02, ha="left")
+            _aggregate_title(axes[0].figure, f"{name}: {words} of the agents within {TOP_SPAN} of the best IQM "
+                                             f"over {tasks} setting(s)")
             paths.append(_save(axes[0].figure, out_dir / f"aggregate{suffix}_top.png"))
         fig, ax = plt.subplots(figsize=(9, 4.5))
         performance_profiles(runs, ax, score=score)

@@ -422,3 +422,14 @@ def test_the_leaders_get_an_axis_of_their_own_where_the_rest_squeezes_them():
     assert figures.top_agents(wide) == []
     assert figures.top_agents(_iqms({"a": (0.9, 0.9, 0.9), "b": (0.1, 0.1, 0.1)})) == []
     assert figures.top_agents(_iqms(leaders)) == []  # nobody below the leaders: the figure is already theirs
+
+
+def test_an_aggregate_figure_s_title_clears_its_panels_titles_however_few_agents():
+    # Three agents make a short figure, where the title at matplotlib's default height overlapped.
+    axes = figures.interval_estimates(_aggregate())
+    fig = axes[0].figure
+    figures._aggregate_title(fig, "a study: normalised scores over 3 setting(s), 95% stratified-bootstrap intervals")
+    renderer = fig.canvas.get_renderer()
+    title = fig._suptitle.get_window_extent(renderer)
+    assert all(title.y0 >= ax.title.get_window_extent(renderer).y1 for ax in axes)
+    plt.close(fig)
