@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     from leak_env.cli_help import HelpFormatter as _HelpFormatter
     from studies.config import StudyConfig
     from studies.harness import BACKENDS, Combined, run_studies
-    from studies.presets import ASSEMBLED, COMBINED, PRESETS, assembled_parts, preset
+    from studies.presets import ASSEMBLED, COMBINED, PRESETS, assembled_parts, assembled_renames, preset
 
     parser = argparse.ArgumentParser(prog="python -m studies", description=__doc__, formatter_class=_HelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -148,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             if folder.name in COMBINED:
                 combine([folder.parent / p.name for p in preset(folder.name)], folder)
             elif folder.name in ASSEMBLED:
-                combine([folder.parent / name for name in assembled_parts(folder.name)], folder, committed=True)
+                combine([folder.parent / name for name in assembled_parts(folder.name)], folder, committed=True,
+                        renames=assembled_renames(folder.name))
             elif (folder / "tests.csv").exists():
                 summarise(folder)
             elif args.replay:

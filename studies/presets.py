@@ -322,11 +322,22 @@ COMBINED = ("compare", "compare_full", "compare_tuned", "compare_qrdqn", "compar
 """Presets whose parts are also ranked together, in ``results/<preset>/`` (`studies.summary.combine`)."""
 
 ASSEMBLED = {"compare_full_parts": ("compare", "compare_qrdqn", "compare_soft", "compare_wrong_qrdqn", "compare_rppo",
-                                    "compare_rppo_models")}
+                                    "compare_rppo_models"),
+             **{f"compare_step_all_{n}x{n}": (f"compare_step_{n}x{n}", f"compare_step_learners_{n}x{n}")
+                for n in (3, 5, 10)},
+             "compare_step_all": ("compare_step", "compare_step_learners")}
 """Rankings across the parts of several presets: folder name -> the presets. ``compare_full_parts``
 is `compare_full`'s ranking from the presets that ran it a part at a time on 2 cores (their
 settings together are compare_full's, a test checks), written by ``python -m studies summarise
-results/compare_full_parts`` from their committed folders, without running anything."""
+results/compare_full_parts`` from their committed folders, without running anything.
+``compare_step_all_<R>x<C>`` ranks every learner under reading B on a grid (compare_step's
+large-batch PPO and compare_step_learners' own, on the same banks) with the tuned references;
+``compare_step_all`` the same over every grid, once each grid's parts are committed."""
+
+ASSEMBLED_RENAMES = {"compare_step_deadline": {"linear_q": "linear_q_deadline30"}}
+"""Agents an assembled ranking renames, by part (its name less ``_<R>x<C>``): a part's learner that
+another part runs under the same name with other options (linear Q with the 30-step learning
+deadline beside the thesis's protocol) is a different agent in the ranking."""
 
 
 def assembled_parts(name: str) -> list[str]:
@@ -334,6 +345,12 @@ def assembled_parts(name: str) -> list[str]:
     if name not in ASSEMBLED:
         raise ValueError(f"{name!r} is not an assembled ranking; choose one of {', '.join(ASSEMBLED)}")
     return [part.name for p in ASSEMBLED[name] for part in preset(p)]
+
+
+def assembled_renames(name: str) -> dict[str, dict[str, str]]:
+    """`ASSEMBLED_RENAMES` of the ranking ``name``'s parts: part name -> {agent: its name in the ranking}."""
+    return {part: ASSEMBLED_RENAMES[part.rsplit("_", 1)[0]] for part in assembled_parts(name)
+            if part.rsplit("_", 1)[0] in ASSEMBLED_RENAMES}
 
 
 def preset(name: str) -> list[StudyConfig]:

@@ -190,7 +190,9 @@ def ranking(results: Path, folder: str, expected: bool = False) -> str:
         if rank < len(order):
             p = improvement.loc[(agent, order[rank])]
             following = f"{p['estimate']:.2f} [{p['ci_low']:.2f}, {p['ci_high']:.2f}]"
-        name, _, gamma = agent.split("/")
+        name, representation, gamma = agent.split("/")
+        if len({a.split("/")[1] for a in order if a.split("/")[0] == name}) > 1:  # one agent, several views
+            name = f"{name} `{representation}`"
         body.append([str(rank), name if gamma == "na" else f"{name} (gamma {gamma})", *scores, following])
     score = "normalised expected score" if expected else "normalised score"
     return table(["rank", "agent", f"IQM {score} [95% CI]", "mean [95% CI]",

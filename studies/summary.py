@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from itertools import combinations
 from pathlib import Path
@@ -512,7 +512,8 @@ def summarise(folder: Path) -> None:
         atomic_write(folder / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
 
 
-def combine(folders: Sequence[Path], out: Path, committed: bool = False) -> None:
+def combine(folders: Sequence[Path], out: Path, committed: bool = False,
+            renames: Mapping[str, Mapping[str, str]] | None = None) -> None:
     """Write one ranking across the parts of a preset (e.g. the grids of ``compare``) into ``out``.
 
     Or across the parts of several presets (`studies.presets.ASSEMBLED`): an agent that two
@@ -524,20 +525,23 @@ def combine(folders: Sequence[Path], out: Path, committed: bool = False) -> None
     gave it (``representation`` reads "per part" where a part ran the agent on one only).
     ``committed=True`` reads every part's committed ``curves.csv``, not its ``tests.csv`` where
     that is present (`per_run_of_folder`), so a clone writes the same numbers (an assembled
-    ranking: its parts' ``tests.csv`` are not committed).
+    ranking: its parts' ``tests.csv`` are not committed). ``renames``: folder name -> {agent: its
+    name here}, for a learner two parts run under one name with different options
+    (`studies.presets.ASSEMBLED_RENAMES`).
     """
     missing = [str(f) for f in folders if not (Path(f) / "summary.csv").exists()]
     if missing:
         raise ValueError(f"combine: {', '.join(missing)} hold(s) no finished study (no summary.csv); run it first")
     out.mkdir(parents=True, exist_ok=True)
-    parts = []
+    renames = renames or {}
+    parts, summaries = [], []
     for folder in map(Path, folders):
-        runs = per_run_of_folder(folder, committed)
+        runs = per_run_of_folder(folder, committed).replace({"agent": renames.get(folder.name, {})})
         single = runs.groupby("agent")["representation"].transform("nunique") == 1
         parts.append(runs.assign(representation=runs["representation"].where(~single, "per part")))
+        summaries.append(pd.read_csv(folder / "summary.csv").replace({"agent": renames.get(folder.name, {})}))
     runs = _one_copy(pd.concat(parts, ignore_index=True), AGENT + SETTING + ["run_seed"], folders)
-    summary = _one_copy(pd.concat([pd.read_csv(Path(f) / "summary.csv") for f in folders], ignore_index=True),
-                        AGENT + SETTING, folders)
+    summary = _one_copy(pd.concat(summaries, ignore_index=True), AGENT + SETTING, folders)
     for name, table in (("summary", summary), ("aggregate", aggregate_table(runs)),
                         (COMBINED_RUNS[:-4], runs)):
         atomic_write(out / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))

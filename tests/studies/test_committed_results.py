@@ -359,25 +359,27 @@ def test_a_committed_imitation_run_lands_in_the_committed_spread_on_any_cpu():
     assert ours["teacher_return"] == float(committed[0]["teacher_return"])
 
 
-def test_the_committed_compare_full_ranking_is_what_its_committed_parts_give(tmp_path):
-    """``results/compare_full_parts`` (`studies.presets.ASSEMBLED`) is `combine` of the committed
-    parts of the presets that ran compare_full, re-run here from their committed curves.csv (a
+@pytest.mark.parametrize(("ranking", "settings"), [("compare_full_parts", 9), ("compare_step_all_3x3", 2)])
+def test_a_committed_assembled_ranking_is_what_its_committed_parts_give(tmp_path, ranking, settings):
+    """An assembled ranking (`studies.presets.ASSEMBLED`: ``results/compare_full_parts``, the
+    presets that ran compare_full; ``results/compare_step_all_3x3``, every reading-B learner of the
+    grid) is `combine` of its committed parts, re-run here from their committed curves.csv (a
     part's tests.csv, where a study left one, is not committed): the same numbers (to 6 digits,
-    as written: a bootstrap mean may differ in its last bit on another CPU), and every agent on
-    every setting once (nine settings of five runs)."""
+    as written: a bootstrap mean may differ in its last bit on another CPU), and every agent
+    (name, representation, discount) on every setting once, five runs each."""
     import pandas as pd
 
-    from studies.presets import assembled_parts
+    from studies.presets import assembled_parts, assembled_renames
     from studies.summary import combine
 
-    combine([RESULTS / name for name in assembled_parts("compare_full_parts")], tmp_path / "compare_full_parts",
-            committed=True)
+    combine([RESULTS / name for name in assembled_parts(ranking)], tmp_path / ranking, committed=True,
+            renames=assembled_renames(ranking))
     for name in ("summary.csv", "aggregate.csv", "scores.csv"):
-        ours, theirs = (pd.read_csv(folder / "compare_full_parts" / name, keep_default_na=False, na_values=[""])
+        ours, theirs = (pd.read_csv(folder / ranking / name, keep_default_na=False, na_values=[""])
                         for folder in (tmp_path, RESULTS))
         pd.testing.assert_frame_equal(ours, theirs, rtol=1e-5, obj=name)
-    scores = pd.read_csv(RESULTS / "compare_full_parts" / "scores.csv")
-    assert set(scores.groupby("agent").size()) == {9 * 5}
+    scores = pd.read_csv(RESULTS / ranking / "scores.csv")
+    assert set(scores.groupby(["agent", "representation", "gamma"], dropna=False).size()) == {settings * 5}
 
 
 @pytest.mark.parametrize(("study", "settings"), [("compare_step", 6), ("compare_scale", 3)])

@@ -246,6 +246,18 @@ def test_the_ranking_on_the_expected_return_reads_its_own_metrics(study):
     assert compare.ranking(study, "compare_x").splitlines()[2].startswith("| 1 | seek |")  # the return's as before
 
 
+def test_the_ranking_names_the_representation_of_an_agent_ranked_on_several(study):
+    """Linear Q on ``ego_0`` and ``ego_0+t`` at one discount are two rows: each names its view."""
+    aggregate = pd.read_csv(study / "compare_x" / "aggregate.csv")
+    other = aggregate[aggregate["agent"] == "dqn/ego_0/1"].assign(agent="dqn/ego_0+t/1")
+    other[["estimate", "ci_low", "ci_high"]] -= 0.1
+    improvement = pd.DataFrame([{"agent": "dqn/ego_0/1", "metric": "p_improvement", "other": "dqn/ego_0+t/1",
+                                 "estimate": 0.7, "ci_low": 0.6, "ci_high": 0.8}])
+    pd.concat([aggregate, other, improvement]).to_csv(study / "compare_x" / "aggregate.csv", index=False)
+    assert [line.split(" | ")[1] for line in compare.ranking(study, "compare_x").splitlines()[2:]] == [
+        "seek", "dqn `ego_0` (gamma 1)", "dqn `ego_0+t` (gamma 1)"]
+
+
 def test_full_parts_gives_every_agent_s_mean_per_setting(tmp_path):
     _write(tmp_path / "compare_full_parts", "summary.csv", [
         _summary_row("seek", (-600.0, -630.0, -570.0), (-600.4, -630.0, -570.0)),

@@ -155,6 +155,12 @@ def test_an_agent_two_parts_ran_on_the_same_setting_is_ranked_once(tmp_path):
     summary.to_csv(second / "summary.csv", index=False)
     with pytest.raises(ValueError, match="hold different rows of agent=seek"):
         combine([first, second], tmp_path / "refused")
+    # Renamed in one part (`studies.presets.ASSEMBLED_RENAMES`), the two are two agents, each whole.
+    combine([first, second], tmp_path / "renamed", renames={"second": {"seek": "seek_second"}})
+    scores = pd.read_csv(tmp_path / "renamed" / "scores.csv")
+    assert sorted(scores.groupby("agent").size().items()) == [("report_at_once", 3), ("seek", 3), ("seek_second", 3)]
+    renamed = pd.read_csv(tmp_path / "renamed" / "summary.csv").set_index("agent")
+    assert renamed.loc["seek_second", "mean_return_mean"] == renamed.loc["seek", "mean_return_mean"] + 1.0
     with pytest.raises(ValueError, match="no finished study"):
         combine([first, tmp_path / "absent"], tmp_path / "refused")
 
@@ -197,6 +203,23 @@ def test_the_assembled_compare_full_ranking_holds_every_setting_of_compare_full(
     assert len(set(full)) == len(full) == 9 * (1 + 4 * 5 + 4)  # settings x (linear Q, its seeds one job; 4 SB3
     # learners x 5 seeds; 4 reference policies)
     assert parts == set(full)
+
+
+def test_the_assembled_reading_b_rankings_tell_the_two_linear_q_apart():
+    """``compare_step_all_<grid>`` ranks compare_step's part of the grid with compare_step_learners'
+    three: the linear Q of the 30-step deadline part is renamed (the thesis protocol's part runs
+    linear Q under the same name, representation and gamma 1), and ``compare_step_all`` holds
+    every grid's parts."""
+    from studies.presets import assembled_parts, assembled_renames
+
+    assert assembled_parts("compare_step_all_5x5") == ["compare_step_5x5", "compare_step_sb3_5x5",
+                                                      "compare_step_linear_5x5", "compare_step_deadline_5x5"]
+    assert assembled_renames("compare_step_all_5x5") == {
+        "compare_step_deadline_5x5": {"linear_q": "linear_q_deadline30"}}
+    assert set(assembled_parts("compare_step_all")) == {
+        part for n in (3, 5, 10) for part in assembled_parts(f"compare_step_all_{n}x{n}")}
+    with pytest.raises(ValueError, match="not an assembled ranking; choose one of compare_full_parts"):
+        assembled_renames("compare_step_all_4x4")
 
 
 def test_resume_skips_finished_runs(tmp_path, monkeypatch):
