@@ -67,6 +67,9 @@ def main(argv: list[str] | None = None) -> int:
                      metavar="FIELD=VALUE", help="override a config field (JSON value), e.g. seeds=[0,1]; the "
                      f"fields, each documented in studies/config.py (StudyConfig): {field_names}")
     run.add_argument("--name", help="study folder name (one-part presets only)")
+    run.add_argument("--part", dest="only", action="append", default=[], metavar="PART",
+                     help="run only this part of the preset (repeatable), e.g. to split a preset over sittings; "
+                     "a combined preset's ranking is then left to `summarise`")
     run.add_argument("--root", default="results", help="results folder")
     run.add_argument("--backend", default="local", choices=BACKENDS, help="where the jobs run")
     run.add_argument("--workers", type=int, default=None, help="local processes (None: one per core)")
@@ -176,6 +179,11 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         parts = _parts(args.preset, preset)
+        names = [p.name for p in parts]
+        for name in args.only:
+            if name not in names:
+                raise ValueError(f"--part {name!r} is not a part of {args.preset}; choose from {', '.join(names)}")
+        parts = [p for p in parts if not args.only or p.name in args.only]
         if args.name and len(parts) > 1:
             raise ValueError("--name applies to one-part studies only")
         changes = dict(args.overrides)
@@ -192,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
 
         draw = draw_study
     # A combined preset's ranking is written by the harness too, under its folder's lock and its parts'.
-    ranking = Combined(args.preset, combine, draw_combined) if args.preset in COMBINED else None
+    ranking = Combined(args.preset, combine, draw_combined) if args.preset in COMBINED and not args.only else None
     start = time.perf_counter()
     try:
         folders = run_studies(parts, args.root, args.backend, args.workers, args.address, args.quiet, summarise,

@@ -98,8 +98,9 @@ CATALOGUE: dict[str, Entry] = {
     "compare_step_tuned": Entry("under reading B: compare_step with its PPO on 1,024 envs tuned (baselines/configs/"
                                 "ppo_scale_*.json), 3x3 and 5x5, corr_corr and wrong_corr",
                                 "5 seeds, 10,485,760 env steps", "not yet measured"),
-    **{f"compare_step_learners_{n}x{n}": Entry(f"compare_step_learners' {n}x{n} parts", "5 seeds, 256,000 env steps",
-                                               wall) for n, wall in (
+    **{f"compare_step_learners_{n}x{n}": Entry(f"compare_step_learners' {n}x{n} parts" + (
+        " (RecurrentPPO a part of its own: run it with --part compare_step_rppo_10x10, the rest in another sitting)"
+        if n == 10 else ""), "5 seeds, 256,000 env steps", wall) for n, wall in (
         (3, "about 90 min, RecurrentPPO's jobs most of it (10,296 job-seconds measured)"), (5, "not yet measured"),
         (10, "not yet measured"))},
     "compare_step_learners": Entry("under reading B: DQN, QR-DQN, PPO, RecurrentPPO, ppo_bc and linear Q (the "

@@ -225,6 +225,9 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     #   variant under both readings;
     # - compare_step_deadline_<grid>: linear Q with the 30-step learning deadline, the ablation's
     #   other good variant, gamma 1.
+    # On 10x10 (`RPPO_OWN_PART`) RecurrentPPO is a part of its own, compare_step_rppo_10x10: its
+    # ten jobs (about 10,000 job-seconds by reading A's) fill a sitting of 3 hours on 2 cores, the
+    # other learners' about another (`python -m studies run compare_step_learners_10x10 --part ...`).
     # A part is one product of factors, so the linear Q variants that differ in options or
     # discount are parts of their own rather than agents of the SB3 part. Every part runs the
     # tuned references too (deterministic, seconds), so each learner pairs with them, episode by
@@ -235,12 +238,18 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
                       timesteps=256_000, block_steps=25_600, test_episodes=200, final_test_episodes=1000,
                       max_steps=1000, latents="step")
         sb3 = ("dqn", "qrdqn", "ppo", "recurrent_ppo", "ppo_bc")
+        options = {**{a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline} for a in sb3},
+                   "ppo_bc": {"warm_start_teacher": "seek_tuned", **deadline}}
+
+        def sb3_part(name: str, learners: tuple[str, ...]) -> StudyConfig:
+            return StudyConfig(name=f"{name}_{g[0]}x{g[1]}", agents=(*learners, *tuned_refs),
+                               representations=(rep,), gammas=(1.0,), torch_arithmetic="avx2",
+                               agent_options={a: options[a] for a in learners}, **common)
+
+        own = g in RPPO_OWN_PART
         return [
-            StudyConfig(name=f"compare_step_sb3_{g[0]}x{g[1]}", agents=(*sb3, *tuned_refs), representations=(rep,),
-                        gammas=(1.0,), torch_arithmetic="avx2",
-                        agent_options={**{a: {**(sb3_16 if a in ("dqn", "qrdqn") else {}), **deadline} for a in sb3},
-                                       "ppo_bc": {"warm_start_teacher": "seek_tuned", **deadline}},
-                        **common),
+            sb3_part("compare_step_sb3", tuple(a for a in sb3 if not (own and a == "recurrent_ppo"))),
+            *([sb3_part("compare_step_rppo", ("recurrent_ppo",))] if own else []),
             StudyConfig(name=f"compare_step_linear_{g[0]}x{g[1]}", agents=("linear_q", *tuned_refs),
                         representations=(rep, f"{rep}+t"), gammas=THESIS_GAMMAS, **common),
             StudyConfig(name=f"compare_step_deadline_{g[0]}x{g[1]}", agents=("linear_q", *tuned_refs),
@@ -269,6 +278,10 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
         p[f"compare_scale_{g[0]}x{g[1]}"] = lambda g=g, rep=rep: [scale_part(g, rep)]
     p["compare_scale"] = lambda: [scale_part(g, rep) for g, rep in best_rep.items()]
     return p
+
+
+RPPO_OWN_PART = ((10, 10),)
+"""Grids whose compare_step_learners run RecurrentPPO in a part of its own (``compare_step_rppo_<R>x<C>``)."""
 
 
 def step_deadline(rows: int, cols: int) -> int:

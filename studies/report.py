@@ -93,8 +93,9 @@ def compare_step(results: Path) -> str:
     return "\n".join(lines) + "\n\n" + "\n".join(versus) + "\n"
 
 
-STEP_LEARNER_PARTS = ("compare_step_sb3", "compare_step_linear", "compare_step_deadline")
-"""compare_step_learners' parts of a grid (``<part>_<R>x<C>``), each with the tuned references beside its learners."""
+STEP_LEARNER_PARTS = ("compare_step_sb3", "compare_step_rppo", "compare_step_linear", "compare_step_deadline")
+"""compare_step_learners' parts of a grid (``<part>_<R>x<C>``), each with the tuned references beside its learners
+(``compare_step_rppo`` on 10x10 only, `studies.presets.RPPO_OWN_PART`)."""
 STEP_OTHERS = ("compare_step", "compare_step_tuned")
 """Studies whose learners on the same banks `step_learners` lists beside compare_step_learners' own."""
 HEADROOM_STUDIES = (*STEP_OTHERS, *STEP_LEARNER_PARTS)

@@ -490,3 +490,23 @@ def test_rows_without_an_expected_return_leave_it_out_of_every_table():
     assert "expected_diff_mean" not in paired_table(tests)
     full = tests.assign(expected_return=tests["expected_return"].fillna(-101.0))
     assert "mean_expected_return" in curves_table(full) and "expected_diff_mean" in paired_table(full)
+
+
+def test_compare_step_learners_runs_the_same_learners_on_every_grid_recurrent_ppo_apart_on_10x10():
+    """10x10's RecurrentPPO is a part of its own (a sitting's worth of jobs), with the tuned
+    references beside it; the grid's learners, their options (but the grid's learning deadline,
+    `step_deadline`) and discounts are the other grids'."""
+    from studies.presets import preset
+
+    def learners(n):
+        return {(p.name.rsplit("_", 1)[0], agent, json.dumps({k: v for k, v in p.agent_options.get(agent, {}).items()
+                                                              if k != "train_max_steps"}, sort_keys=True), p.gammas)
+                for p in preset(f"compare_step_learners_{n}x{n}") for agent in p.agents}
+
+    big = preset("compare_step_learners_10x10")
+    assert [p.name for p in big] == ["compare_step_sb3_10x10", "compare_step_rppo_10x10", "compare_step_linear_10x10",
+                                     "compare_step_deadline_10x10"]
+    assert big[1].agents[0] == "recurrent_ppo" and set(big[1].agents[1:]) == set(big[2].agents[1:])
+    moved = {("compare_step_sb3" if part == "compare_step_rppo" else part, agent, options, gammas)
+             for part, agent, options, gammas in learners(10)}
+    assert moved == learners(5) == learners(3)

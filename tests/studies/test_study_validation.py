@@ -104,6 +104,7 @@ def _run(capsys, *argv):
     (["--backend", "serial", "--address", "127.0.0.1:6379"], "--address"),
     (["--set", "max_steps=18446744073709551616"], "max_steps"),  # wrote config.json, then crashed the first job
     (["--set", 'agents=[["seek"]]'], "agents"),
+    (["--part", "smoke_3x3"], "--part 'smoke_3x3' is not a part of smoke; choose from smoke"),
 ])
 def test_bad_command_lines_are_one_line_errors_before_config_json(tmp_path, capsys, argv, named):
     code, err = _run(capsys, "--root", str(tmp_path), *argv)
@@ -140,6 +141,9 @@ def test_a_study_file_runs_like_a_preset_and_is_validated_the_same(tmp_path, cap
     assert main(["run", str(parts), "--root", str(tmp_path / "out"), "--quiet", "--no-figures",
                  "--backend", "serial", "--set", "max_steps=20"]) == 0
     assert json.loads((tmp_path / "out" / "b" / "config.json").read_text())["max_steps"] == 20
+    assert main(["run", str(parts), "--root", str(tmp_path / "one"), "--quiet", "--no-figures",
+                 "--backend", "serial", "--part", "b"]) == 0  # a preset split over sittings
+    assert sorted(f.name for f in (tmp_path / "one").iterdir()) == ["b"]
     capsys.readouterr()
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"name": "bad", "agents": ["seek"], "seeds": [0, 0]}))
