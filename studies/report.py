@@ -317,7 +317,7 @@ TABLES: dict[str, Callable[[Path], str]] = {
     "compare_step_learners": step_learners,
     "ranking_compare_step": partial(compare.ranking, folder="compare_step", expected=True),
     **{f"ranking_compare_step_all_{n}x{n}": partial(compare.ranking, folder=f"compare_step_all_{n}x{n}", expected=True)
-       for n in (3,)},
+       for n in (3, 5)},
     "ceiling": thesis.ceiling, "references_both": thesis.references_both, "ablation": thesis.ablation,
     **{f"set_{name}": partial(thesis.thesis_set, name=name)
        for name in ("a1_2x2", "a1_3x3", "a2_2x2", "a2_3x3", "b_reps", "b_models", "c")},

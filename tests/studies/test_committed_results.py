@@ -172,13 +172,15 @@ PPO_JOBS = [
     pytest.param("compare_rppo_models_3x3", "recurrent_ppo", id="compare_rppo_models_3x3-recurrent_ppo",
                  marks=pytest.mark.slow),
     pytest.param("compare_step_sb3_3x3", "ppo", id="compare_step_sb3_3x3-ppo"),
+    pytest.param("compare_step_sb3_5x5", "ppo", id="compare_step_sb3_5x5-ppo"),
 ]
 """Committed (part, PPO learner) jobs that are re-run: on 3x3, PPO tuned (baselines/configs/
 ppo_3x3_ego_0.json) under corr_corr on an Intel Xeon, PPO's defaults under corr_soft and on
 belief_state and on ego_0+argmax, PPO warm-started from seek's play (its warm start re-run too),
 and RecurrentPPO's under corr_corr, corr_soft and wrong_corr on an AMD EPYC with AVX2;
 RecurrentPPO's on 5x5 too (its blocks take one to two minutes); PPO under reading B with its
-100-step learning deadline and torch's arithmetic pinned (`compare_step_sb3_3x3`, AVX2)."""
+100-step learning deadline and torch's arithmetic pinned (`compare_step_sb3_3x3`, AVX2), and on 5x5
+with its 150-step deadline (`compare_step_sb3_5x5`, AVX-512)."""
 
 
 @pytest.fixture(scope="module")
@@ -359,7 +361,8 @@ def test_a_committed_imitation_run_lands_in_the_committed_spread_on_any_cpu():
     assert ours["teacher_return"] == float(committed[0]["teacher_return"])
 
 
-@pytest.mark.parametrize(("ranking", "settings"), [("compare_full_parts", 9), ("compare_step_all_3x3", 2)])
+@pytest.mark.parametrize(("ranking", "settings"), [("compare_full_parts", 9), ("compare_step_all_3x3", 2),
+                                                   ("compare_step_all_5x5", 2)])
 def test_a_committed_assembled_ranking_is_what_its_committed_parts_give(tmp_path, ranking, settings):
     """An assembled ranking (`studies.presets.ASSEMBLED`: ``results/compare_full_parts``, the
     presets that ran compare_full; ``results/compare_step_all_3x3``, every reading-B learner of the
