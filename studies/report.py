@@ -66,14 +66,17 @@ def ceiling_text(rows: int, cols: int, latents: str) -> str:
     return f"{bound:.1f} (exact)" if low == high else f"{bound:.1f} [{low:.1f}, {high:.1f}]"
 
 
-def compare_step(results: Path) -> str:
-    """compare_step's parts: the ranking on the final bank, the best learner against the best tuned reference."""
+def compare_step(results: Path, study: str = "compare_step") -> str:
+    """compare_step's parts: the ranking on the final bank, each learner against the best tuned reference.
+
+    ``study``: another study of compare_step's shape (compare_step_tuned).
+    """
     lines = ["| grid | scenario | agent | expected return [95% CI] | return [95% CI] | correct | abort | length |",
              "|---|---|---|---|---|---|---|---|"]
     versus = ["| grid | scenario | learner | best tuned reference | expected return difference [95% CI] | "
               "Holm p | verdict | plateau (last block - block at half the budget) |",
               "|---|---|---|---|---|---|---|---|"]
-    for folder in parts(results, "compare_step"):
+    for folder in parts(results, study):
         summary, paired = pd.read_csv(folder / "summary.csv"), pd.read_csv(folder / "paired.csv")
         curves = pd.read_csv(folder / "curves.csv")
         for scenario, part in summary.groupby("scenario", sort=True):

@@ -142,12 +142,14 @@ def clone_blocks(results: Path, study: str, learners: Sequence[str]) -> str:
                   "last - 0 [95% CI over runs]", "last 3 blocks [95% CI over runs]"], body)
 
 
-def versus_part(results: Path, study: str, base: str = "compare", same: Mapping[str, str] | None = None) -> str:
+def versus_part(results: Path, study: str, base: str = "compare", same: Mapping[str, str] | None = None,
+                metric: str = "mean_return") -> str:
     """Each learner of ``study`` against the same agent of ``base`` on the same setting and bank.
 
     `stats.difference_of_means` of the runs' final-bank means (the runs of the two parts are
     independent: a bootstrap over the runs of each). ``same`` maps a learner of ``study`` to its
-    counterpart's name in ``base`` where they differ (``ppo_scale`` -> ``ppo``).
+    counterpart's name in ``base`` where they differ (``ppo_scale`` -> ``ppo``). ``metric``: the
+    curves' column compared (`studies.summary.EXPECTED` under reading B).
     """
     same = same or {}
     body = []
@@ -161,11 +163,12 @@ def versus_part(results: Path, study: str, base: str = "compare", same: Mapping[
             if counterpart not in set(base_summary["agent"]):
                 continue
             other = _agent(base_summary, counterpart)
-            difference = stats.difference_of_means(final_runs(curves, learner), final_runs(base_curves, other))
+            difference = stats.difference_of_means(final_runs(curves, learner, metric),
+                                                   final_runs(base_curves, other, metric))
             body.append([f"{grid(learner)} {scenario}", learner["agent"] if counterpart == learner["agent"]
                          else f"{learner['agent']} / {counterpart}",
-                         f"{learner['representation']} {learner['mean_return_mean']:.0f}",
-                         f"{other['representation']} {other['mean_return_mean']:.0f}", signed(*difference)])
+                         f"{learner['representation']} {learner[f'{metric}_mean']:.0f}",
+                         f"{other['representation']} {other[f'{metric}_mean']:.0f}", signed(*difference)])
     return table(["setting", "learner", f"`{study}`", f"`{base}`", "difference [95% CI over the runs of both]"],
                  body)
 

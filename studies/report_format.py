@@ -106,11 +106,11 @@ def learner_runs(curves: pd.DataFrame, row: pd.Series, metric: str = "mean_retur
     return mine.pivot_table(index="run_seed", columns="block", values=metric)
 
 
-def final_runs(curves: pd.DataFrame, row: pd.Series) -> np.ndarray:
-    """One learner's mean return on the final bank, one value per run, in run-seed order."""
+def final_runs(curves: pd.DataFrame, row: pd.Series, metric: str = "mean_return") -> np.ndarray:
+    """One learner's mean return (or another ``metric`` of curves.csv) on the final bank, a value per run, by seed."""
     mine = curves[(curves["agent"] == row["agent"]) & (curves["representation"] == row["representation"])
                   & (curves["scenario"] == row["scenario"]) & (curves["bank"] == FINAL_BANK)]
-    return mine.sort_values("run_seed")["mean_return"].to_numpy()
+    return mine.sort_values("run_seed")[metric].to_numpy()
 
 
 def block_change(curves: pd.DataFrame, row: pd.Series, earlier: int, later: int,

@@ -212,6 +212,23 @@ def test_a_learner_against_the_same_learner_of_another_part(study):
     assert mean == 34.0 and 24.0 <= low < 34.0 < high <= 44.0
 
 
+def test_a_learner_against_the_same_learner_of_another_part_on_the_expected_return(study):
+    """Under reading B (compare_step_tuned against compare_step) the parts compare the expected return."""
+    (study / "compare_x_10x10" / "summary.csv").unlink()
+    for folder, shift in (("compare_x_3x3", 100.0), ("compare_3x3", 0.0)):
+        curves = pd.read_csv(study / folder / "curves.csv")
+        curves.assign(mean_expected_return=curves["mean_return"] + shift).to_csv(study / folder / "curves.csv",
+                                                                                index=False)
+        summary = pd.read_csv(study / folder / "summary.csv")
+        summary.assign(mean_expected_return_mean=summary["mean_return_mean"] + shift).to_csv(
+            study / folder / "summary.csv", index=False)
+    row = [line for line in compare.versus_part(study, "compare_x", metric="mean_expected_return").splitlines()
+           if "| dqn |" in line][0]
+    cells = row.strip("| ").split(" | ")
+    assert cells[:4] == ["3x3 corr_corr", "dqn", "ego_0 -550", "ego_0 -684"]  # -650 + 100 against -684 + 0
+    assert cells[4].startswith("+134.0 [")
+
+
 def test_a_learner_against_its_counterpart_of_another_name_in_another_part(study):
     """compare_scale's ppo_scale set beside compare's ppo: ``same`` names the counterpart."""
     (study / "compare_x_10x10" / "summary.csv").unlink()
