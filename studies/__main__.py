@@ -184,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             if name not in names:
                 raise ValueError(f"--part {name!r} is not a part of {args.preset}; choose from {', '.join(names)}")
         parts = [p for p in parts if not args.only or p.name in args.only]
-        if args.name and len(parts) > 1:
+        if args.name and len(names) > 1:
             raise ValueError("--name applies to one-part studies only")
         changes = dict(args.overrides)
         if args.name:
@@ -200,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
 
         draw = draw_study
     # A combined preset's ranking is written by the harness too, under its folder's lock and its parts'.
-    ranking = Combined(args.preset, combine, draw_combined) if args.preset in COMBINED and not args.only else None
+    every = {p.name for p in parts} == set(names)  # --part may name a subset
+    ranking = Combined(args.preset, combine, draw_combined) if args.preset in COMBINED and every else None
     start = time.perf_counter()
     try:
         folders = run_studies(parts, args.root, args.backend, args.workers, args.address, args.quiet, summarise,

@@ -7,6 +7,7 @@ experiments are unions of products, e.g. Set A 7.1 tries five bin counts on 2x2 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator, Mapping
 
 from studies.config import StudyConfig
@@ -362,8 +363,8 @@ def assembled_parts(name: str) -> list[str]:
 
 def assembled_renames(name: str) -> dict[str, dict[str, str]]:
     """`ASSEMBLED_RENAMES` of the ranking ``name``'s parts: part name -> {agent: its name in the ranking}."""
-    return {part: ASSEMBLED_RENAMES[part.rsplit("_", 1)[0]] for part in assembled_parts(name)
-            if part.rsplit("_", 1)[0] in ASSEMBLED_RENAMES}
+    study = {part: re.sub(r"_\d+x\d+$", "", part) for part in assembled_parts(name)}
+    return {part: ASSEMBLED_RENAMES[s] for part, s in study.items() if s in ASSEMBLED_RENAMES}
 
 
 def preset(name: str) -> list[StudyConfig]:

@@ -199,18 +199,21 @@ def step_learners(results: Path) -> str:
     (the report's expected term and aborts, `loss_source`).
     """
     lines, versus = [], []
-    for sb3 in parts(results, STEP_LEARNER_PARTS[0]):
-        size = sb3.name.rsplit("_", 1)[1]
+    grids = sorted({(int(r), int(c)) for name in STEP_LEARNER_PARTS for f in parts(results, name)
+                    for r, c in [f.name.rsplit("_", 1)[1].split("x")]})
+    for rows_, cols_ in grids:
+        size = f"{rows_}x{cols_}"
         folders = [results / f"{name}_{size}" for name in STEP_LEARNER_PARTS]
         folders = [f for f in folders if (f / "summary.csv").exists()]
+        first = folders[0]  # the grid's first part committed: its references are listed (every part's are the same)
         summaries = {f.name: pd.read_csv(f / "summary.csv") for f in folders}
         curves = {f.name: _labelled_curves(f) for f in folders}
         paired = {f.name: pd.read_csv(f / "paired.csv") for f in folders}
-        for scenario in sorted(summaries[sb3.name]["scenario"].unique()):
+        for scenario in sorted(summaries[first.name]["scenario"].unique()):
             rows = []
             for name, summary in summaries.items():
                 mine = summary[summary["scenario"] == scenario]
-                if name != sb3.name:  # the references once, from the SB3 part (the same bank, the same rows)
+                if name != first.name:  # the references once, from one part (the same bank, the same rows)
                     mine = mine[~mine["agent"].isin(REFERENCE_AGENTS)]
                 rows += [(name, r) for _, r in mine.iterrows()]
             for other in STEP_OTHERS:
@@ -227,9 +230,9 @@ def step_learners(results: Path) -> str:
                               interval(r, EXPECTED), interval(r, "mean_return"), f"{r['correct_rate_mean']:.1%}",
                               rate(r["abort_rate_mean"]), f"{final['mean_sense'].mean():.1f}",
                               f"{final['mean_move'].mean():.1f}"])
-            tuned = [r for name, r in rows if name == sb3.name and r["agent"].endswith("_tuned")]
+            tuned = [r for name, r in rows if name == first.name and r["agent"].endswith("_tuned")]
             best = tuned[0]
-            best_final = _final_bank(curves[sb3.name], best)
+            best_final = _final_bank(curves[first.name], best)
             for name, learner in rows:
                 if name in STEP_OTHERS or learner["agent"] in REFERENCE_AGENTS:
                     continue

@@ -522,7 +522,8 @@ def combine(folders: Sequence[Path], out: Path, committed: bool = False,
     ``summary.csv`` stacks the parts' summaries; ``scores.csv`` holds every run's normalised
     score (for the performance profiles); ``aggregate.csv`` is `aggregate_table` over
     every setting of every part, an agent counted as one whatever representation each part
-    gave it (``representation`` reads "per part" where a part ran the agent on one only).
+    gave it (``representation`` reads "per part" where a part ran the agent on one only, "per
+    part+t" for its variant where it ran one and its ``+t`` variant, `_part_views`).
     ``committed=True`` reads every part's committed ``curves.csv``, not its ``tests.csv`` where
     that is present (`per_run_of_folder`), so a clone writes the same numbers (an assembled
     ranking: its parts' ``tests.csv`` are not committed). ``renames``: folder name -> {agent: its
@@ -534,17 +535,39 @@ def combine(folders: Sequence[Path], out: Path, committed: bool = False,
         raise ValueError(f"combine: {', '.join(missing)} hold(s) no finished study (no summary.csv); run it first")
     out.mkdir(parents=True, exist_ok=True)
     renames = renames or {}
+    unknown = set(renames) - {Path(f).name for f in folders}
+    if unknown:
+        raise ValueError(f"combine: renames names {', '.join(sorted(unknown))}, not among the parts")
     parts, summaries = [], []
     for folder in map(Path, folders):
-        runs = per_run_of_folder(folder, committed).replace({"agent": renames.get(folder.name, {})})
-        single = runs.groupby("agent")["representation"].transform("nunique") == 1
-        parts.append(runs.assign(representation=runs["representation"].where(~single, "per part")))
+        runs = per_run_of_folder(folder, committed)
+        absent = set(renames.get(folder.name, {})) - set(runs["agent"])
+        if absent:
+            raise ValueError(f"combine: renames names {', '.join(sorted(absent))}, which {folder} does not hold")
+        runs = runs.replace({"agent": renames.get(folder.name, {})})
+        parts.append(runs.assign(representation=_part_views(runs)))
         summaries.append(pd.read_csv(folder / "summary.csv").replace({"agent": renames.get(folder.name, {})}))
     runs = _one_copy(pd.concat(parts, ignore_index=True), AGENT + SETTING + ["run_seed"], folders)
     summary = _one_copy(pd.concat(summaries, ignore_index=True), AGENT + SETTING, folders)
     for name, table in (("summary", summary), ("aggregate", aggregate_table(runs)),
                         (COMBINED_RUNS[:-4], runs)):
         atomic_write(out / f"{name}.csv", table.to_csv(index=False, float_format="%.6g"))
+
+
+def _part_views(runs: pd.DataFrame) -> pd.Series:
+    """Each run's representation as a ranking across parts names it.
+
+    ``per part`` where the part ran the agent on one, or on one and its variants (``ego_0`` and
+    ``ego_0+t``: ``per part`` and ``per part+t``), so that an agent each part gives its grid's
+    view is one agent across the grids; else the representation's own name.
+    """
+    views = runs["representation"].copy()
+    for _, mine in runs.groupby("agent")["representation"]:
+        names = set(mine)
+        base = min(names, key=len)
+        if all(v == base or v.startswith(f"{base}+") for v in names):
+            views[mine.index] = "per part" + mine.str.slice(len(base))
+    return views
 
 
 def _one_copy(table: pd.DataFrame, keys: list[str], folders: Sequence[Path]) -> pd.DataFrame:

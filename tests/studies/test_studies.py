@@ -161,8 +161,22 @@ def test_an_agent_two_parts_ran_on_the_same_setting_is_ranked_once(tmp_path):
     assert sorted(scores.groupby("agent").size().items()) == [("report_at_once", 3), ("seek", 3), ("seek_second", 3)]
     renamed = pd.read_csv(tmp_path / "renamed" / "summary.csv").set_index("agent")
     assert renamed.loc["seek_second", "mean_return_mean"] == renamed.loc["seek", "mean_return_mean"] + 1.0
+    with pytest.raises(ValueError, match="renames names third, not among the parts"):
+        combine([first, second], tmp_path / "refused", renames={"third": {"seek": "seek_third"}})
+    with pytest.raises(ValueError, match="renames names dqn, which .*second does not hold"):
+        combine([first, second], tmp_path / "refused", renames={"second": {"dqn": "dqn_second"}})
     with pytest.raises(ValueError, match="no finished study"):
         combine([first, tmp_path / "absent"], tmp_path / "refused")
+
+
+def test_a_ranking_across_parts_names_each_part_s_view_and_its_variants_alike():
+    """Linear Q on each grid's view and its ``+t`` variant is two agents across the grids, not
+    one per view; an agent a part ran on two unrelated views keeps their names."""
+    from studies.summary import _part_views
+
+    runs = pd.DataFrame({"agent": ["linear_q", "linear_q", "dqn", "dqn", "seek", "linear_q"],
+                         "representation": ["ego_2", "ego_2+t", "ego_0", "ego_1", "belief_state", "ego_2"]})
+    assert _part_views(runs).tolist() == ["per part", "per part+t", "ego_0", "ego_1", "per part", "per part"]
 
 
 @pytest.mark.parametrize("final", [0, 25])

@@ -145,6 +145,9 @@ def test_a_study_file_runs_like_a_preset_and_is_validated_the_same(tmp_path, cap
                  "--backend", "serial", "--part", "b"]) == 0  # a preset split over sittings
     assert sorted(f.name for f in (tmp_path / "one").iterdir()) == ["b"]
     capsys.readouterr()
+    with pytest.raises(SystemExit):  # a part of a larger preset keeps its name, where rankings find it
+        main(["run", str(parts), "--root", str(tmp_path / "one"), "--quiet", "--part", "b", "--name", "c"])
+    assert "--name applies to one-part studies only" in capsys.readouterr().err
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"name": "bad", "agents": ["seek"], "seeds": [0, 0]}))
     with pytest.raises(SystemExit):
