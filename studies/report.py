@@ -321,6 +321,9 @@ _COMPARE_LEARNERS = (("compare", "dqn"), ("compare", "ppo_sampled"))
 TABLES: dict[str, Callable[[Path], str]] = {
     "references_tuned": references_tuned, "compare_step": compare_step, "headroom": headroom,
     "compare_step_learners": step_learners,
+    "compare_step_tuned": partial(compare_step, study="compare_step_tuned"),
+    "parts_compare_step_tuned": partial(compare.versus_part, study="compare_step_tuned", base="compare_step",
+                                        metric=EXPECTED),
     "ranking_compare_step": partial(compare.ranking, folder="compare_step", expected=True),
     **{f"ranking_compare_step_all_{n}x{n}": partial(compare.ranking, folder=f"compare_step_all_{n}x{n}", expected=True)
        for n in (3, 5)},

@@ -169,8 +169,9 @@ def versus_part(results: Path, study: str, base: str = "compare", same: Mapping[
                          else f"{learner['agent']} / {counterpart}",
                          f"{learner['representation']} {learner[f'{metric}_mean']:.0f}",
                          f"{other['representation']} {other[f'{metric}_mean']:.0f}", signed(*difference)])
-    return table(["setting", "learner", f"`{study}`", f"`{base}`", "difference [95% CI over the runs of both]"],
-                 body)
+    measured = "" if metric == "mean_return" else f"{metric.removeprefix('mean_').replace('_', ' ')} "
+    return table(["setting", "learner", f"`{study}`", f"`{base}`",
+                  f"{measured}difference [95% CI over the runs of both]"], body)
 
 
 def ranking(results: Path, folder: str, expected: bool = False) -> str:

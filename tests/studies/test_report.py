@@ -222,8 +222,9 @@ def test_a_learner_against_the_same_learner_of_another_part_on_the_expected_retu
         summary = pd.read_csv(study / folder / "summary.csv")
         summary.assign(mean_expected_return_mean=summary["mean_return_mean"] + shift).to_csv(
             study / folder / "summary.csv", index=False)
-    row = [line for line in compare.versus_part(study, "compare_x", metric="mean_expected_return").splitlines()
-           if "| dqn |" in line][0]
+    text = compare.versus_part(study, "compare_x", metric="mean_expected_return").splitlines()
+    assert text[0].endswith("| expected return difference [95% CI over the runs of both] |")
+    row = [line for line in text if "| dqn |" in line][0]
     cells = row.strip("| ").split(" | ")
     assert cells[:4] == ["3x3 corr_corr", "dqn", "ego_0 -550", "ego_0 -684"]  # -650 + 100 against -684 + 0
     assert cells[4].startswith("+134.0 [")
