@@ -187,3 +187,28 @@ def test_each_agent_runs_on_the_representations_it_can_read():
         reps.setdefault(run.agent, set()).add(run.representation)
     mlp = {"ego_0", "belief_state", "ego_0+argmax"}
     assert reps == {"ppo": mlp, "dqn": mlp, "linear_q": {"ego_0"}, "tabular_q": {"bins_2"}, "seek": {"belief_state"}}
+
+
+def test_a_combined_preset_run_a_part_at_a_time_leaves_its_ranking_alone(tmp_path, monkeypatch):
+    """``run compare --part compare_3x3`` runs that part only and hands the harness no ranking to write.
+
+    A ranking of compare's three parts written from one of them would replace results/compare's
+    ranking of all three; with every part named the ranking is written as without ``--part``.
+    """
+    import studies.harness
+
+    calls = []
+
+    def record(parts, root, *args):
+        calls.append(([p.name for p in parts], args[-1]))  # the last argument: the combined ranking
+        return [tmp_path / p.name for p in parts]
+
+    monkeypatch.setattr(studies.harness, "run_studies", record)
+    assert main(["run", "compare", "--root", str(tmp_path), "--quiet", "--no-figures",
+                 "--part", "compare_3x3"]) == 0
+    assert calls[-1][0] == ["compare_3x3"] and calls[-1][1] is None
+    every = [a for name in ("compare_3x3", "compare_5x5", "compare_10x10") for a in ("--part", name)]
+    assert main(["run", "compare", "--root", str(tmp_path), "--quiet", "--no-figures", *every]) == 0
+    assert sorted(calls[-1][0]) == ["compare_10x10", "compare_3x3", "compare_5x5"]
+    assert calls[-1][1] is not None and calls[-1][1].name == "compare"
+    assert not (tmp_path / "compare").exists()  # nothing was run or written here
