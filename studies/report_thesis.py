@@ -168,6 +168,9 @@ WALL_NOTES = {
     "compare_step_deadline_3x3": "with `compare_step_linear_3x3`, its tuned references copied from there",
     "compare_step_sb3_5x5": "two workers, the grid's three parts in one pool, beside edits and short tests (load "
                             "about 2.3), on an AMD EPYC with AVX-512 (the 3x3 parts ran on one with AVX2 only)",
+    "compare_step_sb3_10x10": "two workers, the grid's parts but RecurrentPPO's in one pool, beside edits and short "
+                              "tests (load about 2.2), on an AMD EPYC with AVX-512; its `git_dirty` is the "
+                              "worktree's link to the main checkout's .venv, no code",
     "compare_step_tuned_3x3": "two workers beside edits and short tests (load about 2.5), on an AMD EPYC with "
                               "AVX-512 (compare_step_3x3's untuned PPO ran on one too)",
     "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",
