@@ -105,14 +105,14 @@ CATALOGUE: dict[str, Entry] = {
         if n == 10 else ""), "5 seeds, 256,000 env steps", wall) for n, wall in (
         (3, "about 90 min, RecurrentPPO's jobs most of it (10,296 job-seconds measured)"),
         (5, "about 53 min, RecurrentPPO's jobs most of it (6,300 job-seconds measured on an AVX-512 EPYC)"),
-        (10, "RecurrentPPO's part not yet measured; the other three about 51 min (6,100 job-seconds measured on "
-             "an AVX-512 EPYC)"))},
+        (10, "two sittings on an AVX-512 EPYC: RecurrentPPO's part about 55 min (6,568 job-seconds measured), "
+             "the other three about 51 min (6,100)"))},
     "compare_step_learners": Entry("under reading B: DQN, QR-DQN, PPO, RecurrentPPO, ppo_bc and linear Q (the "
                                    "thesis's protocol at both discounts, with the evidence feature, with the 30-step "
                                    "deadline) at compare's budget beside the tuned references, 3x3 to 10x10, "
                                    "corr_corr and wrong_corr", "5 seeds, 256,000 env steps",
-                                   "3x3 about 90 min (10,296 job-seconds), 5x5 about 53 min (6,300); 10x10 about 51 "
-                                   "min (6,100) without RecurrentPPO's part"),
+                                   "3x3 about 90 min (10,296 job-seconds), 5x5 about 53 min (6,300); 10x10 about 106 "
+                                   "min in two sittings (12,668)"),
     **{f"compare_scale_{n}x{n}": Entry(f"compare_scale's {n}x{n} part", "5 seeds, 10,485,760 env steps", wall)
        for n, wall in ((3, "about 27 min (2,985 job-seconds measured)"),
                        (5, "about 32 min on one worker beside other work (1,942 job-seconds measured)"),

@@ -325,8 +325,8 @@ TABLES: dict[str, Callable[[Path], str]] = {
     "parts_compare_step_tuned": partial(compare.versus_part, study="compare_step_tuned", base="compare_step",
                                         metric=EXPECTED),
     "ranking_compare_step": partial(compare.ranking, folder="compare_step", expected=True),
-    **{f"ranking_compare_step_all_{n}x{n}": partial(compare.ranking, folder=f"compare_step_all_{n}x{n}", expected=True)
-       for n in (3, 5)},
+    **{f"ranking_{folder}": partial(compare.ranking, folder=folder, expected=True)
+       for folder in ("compare_step_all_3x3", "compare_step_all_5x5", "compare_step_all_10x10", "compare_step_all")},
     "ceiling": thesis.ceiling, "references_both": thesis.references_both, "ablation": thesis.ablation,
     **{f"set_{name}": partial(thesis.thesis_set, name=name)
        for name in ("a1_2x2", "a1_3x3", "a2_2x2", "a2_3x3", "b_reps", "b_models", "c")},

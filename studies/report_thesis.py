@@ -171,6 +171,8 @@ WALL_NOTES = {
     "compare_step_sb3_10x10": "two workers, the grid's parts but RecurrentPPO's in one pool, beside edits and short "
                               "tests (load about 2.2), on an AMD EPYC with AVX-512; its `git_dirty` is the "
                               "worktree's link to the main checkout's .venv, no code",
+    "compare_step_rppo_10x10": "two workers beside edits and short tests, on an AMD EPYC with AVX-512; its "
+                               "`git_dirty` is the worktree's link to the main checkout's .venv, no code",
     "compare_step_tuned_3x3": "two workers beside edits and short tests (load about 2.5), on an AMD EPYC with "
                               "AVX-512 (compare_step_3x3's untuned PPO ran on one too)",
     "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",

@@ -362,12 +362,14 @@ def test_a_committed_imitation_run_lands_in_the_committed_spread_on_any_cpu():
 
 
 @pytest.mark.parametrize(("ranking", "settings"), [("compare_full_parts", 9), ("compare_step_all_3x3", 2),
-                                                   ("compare_step_all_5x5", 2)])
+                                                   ("compare_step_all_5x5", 2), ("compare_step_all_10x10", 2),
+                                                   ("compare_step_all", 6)])
 def test_a_committed_assembled_ranking_is_what_its_committed_parts_give(tmp_path, ranking, settings):
     """An assembled ranking (`studies.presets.ASSEMBLED`: ``results/compare_full_parts``, the
     presets that ran compare_full; ``results/compare_step_all_3x3``, every reading-B learner of the
-    grid) is `combine` of its committed parts, re-run here from their committed curves.csv (a
-    part's tests.csv, where a study left one, is not committed): the same numbers (to 6 digits,
+    grid; ``results/compare_step_all``, of every grid, each agent on six settings) is `combine`
+    of its committed parts, re-run here from their committed curves.csv (a part's tests.csv,
+    where a study left one, is not committed): the same numbers (to 6 digits,
     as written: a bootstrap mean may differ in its last bit on another CPU), and every agent
     (name, representation, discount) on every setting once, five runs each."""
     import pandas as pd
