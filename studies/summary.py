@@ -541,12 +541,13 @@ def combine(folders: Sequence[Path], out: Path, committed: bool = False,
     parts, summaries = [], []
     for folder in map(Path, folders):
         runs = per_run_of_folder(folder, committed)
-        absent = set(renames.get(folder.name, {})) - set(runs["agent"])
+        rename = renames.get(folder.name, {})
+        absent = set(rename) - set(runs["agent"])
         if absent:
             raise ValueError(f"combine: renames names {', '.join(sorted(absent))}, which {folder} does not hold")
-        runs = runs.replace({"agent": renames.get(folder.name, {})})
+        runs = runs.replace({"agent": rename})
         parts.append(runs.assign(representation=_part_views(runs)))
-        summaries.append(pd.read_csv(folder / "summary.csv").replace({"agent": renames.get(folder.name, {})}))
+        summaries.append(pd.read_csv(folder / "summary.csv").replace({"agent": rename}))
     runs = _one_copy(pd.concat(parts, ignore_index=True), AGENT + SETTING + ["run_seed"], folders)
     summary = _one_copy(pd.concat(summaries, ignore_index=True), AGENT + SETTING, folders)
     for name, table in (("summary", summary), ("aggregate", aggregate_table(runs)),
