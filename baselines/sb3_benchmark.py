@@ -18,7 +18,9 @@ side in ``--rounds`` interleaved chunks (`learn_rates`); the step table times ea
 of the trained parameters (PPO and DQN on 16 envs, a fresh process per run, interleaved): what
 pinning costs and whether it changes the bytes on this CPU. ``--scale`` prints instead PPO's
 learning rate by ``n_envs`` (16, 256 and 1,024 envs,
-`SCALE_CONFIGS`) on the same env, interleaved, with each step split into env and rest.
+`SCALE_CONFIGS`) on the same env, interleaved, with each step split into the env, the rest of the
+rollout (SB3's loop, the policy's forward pass and sampling) and the update (``model.train``:
+PPO's epochs of forward and backward passes and Adam steps).
 Prints the figures; writes nothing.
 """
 
@@ -74,10 +76,25 @@ class Stopwatch(VecEnvWrapper):
         return out
 
 
+class TrainStopwatch:
+    """Adds up the seconds ``model.train`` takes (the update between rollouts) once installed on ``model``."""
+
+    def __init__(self, model: Any) -> None:
+        self.seconds = 0.0
+        self._train = model.train
+        model.train = self  # SB3's learn calls self.train(): the instance attribute shadows the method
+
+    def __call__(self, *args: Any, **kwargs: Any) -> None:
+        """Run the model's own ``train``, timed."""
+        start = time.perf_counter()
+        self._train(*args, **kwargs)
+        self.seconds += time.perf_counter() - start
+
+
 def learn_rates(
     config: SB3Config, venvs: dict[str, VecEnv], timesteps: int, rounds: int
-) -> dict[str, tuple[float, float]]:
-    """``model.learn`` on each of ``venvs``, interleaved: env-steps per second and env microseconds.
+) -> dict[str, tuple[float, float, float]]:
+    """``model.learn`` on each of ``venvs``, interleaved: env-steps/s, env and update microseconds per env-step.
 
     One model per env learns ``timesteps`` in ``rounds`` chunks (`interleaved_rates`, one config).
     """
@@ -86,24 +103,26 @@ def learn_rates(
 
 def interleaved_rates(
     runs: dict[str, tuple[SB3Config, VecEnv]], timesteps: int, rounds: int
-) -> dict[str, tuple[float, float]]:
-    """``model.learn`` of each (config, env) of ``runs``, interleaved: env-steps per second and env microseconds.
+) -> dict[str, tuple[float, float, float]]:
+    """``model.learn`` of each (config, env) of ``runs``, interleaved: env-steps/s, env and update us per env-step.
 
     One model per run learns ``timesteps`` in ``rounds`` chunks, the models taking turns, so a
     shift of a shared machine's speed (2x within minutes on the 2-core machines) falls on every
-    run alike. The rate counts rollouts and updates together; the microseconds per env-step are
-    those spent inside the env's ``step_wait``.
+    run alike. The rate counts rollouts and updates together; the first microseconds per env-step
+    are those spent inside the env's ``step_wait``, the second those spent in ``model.train``
+    (`TrainStopwatch`).
     """
     chunk = timesteps // rounds
     if chunk < 1:
         raise ValueError(f"rounds must be at most timesteps ({timesteps}); got {rounds}")
-    models, watches = {}, {}
+    models, watches, updates = {}, {}, {}
     for name, (config, venv) in runs.items():
         watches[name] = Stopwatch(venv)
         models[name] = make_model(config, watches[name], seed=0)
+        updates[name] = TrainStopwatch(models[name])
         warm = max(config.n_envs * getattr(config, "n_steps", 1), getattr(config, "learning_starts", 0) + 64)
         models[name].learn(warm)  # compile, fill the replay buffer past learning_starts, first rollout
-        watches[name].seconds = 0.0
+        watches[name].seconds = updates[name].seconds = 0.0
     seconds, steps = dict.fromkeys(runs, 0.0), dict.fromkeys(runs, 0)
     for _ in range(rounds):
         for name, model in models.items():
@@ -111,7 +130,8 @@ def interleaved_rates(
             model.learn(chunk, reset_num_timesteps=False)  # PPO rounds up to whole rollouts: count them
             seconds[name] += time.perf_counter() - start
             steps[name] += model.num_timesteps - before
-    return {name: (steps[name] / seconds[name], watches[name].seconds / steps[name] * 1e6) for name in runs}
+    return {name: (steps[name] / seconds[name], watches[name].seconds / steps[name] * 1e6,
+                   updates[name].seconds / steps[name] * 1e6) for name in runs}
 
 
 SCALE_CONFIGS = {
@@ -130,11 +150,12 @@ def scale_table(timesteps: int, rounds: int, latents: str = "episode") -> None:
     base = rates[16][0]
     print(f"PPO learn() by n_envs, 5x5 ego_2, latents={latents}, {timesteps:,} env-steps each, one thread")
     print(f"{'n_envs':>6} {'n_steps':>7} {'batch':>6} {'epochs':>6} {'env-steps/s':>12} {'vs 16 envs':>10} "
-          f"{'us/step env+rest':>17}")
+          f"{'us/step env+rollout+update':>27}")
     for n, (config, _) in runs.items():
-        rate = rates[n][0]
+        rate, env_us, update_us = rates[n]
+        rollout_us = 1e6 / rate - env_us - update_us
         print(f"{n:>6} {config.n_steps:>7} {config.batch_size:>6} {config.n_epochs:>6} {rate:>12,.0f} "
-              f"{rate / base:>9.1f}x {_split(rates[n]):>17}")
+              f"{rate / base:>9.1f}x {f'{env_us:.1f}+{rollout_us:.1f}+{update_us:.1f}':>27}")
 
 
 def cartpole(n_envs: int, padded_to: tuple[int, int] | None = None) -> VecEnv:
@@ -285,9 +306,9 @@ def main() -> None:
               f"{_split(ours):>17} {_split(theirs):>10} {_split(padded):>10}")
 
 
-def _split(timing: tuple[float, float]) -> str:
+def _split(timing: tuple[float, float, float]) -> str:
     """``env+rest`` microseconds per env-step of a `learn_rates` timing."""
-    rate, env_us = timing
+    rate, env_us, _ = timing
     return f"{env_us:.0f}+{1e6 / rate - env_us:.0f}"
 
 
