@@ -175,6 +175,8 @@ WALL_NOTES = {
                                "`git_dirty` is the worktree's link to the main checkout's .venv, no code",
     "compare_step_tuned_3x3": "two workers beside edits and short tests (load about 2.5), on an AMD EPYC with "
                               "AVX-512 (compare_step_3x3's untuned PPO ran on one too)",
+    "compare_step_tuned_5x5": "two workers beside short tests and a profiling of PPO (load about 2.5), on an AMD "
+                              "EPYC with AVX-512 (compare_step_5x5's untuned PPO ran on one with AVX2 only)",
     "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",
     "references_tuned_episode": "one worker, beside `compare_step_3x3` and the reference tuning",
     "thesis_a2_2x2": "re-run for `paired.csv`'s Holm and effect-size columns; the other CSVs byte-identical",
@@ -257,8 +259,8 @@ def pending_parts(results: Path, presets: tuple[str, ...] = PENDING_PRESETS, wor
     number of run seeds (`_job_key`), whatever their reading or options: an estimate, not a
     measurement; a job without such a counterpart is left out, and its part's figures are lower
     bounds ("at least"). The wall on ``workers`` is the job-seconds shared evenly, or the longest
-    job where that is longer. The last two rows: every part not yet run, and the job-seconds the
-    committed parts of ``presets`` measured.
+    job where that is longer. The last two rows: every part not yet run (``none`` once every part
+    is committed), and the job-seconds the committed parts of ``presets`` measured.
     """
     from studies.presets import preset
 
@@ -289,7 +291,9 @@ def pending_parts(results: Path, presets: tuple[str, ...] = PENDING_PRESETS, wor
                          ", ".join(f"{agent} x{unknown.count(agent)}" for agent in sorted(set(unknown))) or "none",
                          largest])
     more = "at least " if short else ""
-    body += [["all of them", "", f"{more}{pending:,.0f}", f"{more}{pending / workers / 3600:.1f} h", "", ""],
-             ["the parts committed (measured)", "", f"{committed:,.0f}", f"{committed / workers / 3600:.1f} h", "", ""]]
+    body.append(["all of them", "", f"{more}{pending:,.0f}", f"{more}{pending / workers / 3600:.1f} h", "", ""]
+                if body else ["none: every part is committed", "", "", "", "", ""])
+    body.append(["the parts committed (measured)", "", f"{committed:,.0f}", f"{committed / workers / 3600:.1f} h", "",
+                 ""])
     return table(["part not yet run", "jobs", "estimated job-seconds", f"estimated wall, {workers} workers",
                   "jobs without a committed counterpart", "largest agent's job-seconds (its counterparts)"], body)

@@ -366,6 +366,18 @@ def test_a_part_not_yet_run_is_estimated_from_the_committed_jobs_like_its_own(tm
     assert "compare_step_linear_3x3" not in thesis.pending_parts(tmp_path, presets=("compare_step_learners",))
 
 
+def test_once_every_part_is_committed_no_part_is_pending(tmp_path):
+    import shutil
+
+    for part in ("compare_scale_3x3", "compare_scale_5x5", "compare_scale_10x10"):
+        (tmp_path / part).mkdir()
+        shutil.copy(report.RESULTS / part / "config.json", tmp_path / part / "config.json")
+        (tmp_path / part / "meta.json").write_text(json.dumps({"wall_s_per_run": {"a": 3600.0, "b": 1800.0}}))
+    assert compare_rows(thesis.pending_parts(tmp_path, presets=("compare_scale",))) == [
+        ["none: every part is committed", "", "", "", "", ""],
+        ["the parts committed (measured)", "", "16,200", "2.2 h", "", ""]]
+
+
 def test_the_scale_tuning_table_reads_each_large_batch_ppo_study(tmp_path):
     record = {"env_kwargs": {"rows": 3, "cols": 3, "representation": "ego_0", "latents": "step"},
               "timesteps": 2_097_152, "score": "expected_return", "objective": "best",
