@@ -105,7 +105,9 @@ def style(agent: str, representation: str = "belief_state", gamma: object = "na"
     """Line keywords of one curve.
 
     The agent's hue, shaded and marked by representation, dashed for a discounted learner
-    (gamma < 1).
+    (gamma < 1), dotted for a ``_sampled`` policy (dash-dotted if discounted too): the
+    darkest shade (``ego_5``) leaves a greedy policy's hue and its sampled variant's hard to
+    tell apart, their line styles do not.
     """
     index = REPRESENTATIONS.index(representation) if representation in REPRESENTATIONS else (
         zlib.crc32(str(representation).encode()) % 40)
@@ -114,7 +116,8 @@ def style(agent: str, representation: str = "belief_state", gamma: object = "na"
     colour = base + (1.0 - base) * shade if shade > 0 else base * (1.0 + shade)
     discounted = gamma not in ("na", None) and not pd.isna(gamma) and float(gamma) < 1.0
     return {"color": tuple(float(c) for c in colour), "marker": _MARKERS[index % len(_MARKERS)],
-            "linestyle": "--" if discounted else "-"}
+            "linestyle": {(False, False): "-", (True, False): "--", (False, True): ":", (True, True): "-."}[
+                (discounted, agent.endswith("_sampled"))]}
 
 
 def label(agent: str, representation: str = "belief_state", gamma: object = "na") -> str:

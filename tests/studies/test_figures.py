@@ -167,6 +167,10 @@ def test_one_colour_per_agent_in_every_figure():
     assert figures.style("infotaxis")["color"] == figures.agent_colour("infotaxis")
     assert figures.style("linear_q", "ego_1")["color"] != figures.style("linear_q", "ego_2")["color"]
     assert figures.style("linear_q", "ego_1", 0.99)["linestyle"] == "--"
+    # A sampled policy's line differs from its greedy policy's even where the shade darkens both.
+    assert figures.style("ppo_bc", "ego_5", 1.0)["linestyle"] == "-"
+    assert figures.style("ppo_bc_sampled", "ego_5", 1.0)["linestyle"] == ":"
+    assert figures.style("ppo_sampled", "ego_2", 0.99)["linestyle"] == "-."
     assert len(set(figures.AGENT_COLOURS.values())) == len(figures.AGENT_COLOURS)
     plt.close(fig)
     plt.close(fig2)
