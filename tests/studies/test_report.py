@@ -372,10 +372,10 @@ def test_once_every_part_is_committed_no_part_is_pending(tmp_path):
     for part in ("compare_scale_3x3", "compare_scale_5x5", "compare_scale_10x10"):
         (tmp_path / part).mkdir()
         shutil.copy(report.RESULTS / part / "config.json", tmp_path / part / "config.json")
-        (tmp_path / part / "meta.json").write_text(json.dumps({"wall_s_per_run": {"a": 3600.0, "b": 1800.0}}))
+        (tmp_path / part / "meta.json").write_text(json.dumps({"wall_s_per_run": {"a": 3600.0, "b": 2000.0}}))
     assert compare_rows(thesis.pending_parts(tmp_path, presets=("compare_scale",))) == [
         ["none: every part is committed", "", "", "", "", ""],
-        ["the parts committed (measured)", "", "16,200", "2.2 h", "", ""]]
+        ["the parts committed (measured)", "", "16,800", "2.3 h", "", ""]]  # 3 x 5,600 s over 2 workers
 
 
 def test_the_scale_tuning_table_reads_each_large_batch_ppo_study(tmp_path):
