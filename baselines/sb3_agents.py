@@ -158,7 +158,8 @@ def make_learning_env(
     """The env a learner learns on: ``env_kwargs`` with ``max_steps = config.train_max_steps``.
 
     Args:
-        config: gives ``n_envs``, ``train_max_steps``, ``reward_scale``, ``time_feature``.
+        config: gives ``n_envs``, ``train_max_steps``, ``reward_scale``, ``time_feature``,
+            ``train_reward``.
         env_kwargs: `LeakDetectionEnv` arguments.
         vec_env: ``"batched"`` (`LeakDetectionVecEnv`, one batched call per step),
             ``"dummy"`` (SB3's DummyVecEnv of `LeakDetectionEnv` s; the same episodes) or
@@ -173,8 +174,10 @@ def make_learning_env(
     if vec_env == "auto":
         vec_env = "batched"
     if vec_env == "batched":
-        venv: VecEnv = LeakDetectionVecEnv(config.n_envs, **kwargs)
+        venv: VecEnv = LeakDetectionVecEnv(config.n_envs, report_reward=config.train_reward, **kwargs)
     elif vec_env == "dummy":
+        if config.train_reward != "realised":
+            raise ValueError(f"train_reward {config.train_reward!r} needs vec_env 'batched' or 'auto'; got 'dummy'")
         venv = DummyVecEnv([lambda: LeakDetectionEnv(**kwargs) for _ in range(config.n_envs)])
     else:
         raise ValueError(f"vec_env {vec_env!r} is unknown; choose 'auto', 'batched' or 'dummy'")

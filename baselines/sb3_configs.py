@@ -4,7 +4,8 @@ Every field that SB3 (or sb3-contrib) takes carries SB3's own argument name and 
 algorithm's constructor unchanged (`sb3_kwargs`); ``net_arch`` and the few architecture
 fields go into ``policy_kwargs`` (`policy_kwargs`). The remaining fields belong to this
 package and say how the env is presented to the learner while it learns (`ENV_FIELDS`):
-``n_envs``, ``reward_scale``, ``train_max_steps``, ``time_feature``; and DQN's ``double_q``.
+``n_envs``, ``reward_scale``, ``train_max_steps``, ``time_feature``, ``train_reward``; and DQN's
+``double_q``.
 Test episodes always run the caller's env (thesis: ``max_steps=1000``) with rewards unscaled.
 
 Defaults are chosen for this env (SPEC.md section 9), not SB3's; what mattered, measured on
@@ -35,8 +36,11 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, ClassVar
 
-ENV_FIELDS = ("n_envs", "reward_scale", "train_max_steps", "time_feature")
+ENV_FIELDS = ("n_envs", "reward_scale", "train_max_steps", "time_feature", "train_reward")
 """Fields of every config that shape the learning env, not the SB3 algorithm."""
+
+TRAIN_REWARDS = ("realised", "expected")
+"""What ``train_reward`` may be: the env's reward, or a report's expectation given the readings."""
 
 
 class _Config:
@@ -58,6 +62,8 @@ class _Config:
         if not (isinstance(self.reward_scale, (int, float)) and math.isfinite(self.reward_scale)
                 and self.reward_scale > 0):
             raise ValueError(f"reward_scale must be a positive number; got {self.reward_scale!r}")
+        if self.train_reward not in TRAIN_REWARDS:
+            raise ValueError(f"train_reward must be one of {', '.join(TRAIN_REWARDS)}; got {self.train_reward!r}")
         if not 0.0 <= self.gamma <= 1.0:
             raise ValueError(f"gamma must lie in [0, 1]; got {self.gamma!r}")
         if any(not isinstance(h, int) or h < 1 for h in self.net_arch):
@@ -145,6 +151,15 @@ class DQNConfig(_Config):
     TimeFeatureWrapper, at VecEnv level; test episodes get it from `EpisodeAdapter`). Without
     it no belief representation tells the greedy policy that waiting has stopped paying, and
     its test episodes abort; with it they end by t ~ ``train_max_steps`` at the latest."""
+    train_reward: str = "realised"
+    """``"realised"``: the env's own reward. ``"expected"``: a report's reward replaced by its
+    expectation given every reading of the episode under Mother Nature's own model
+    (``-1000 * (1 - P(L = declared | readings))``, `leak_env.evaluation.report_adjustment`), the
+    per-step reward the test rows' ``expected_return`` adds up. By the tower property every
+    policy's expected return is the same under both, so the optimum does not move; the reward's
+    variance is far smaller (a report's reward is then no longer 0 or -1000 by chance). Moves,
+    senses and aborts keep their rewards. Learning only (test episodes score the env's reward)
+    and on the batched env only (`make_learning_env`)."""
 
     _own_fields: ClassVar[tuple[str, ...]] = (*ENV_FIELDS, "double_q")
 
@@ -194,6 +209,8 @@ class QRDQNConfig(_Config):
     """``max_steps`` of learning episodes (see `DQNConfig.train_max_steps`)."""
     time_feature: bool = True
     """Append the time feature (see `DQNConfig.time_feature`)."""
+    train_reward: str = "realised"
+    """The reward it learns from: ``"realised"`` or ``"expected"`` (see `DQNConfig.train_reward`)."""
 
     _policy_fields: ClassVar[tuple[str, ...]] = ("net_arch", "n_quantiles")
 
@@ -235,6 +252,8 @@ class PPOConfig(_Config):
     """``max_steps`` of learning episodes (see `DQNConfig.train_max_steps`)."""
     time_feature: bool = True
     """Append the time feature (see `DQNConfig.time_feature`)."""
+    train_reward: str = "realised"
+    """The reward it learns from: ``"realised"`` or ``"expected"`` (see `DQNConfig.train_reward`)."""
     warm_start_teacher: str = ""
     """A deterministic reference policy (e.g. ``"seek"``) whose play initialises the policy and
     value nets before PPO learns from the reward (behaviour cloning with DAgger rounds,
@@ -313,6 +332,8 @@ class RecurrentPPOConfig(_Config):
     """``max_steps`` of learning episodes (see `DQNConfig.train_max_steps`)."""
     time_feature: bool = True
     """Append the time feature (see `DQNConfig.time_feature`)."""
+    train_reward: str = "realised"
+    """The reward it learns from: ``"realised"`` or ``"expected"`` (see `DQNConfig.train_reward`)."""
 
     _policy_fields: ClassVar[tuple[str, ...]] = ("net_arch", "lstm_hidden_size", "n_lstm_layers")
 

@@ -18,7 +18,11 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from leak_env import core
+from leak_env.evaluation import report_adjustment
 from leak_env.vector import LeakDetectionVectorEnv, check_actions
+
+REPORT_REWARDS = ("realised", "expected")
+"""What `LeakDetectionVecEnv`'s ``report_reward`` may be."""
 
 
 class LeakDetectionVecEnv(VecEnv):
@@ -31,10 +35,22 @@ class LeakDetectionVecEnv(VecEnv):
             ``info`` defaults to ``"lean"`` here: SB3 and VecMonitor read only
             ``terminal_observation``, ``TimeLimit.truncated`` and, at an episode's end,
             ``outcome`` (the learners' books); ``info="full"`` gives `LeakDetectionEnv`'s infos.
+        report_reward: ``"realised"`` (the env's reward) or ``"expected"``: a report's reward
+            replaced by its expectation given every reading of the episode under Mother
+            Nature's own model (`leak_env.evaluation.report_adjustment`, the per-episode term of
+            the test rows' ``expected_return``), for learners (`baselines.sb3_configs`'s
+            ``train_reward``). Every policy's expected return is unchanged, the reward's
+            variance much smaller. Lean info only: the full step resets finished envs before
+            their readings could be read.
     """
 
-    def __init__(self, num_envs: int, **env_kwargs: Any) -> None:
+    def __init__(self, num_envs: int, report_reward: str = "realised", **env_kwargs: Any) -> None:
         env_kwargs = {"info": "lean", **env_kwargs}
+        if report_reward not in REPORT_REWARDS:
+            raise ValueError(f"report_reward must be one of {', '.join(REPORT_REWARDS)}; got {report_reward!r}")
+        if report_reward == "expected" and env_kwargs["info"] != "lean":
+            raise ValueError(f"report_reward 'expected' needs info 'lean'; got info {env_kwargs['info']!r}")
+        self.report_reward = report_reward
         self.vector = LeakDetectionVectorEnv(num_envs=num_envs, autoreset_mode="SameStep", **env_kwargs)
         super().__init__(num_envs, self.vector.single_observation_space, self.vector.single_action_space)
         self._actions = np.zeros(num_envs, np.int64)
@@ -85,6 +101,8 @@ class LeakDetectionVecEnv(VecEnv):
             raise RuntimeError("call reset() before step()")
         rewards = core.step(vector.tables, state, self._actions)
         dones = state.outcome != 0
+        if self.report_reward == "expected" and dones.any():  # before the reset below clears the readings
+            rewards[dones] += report_adjustment(vector.params, vector.tables, state, dones)
         obs = vector.representation.observe(state)
         infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
         if dones.any():

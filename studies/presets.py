@@ -215,6 +215,18 @@ def _presets() -> dict[str, list[StudyConfig] | Callable[[], list[StudyConfig]]]
     for g in TUNED_GRIDS:
         p[f"compare_step_tuned_{g[0]}x{g[1]}"] = lambda g=g: [step_tuned(g, best_rep[g])]
     p["compare_step_tuned"] = lambda: [step_tuned(g, best_rep[g]) for g in TUNED_GRIDS]
+    # compare_step_tuned with the tuned PPO learning on the expected reward (`PPOConfig.train_reward`:
+    # a report's reward replaced by its expectation given the readings under Mother Nature's
+    # model), everything else the same, so its rows pair with compare_step_tuned_<grid>'s: does
+    # the same learner, on a reward of the same expectation and far less variance, close the few
+    # points it lacks against the tuned seek?
+    def step_expected(g: tuple[int, int], rep: str) -> StudyConfig:
+        return step_tuned(g, rep).replace(name=f"compare_step_expected_{g[0]}x{g[1]}",
+                                          agent_options={"ppo_scale": {"train_reward": "expected"}})
+
+    for g in TUNED_GRIDS:
+        p[f"compare_step_expected_{g[0]}x{g[1]}"] = lambda g=g: [step_expected(g, best_rep[g])]
+    p["compare_step_expected"] = lambda: [step_expected(g, best_rep[g]) for g in TUNED_GRIDS]
 
     # compare_step's other learners, at compare's budget (256,000 env steps, 16 envs) under
     # reading B, on the same banks as compare_step_<grid> (their rows pair across the folders):
