@@ -69,7 +69,7 @@ def ceiling_text(rows: int, cols: int, latents: str) -> str:
 def compare_step(results: Path, study: str = "compare_step") -> str:
     """compare_step's parts: the ranking on the final bank, each learner against the best tuned reference.
 
-    ``study``: another study of compare_step's shape (compare_step_tuned).
+    ``study``: another study of compare_step's shape (compare_step_tuned, compare_step_expected).
     """
     lines = ["| grid | scenario | agent | expected return [95% CI] | return [95% CI] | correct | abort | length |",
              "|---|---|---|---|---|---|---|---|"]
@@ -99,7 +99,7 @@ def compare_step(results: Path, study: str = "compare_step") -> str:
 STEP_LEARNER_PARTS = ("compare_step_sb3", "compare_step_rppo", "compare_step_linear", "compare_step_deadline")
 """compare_step_learners' parts of a grid (``<part>_<R>x<C>``), each with the tuned references beside its learners
 (``compare_step_rppo`` on 10x10 only, `studies.presets.RPPO_OWN_PART`)."""
-STEP_OTHERS = ("compare_step", "compare_step_tuned")
+STEP_OTHERS = ("compare_step", "compare_step_tuned", "compare_step_expected")
 """Studies whose learners on the same banks `step_learners` lists beside compare_step_learners' own."""
 HEADROOM_STUDIES = (*STEP_OTHERS, *STEP_LEARNER_PARTS)
 """The studies under reading B whose learners `headroom` takes the best of, per grid (``<study>_<R>x<C>``)."""
@@ -324,6 +324,9 @@ TABLES: dict[str, Callable[[Path], str]] = {
     "compare_step_tuned": partial(compare_step, study="compare_step_tuned"),
     "parts_compare_step_tuned": partial(compare.versus_part, study="compare_step_tuned", base="compare_step",
                                         metric=EXPECTED),
+    "compare_step_expected": partial(compare_step, study="compare_step_expected"),
+    "parts_compare_step_expected": partial(compare.versus_part, study="compare_step_expected",
+                                           base="compare_step_tuned", metric=EXPECTED),
     "ranking_compare_step": partial(compare.ranking, folder="compare_step", expected=True),
     **{f"ranking_{folder}": partial(compare.ranking, folder=folder, expected=True)
        for folder in ("compare_step_all_3x3", "compare_step_all_5x5", "compare_step_all_10x10", "compare_step_all")},

@@ -177,6 +177,8 @@ WALL_NOTES = {
                               "AVX-512 (compare_step_3x3's untuned PPO ran on one too)",
     "compare_step_tuned_5x5": "two workers beside short tests and a profiling of PPO (load about 2.5), on an AMD "
                               "EPYC with AVX-512 (compare_step_5x5's untuned PPO ran on one with AVX2 only)",
+    "compare_step_expected_3x3": "two workers beside a pytest run of five test files and a figure drawing (load "
+                                 "about 3), on an AMD EPYC with AVX-512, as compare_step_tuned_3x3",
     "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",
     "references_tuned_episode": "one worker, beside `compare_step_3x3` and the reference tuning",
     "thesis_a2_2x2": "re-run for `paired.csv`'s Holm and effect-size columns; the other CSVs byte-identical",
@@ -218,7 +220,8 @@ def wall_times(results: Path) -> str:
     return table(["started (UTC)", "commit", "wall s", "job-seconds per part", "note"], body)
 
 
-PENDING_PRESETS = ("compare_step", "compare_step_tuned", "compare_step_learners", "compare_scale")
+PENDING_PRESETS = ("compare_step", "compare_step_tuned", "compare_step_expected", "compare_step_learners",
+                   "compare_scale")
 """The combined presets of the comparison at scale whose uncommitted parts `pending_parts` estimates."""
 
 
