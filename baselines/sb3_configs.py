@@ -159,7 +159,8 @@ class DQNConfig(_Config):
     policy's expected return is the same under both, so the optimum does not move; the reward's
     variance is far smaller (a report's reward is then no longer 0 or -1000 by chance). Moves,
     senses and aborts keep their rewards. Learning only (test episodes score the env's reward)
-    and on the batched env only (`make_learning_env`)."""
+    and on the batched env only (`make_learning_env`); a warm start's value fit
+    (`baselines.imitation`) keeps the teacher's realised returns, of the same expectation."""
 
     _own_fields: ClassVar[tuple[str, ...]] = (*ENV_FIELDS, "double_q")
 
