@@ -167,7 +167,7 @@ def make_learning_env(
             faster than the DummyVecEnv's at every ``n_envs``, 1.2x at one env and 5.7x at 16).
 
     Returns:
-        VecMonitor (unscaled episode returns in ``info["episode"]``) -> `ScaleReward`
+        VecMonitor (unscaled episode returns in ``info["episode"]``, on ``train_reward``) -> `ScaleReward`
         -> `VecTimeFeature` if asked.
     """
     kwargs = {**with_deadline(env_kwargs, config.train_max_steps), "info": "lean"}  # SB3 reads no more
@@ -404,7 +404,7 @@ def train_and_evaluate(
 
     Yields:
         Per block, one ``kind="learning"`` row (``episodes``, ``steps``, ``mean_return``
-        (unscaled, of learning episodes), ``correct``, ``abort``), then one ``kind="test"``
+        (unscaled, of learning episodes, on the config's ``train_reward``), ``correct``, ``abort``), then one ``kind="test"``
         row per test episode (the `leak_env.evaluation.ROW_KEYS` and ``deterministic``).
         Every row has ``agent``, ``representation``, ``rows``, ``cols``, ``scenario``,
         ``gamma``, ``train_max_steps``, ``time_feature``, ``run_seed``, ``block`` (1-based;
