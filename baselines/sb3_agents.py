@@ -404,8 +404,9 @@ def train_and_evaluate(
 
     Yields:
         Per block, one ``kind="learning"`` row (``episodes``, ``steps``, ``mean_return``
-        (unscaled, of learning episodes, on the config's ``train_reward``), ``correct``, ``abort``), then one ``kind="test"``
-        row per test episode (the `leak_env.evaluation.ROW_KEYS` and ``deterministic``).
+        (unscaled, of learning episodes, on the config's ``train_reward``), ``correct``,
+        ``abort``), then one ``kind="test"`` row per test episode (the
+        `leak_env.evaluation.ROW_KEYS` and ``deterministic``).
         Every row has ``agent``, ``representation``, ``rows``, ``cols``, ``scenario``,
         ``gamma``, ``train_max_steps``, ``time_feature``, ``run_seed``, ``block`` (1-based;
         0 at start), ``learning_episodes``, ``learning_steps``, ``train_wall_s`` (learning
