@@ -103,11 +103,12 @@ CATALOGUE: dict[str, Entry] = {
                                 "33 min (3,854)"),
     **{f"compare_step_expected_{n}x{n}": Entry(f"compare_step_expected's {n}x{n} part",
                                                "5 seeds, 10,485,760 env steps", wall) for n, wall in (
-        (3, "about 16 min (1,884 job-seconds measured on an AVX-512 EPYC)"), (5, "not yet measured"))},
+        (3, "about 16 min (1,884 job-seconds measured on an AVX-512 EPYC)"),
+        (5, "about 39 min (4,644 job-seconds measured on an AVX-512 EPYC)"))},
     "compare_step_expected": Entry("under reading B: compare_step_tuned with its PPO learning on the expected reward "
                                    "(train_reward), 3x3 and 5x5, corr_corr and wrong_corr",
-                                   "5 seeds, 10,485,760 env steps", "3x3 about 16 min (1,884 job-seconds), 5x5 not "
-                                   "yet measured"),
+                                   "5 seeds, 10,485,760 env steps", "3x3 about 16 min (1,884 job-seconds), 5x5 about "
+                                   "39 min (4,644)"),
     **{f"compare_step_learners_{n}x{n}": Entry(f"compare_step_learners' {n}x{n} parts" + (
         " (RecurrentPPO a part of its own: run it with --part compare_step_rppo_10x10, the rest in another sitting)"
         if n == 10 else ""), "5 seeds, 256,000 env steps", wall) for n, wall in (

@@ -179,6 +179,9 @@ WALL_NOTES = {
                               "EPYC with AVX-512 (compare_step_5x5's untuned PPO ran on one with AVX2 only)",
     "compare_step_expected_3x3": "two workers beside a pytest run of five test files and a figure drawing (load "
                                  "about 3), on an AMD EPYC with AVX-512, as compare_step_tuned_3x3",
+    "compare_step_expected_5x5": "two workers, beside short tests and report runs for its first 20 minutes, "
+                                 "on an AMD EPYC with AVX-512, as compare_step_tuned_5x5; its jobs took about "
+                                 "a fifth longer than compare_step_tuned_5x5's",
     "compare_tuned_3x3": "the commit of a sitting that did not land, whose code is bb350ab's on main",
     "references_tuned_episode": "one worker, beside `compare_step_3x3` and the reference tuning",
     "thesis_a2_2x2": "re-run for `paired.csv`'s Holm and effect-size columns; the other CSVs byte-identical",

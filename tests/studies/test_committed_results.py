@@ -433,11 +433,12 @@ SCALE_PARTS = [pytest.param("compare_step_3x3", id="compare_step_3x3"),
                pytest.param("compare_scale_10x10", id="compare_scale_10x10"),
                pytest.param("compare_step_tuned_3x3", id="compare_step_tuned_3x3"),
                pytest.param("compare_step_tuned_5x5", id="compare_step_tuned_5x5"),
-               pytest.param("compare_step_expected_3x3", id="compare_step_expected_3x3")]
+               pytest.param("compare_step_expected_3x3", id="compare_step_expected_3x3"),
+               pytest.param("compare_step_expected_5x5", id="compare_step_expected_5x5")]
 """Committed parts whose ``ppo_scale`` (PPO on 1,024 envs) is re-run for its first test block:
 reading B on 3x3 (committed from an AMD EPYC with AVX-512), on 5x5 and on 10x10, reading A on
 3x3, 5x5 and 10x10 (all five with AVX2), its tuned configs under B on 3x3 and 5x5 (AVX-512), and
-the tuned 3x3 one learning on the expected reward (AVX-512)."""
+the tuned ones learning on the expected reward on 3x3 and 5x5 (AVX-512)."""
 
 
 @pytest.fixture(scope="module")
