@@ -36,10 +36,12 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any, ClassVar
 
+from leak_env.evaluation import REPORT_REWARDS
+
 ENV_FIELDS = ("n_envs", "reward_scale", "train_max_steps", "time_feature", "train_reward")
 """Fields of every config that shape the learning env, not the SB3 algorithm."""
 
-TRAIN_REWARDS = ("realised", "expected")
+TRAIN_REWARDS = REPORT_REWARDS
 """What ``train_reward`` may be: the env's reward, or a report's expectation given the readings."""
 
 

@@ -178,6 +178,12 @@ def evaluate_many(
     return bank_rows(tables, seeds, ret, length, outcome, sense, move, declared, leak, ret + adjust)
 
 
+REPORT_REWARDS = ("realised", "expected")
+"""What a report may earn a learner: the env's realised reward, or its expectation given the
+readings (`report_adjustment`; `leak_env.sb3.LeakDetectionVecEnv`'s ``report_reward``, the SB3
+configs' ``train_reward``)."""
+
+
 def report_adjustment(
     params: ModelParams, tables: core.Tables, state: core.BatchState, ended: np.ndarray,
 ) -> np.ndarray:

@@ -18,11 +18,8 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from leak_env import core
-from leak_env.evaluation import report_adjustment
+from leak_env.evaluation import REPORT_REWARDS, report_adjustment
 from leak_env.vector import LeakDetectionVectorEnv, check_actions
-
-REPORT_REWARDS = ("realised", "expected")
-"""What `LeakDetectionVecEnv`'s ``report_reward`` may be."""
 
 
 class LeakDetectionVecEnv(VecEnv):
@@ -101,11 +98,11 @@ class LeakDetectionVecEnv(VecEnv):
             raise RuntimeError("call reset() before step()")
         rewards = core.step(vector.tables, state, self._actions)
         dones = state.outcome != 0
-        if self.report_reward == "expected" and dones.any():  # before the reset below clears the readings
-            rewards[dones] += report_adjustment(vector.params, vector.tables, state, dones)
         obs = vector.representation.observe(state)
         infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
         if dones.any():
+            if self.report_reward == "expected":  # before the reset below clears the readings
+                rewards[dones] += report_adjustment(vector.params, vector.tables, state, dones)
             cols = vector.cols
             for i in np.flatnonzero(dones).tolist():
                 declared = int(state.declared[i])
